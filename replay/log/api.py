@@ -11,12 +11,21 @@
 Rows carry both timelines: a FRAME entity at frame ``f`` gets
 ``sim_time = frame_to_ns(f)``; a SIM_TIME entity at physics step ``s`` gets
 ``sim_time = step_to_ns(s)`` and the frame it falls into. Values are checked
-per kind (:mod:`replay.log.validate`) before any sink sees them. Rerun rows are
-buffered per entity and sent as columns; both sinks are flushed whenever the
-logged sim time has moved by :data:`FLUSH_EVERY_FRAMES` frames, so a killed
-writer loses at most about a second of sim time. Files are written in place
-(``<out_dir>/<stem>.rrd`` / ``.mcap``) so that a killed run leaves a readable
-prefix; :meth:`RunLog.close` writes both footers.
+per kind (:mod:`replay.log.validate`) before any sink sees them. Files are
+written in place (``<out_dir>/<stem>.rrd`` / ``.mcap``) so that a killed run
+leaves a readable prefix; :meth:`RunLog.close` writes both footers. What a
+killed writer loses:
+
+* ``.mcap``: chunks are cut whenever the logged sim time has moved by
+  :data:`FLUSH_EVERY_FRAMES` frames (about a second), so the file's bytes
+  depend on the logged rows alone (same rows, same bytes) and at most the last
+  second of sim time is lost;
+* ``.rrd``: rows are buffered per entity and sent as columns at most
+  :data:`RRD_FLUSH_EVERY_S` seconds of *wall* time after they were logged (a
+  background flusher writes them even when the writer stalls), so at most the
+  last second of work is lost. A stage faster than real time (the simulator
+  runs ~15×) thus sends a few large column batches instead of one per sim
+  second: Rerun's cost is per batch, not per row.
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ import atexit
 import contextlib
 import functools
 import subprocess
+import threading
 import weakref
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -39,11 +49,16 @@ from replay.schema import Entity, Event, Kind, Timeline
 
 FORMATS: tuple[str, ...] = ("rrd", "mcap")
 FLUSH_EVERY_FRAMES = 30
+"""MCAP chunks are cut every this many frames of logged sim time."""
+RRD_FLUSH_EVERY_S = 1.0
+"""Rerun rows reach the file at most this many wall-clock seconds after they were logged."""
 _FLUSH_NS = schema.frame_to_ns(FLUSH_EVERY_FRAMES)
 _RESERVED = ("schema_version", "run_id", "recording_id", "package_version", "git_commit", "seed")
 
 
 class _Sink(Protocol):
+    wall_clock_flush: bool  # flushed on the wall clock (True) or at sim-time marks (False)
+
     def write_static(self, entity: Entity, value: object) -> None: ...
     def write(self, entity: Entity, frame: int, t_ns: int, value: object) -> None: ...
     def flush(self) -> None: ...
@@ -61,6 +76,25 @@ def _close_sinks(sinks: list[_Sink]) -> None:
     sinks.clear()
     if errors:
         raise errors[0]
+
+
+def _finalize(sinks: list[_Sink], stop: threading.Event, lock: threading.Lock) -> None:
+    """Close a RunLog nobody closed (garbage collection, interpreter exit)."""
+    stop.set()
+    with lock:
+        _close_sinks(sinks)
+
+
+def _flush_loop(ref: weakref.ReferenceType[RunLog], stop: threading.Event, every_s: float
+                ) -> None:
+    """Flush a RunLog's wall-clock sinks every ``every_s`` s until ``stop`` is set (the
+    RunLog is held weakly, so the loop never keeps it alive)."""
+    while not stop.wait(every_s):
+        log = ref()
+        if log is None:
+            return
+        log._flush_wall_clock_sinks()
+        del log
 
 
 @functools.lru_cache(maxsize=1)
@@ -114,6 +148,9 @@ class RunLog:
         self._last_step = 0
         self._closed = False
         self._sinks: list[_Sink] = []
+        self._lock = threading.Lock()  # sinks are touched by the writer and the flusher
+        self._flusher_error: BaseException | None = None
+        self._stop_flusher = threading.Event()
         header = {
             "schema_version": schema.SCHEMA_VERSION,
             "run_id": self.run_id,
@@ -144,11 +181,21 @@ class RunLog:
             raise
         # Close on garbage collection, and at exit before rerun's own exit handler (registered
         # when the sink imported rerun; exit handlers run last-registered first).
-        self._finalizer = weakref.finalize(self, _close_sinks, self._sinks)
+        self._finalizer = weakref.finalize(self, _finalize, self._sinks, self._stop_flusher,
+                                           self._lock)
         self._finalizer.atexit = False
         atexit.register(self._finalizer)
+        self._sim_sinks = [k for k in self._sinks if not k.wall_clock_flush]
+        self._wall_sinks = [k for k in self._sinks if k.wall_clock_flush]
         self.log_static(schema.META_RUN, self.metadata)
         self.flush()  # a killed run's prefix always names itself
+        self._flusher: threading.Thread | None = None
+        if self._wall_sinks:
+            self._flusher = threading.Thread(
+                target=_flush_loop, args=(weakref.ref(self), self._stop_flusher,
+                                          RRD_FLUSH_EVERY_S),
+                name=f"RunLog flusher {self.run_id}", daemon=True)  # fmt: skip
+            self._flusher.start()
 
     # -- helpers ----------------------------------------------------------------
     def _check(self, entity: Entity) -> None:
@@ -175,8 +222,9 @@ class RunLog:
             raise SchemaError(f"{entity.path}: on the {entity.timeline.value} timeline, use log()")
         else:
             value = normalize(entity, value)
-        for sink in self._sinks:
-            sink.write_static(entity, value)
+        with self._lock:
+            for sink in self._sinks:
+                sink.write_static(entity, value)
 
     def log(
         self, entity: Entity, value: object, *, frame: int | None = None, step: int | None = None
@@ -204,11 +252,15 @@ class RunLog:
             return
         value = self._checkers[entity.path](value)
         frame = int(frame)
-        for sink in self._sinks:
-            sink.write(entity, frame, t_ns, value)
-        if abs(t_ns - self._last_flush_ns) >= _FLUSH_NS:
-            self.flush()
-            self._last_flush_ns = t_ns
+        if self._flusher_error is not None:
+            self._raise_flusher_error()
+        with self._lock:
+            for sink in self._sinks:
+                sink.write(entity, frame, t_ns, value)
+            if abs(t_ns - self._last_flush_ns) >= _FLUSH_NS:
+                for sink in self._sim_sinks:
+                    sink.flush()
+                self._last_flush_ns = t_ns
 
     def event(
         self,
@@ -228,8 +280,25 @@ class RunLog:
 
     def flush(self) -> None:
         """Write everything buffered to the files now."""
-        for sink in self._sinks:
-            sink.flush()
+        with self._lock:
+            for sink in self._sinks:
+                sink.flush()
+
+    def _flush_wall_clock_sinks(self) -> None:
+        """Called by the flusher thread; an error is kept and raised in the writer."""
+        with self._lock:
+            if self._closed or not self._sinks or self._flusher_error is not None:
+                return  # closed (by close() or the finalizer), or already failed
+            try:
+                for sink in self._wall_sinks:
+                    sink.flush()
+            except Exception as exc:  # noqa: BLE001 - re-raised in the writer's thread
+                self._flusher_error = exc
+
+    def _raise_flusher_error(self) -> None:
+        exc, self._flusher_error = self._flusher_error, None
+        assert exc is not None
+        raise exc
 
     def close(self) -> None:
         """Flush and write both footers (each sink closes even if another fails); idempotent.
@@ -238,10 +307,16 @@ class RunLog:
         interpreter exit, so a normal exit never leaves a file without its footer."""
         if self._closed:
             return
-        self._closed = True
+        self._stop_flusher.set()
+        if self._flusher is not None and self._flusher is not threading.current_thread():
+            self._flusher.join()
+        with self._lock:
+            self._closed = True
         self._finalizer.detach()
         atexit.unregister(self._finalizer)
         _close_sinks(self._sinks)
+        if self._flusher_error is not None:
+            self._raise_flusher_error()
 
     def __enter__(self) -> RunLog:
         return self

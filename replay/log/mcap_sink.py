@@ -98,7 +98,12 @@ _XYZ_FIELDS = [
 ]
 
 
-def _by_time(item: tuple[int, int, bytes, int]) -> int:
+_Pending = tuple[int, int, int, Entity | None, object]
+"""A buffered message: channel, t_ns, sequence, then (entity, value) to encode at the flush,
+or (None, the encoded bytes)."""
+
+
+def _by_time(item: _Pending) -> int:
     return item[1]
 
 
@@ -149,6 +154,8 @@ def _json_schema(entity: Entity) -> bytes:
 class McapSink:
     """Writes one ``.mcap`` file; :meth:`close` writes the summary and footer."""
 
+    wall_clock_flush = False  # chunks cut at sim-time marks: the bytes depend on the rows only
+
     def __init__(self, path: Path, header: dict[str, str]) -> None:
         self.path = path
         self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
@@ -161,7 +168,7 @@ class McapSink:
         self._sequence: dict[int, int] = {}
         self._codecs: dict[str, str] = {}
         self._groups: dict[int, int] = {}
-        self._pending: list[list[tuple[int, int, bytes, int]]] = [[], [], []]
+        self._pending: list[list[_Pending]] = [[], [], []]
         self._children: dict[tuple[str, int], list[bytes]] = {}
         self._vector_templates: dict[str, str] = {}
 
@@ -194,7 +201,7 @@ class McapSink:
     def _emit(self, channel: int, t_ns: int, data: bytes) -> None:
         seq = self._sequence.get(channel, 0)
         self._sequence[channel] = seq + 1
-        self._pending[self._groups.get(channel, LIGHT)].append((channel, t_ns, data, seq))
+        self._pending[self._groups.get(channel, LIGHT)].append((channel, t_ns, seq, None, data))
 
     # -- writing ----------------------------------------------------------------
     def write_static(self, entity: Entity, value: object) -> None:
@@ -228,23 +235,27 @@ class McapSink:
         self._emit(channel, 0, msg.SerializeToString())
 
     def write(self, entity: Entity, frame: int, t_ns: int, value: object) -> None:
-        """Write one message at ``t_ns``."""
+        """Buffer one message at ``t_ns`` (a checked value: the caller's copy).
+
+        It is encoded at the next :meth:`flush`, in one loop with the others: encoding
+        between physics steps ran ~2.5× slower than in a loop (cold caches)."""
         channel = self._channels.get(entity.path)
         if channel is None:
             channel = self._channel(entity)
-        data = self._encode(entity, t_ns, value)
         seq = self._sequence.get(channel, 0)
         self._sequence[channel] = seq + 1
-        self._pending[self._groups[channel]].append((channel, t_ns, data, seq))
+        self._pending[self._groups[channel]].append((channel, t_ns, seq, entity, value))
 
     def flush(self) -> None:
         """Write the buffered messages, one chunk per group, and push them to the file."""
+        encode = self._encode
         for index, group in enumerate(self._pending):
             if group:
                 add = self._writer.add_message_fast
                 group.sort(key=_by_time)  # stable: logging order among equal times
-                for channel, t_ns, data, seq in group:
-                    add(channel, t_ns, data, seq)
+                for channel, t_ns, seq, entity, value in group:
+                    data = value if entity is None else encode(entity, t_ns, value)
+                    add(channel, t_ns, data, seq)  # type: ignore[arg-type]
                 group.clear()
                 self._writer.end_chunk(COMPRESSION_OF_GROUP[index])
 

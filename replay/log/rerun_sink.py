@@ -55,6 +55,8 @@ def _handover_columns(**components: Any) -> rr.ComponentColumnList:
 class RerunSink:
     """Writes one ``.rrd`` file; call :meth:`close` to write the footer."""
 
+    wall_clock_flush = True  # Rerun's cost is per column batch: send few, large ones
+
     def __init__(self, path: Path, recording_id: str) -> None:
         self.path = path
         self._rec = rr.RecordingStream(RRD_APP_ID, recording_id=recording_id, send_properties=False)

@@ -164,6 +164,54 @@ def test_flushes_about_every_second_of_sim_time(tmp_path: Path) -> None:
     assert size_mid > 1000
 
 
+def test_rrd_rows_reach_the_file_on_the_wall_clock(tmp_path: Path) -> None:
+    """A stalled writer's .rrd rows are written by the flusher within RRD_FLUSH_EVERY_S;
+    a burst of 10 s of sim time logged at once is sent as one batch per entity, not ten;
+    the flusher thread ends with close()."""
+    import threading
+    import time
+
+    from rerun.chunk import RrdReader
+
+    from replay.log.api import RRD_FLUSH_EVERY_S
+
+    threads = threading.active_count()
+    log = RunLog(tmp_path, formats=("rrd",))
+    for step in range(8 * 300):
+        log.log(schema.ROBOT_JOINTS, np.full(6, float(step)), step=step)
+    time.sleep(RRD_FLUSH_EVERY_S + 0.5)
+    ep = read_episode(tmp_path / "run.rrd", allow_truncated=True)
+    assert len(ep.channels["robot/joints"]) == 2400
+    log.close()
+    assert threading.active_count() == threads
+    chunks = [c for c in RrdReader(tmp_path / "run.rrd").stream()
+              if c.entity_path == "/robot/joints" and c.num_rows > 0]  # fmt: skip
+    assert sum(c.num_rows for c in chunks) == 2400 + 2  # + the static descriptor rows
+    assert len(chunks) <= 4
+
+
+def test_a_failing_background_flush_is_raised_in_the_writer(tmp_path: Path) -> None:
+    import time
+
+    from replay.log.api import RRD_FLUSH_EVERY_S
+    from replay.log.rerun_sink import RerunSink
+
+    log = RunLog(tmp_path, formats=("rrd",))
+    sink = log._sinks[0]
+    assert isinstance(sink, RerunSink)
+
+    def broken() -> None:
+        raise OSError("disk full")
+
+    sink.flush = broken  # type: ignore[method-assign]
+    log.log(schema.ROBOT_JOINTS, np.zeros(6), step=0)
+    time.sleep(RRD_FLUSH_EVERY_S + 0.5)
+    with pytest.raises(OSError, match="disk full"):
+        log.log(schema.ROBOT_JOINTS, np.zeros(6), step=1)
+    del sink.flush
+    log.close()
+
+
 def test_rrd_blueprint_annotation_context_and_link_boxes(tmp_path: Path) -> None:
     """The .rrd opens laid out (a blueprint store), hands have their skeleton, and link boxes
     are drawn from ROBOT_LINK_GEOMETRY (centre = pose applied to the box offset)."""

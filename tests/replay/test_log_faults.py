@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -183,11 +184,15 @@ CHILD = textwrap.dedent("""
 
 
 def test_sigkill_leaves_readable_prefix(tmp_path: Path) -> None:
-    """A writer SIGKILLed mid-run: both files read back their flushed prefix (>= 90 frames)."""
+    """A writer SIGKILLed while stalled: the .mcap keeps every whole second of sim time
+    (>= 90 of 95 frames), the .rrd everything logged more than RRD_FLUSH_EVERY_S ago."""
+    from replay.log.api import RRD_FLUSH_EVERY_S
+
     proc = subprocess.Popen([sys.executable, "-c", CHILD, str(tmp_path)], stdout=subprocess.PIPE,
                             text=True, cwd=REPO)  # fmt: skip
     try:
         assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+        time.sleep(RRD_FLUSH_EVERY_S + 1.0)  # the writer stalls; its flusher does not
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
@@ -201,7 +206,7 @@ def test_sigkill_leaves_readable_prefix(tmp_path: Path) -> None:
         assert len(joints) >= 90 * 8 and np.array_equal(joints[:, 0], np.arange(len(joints)))
         assert len(ep.channels["world/cameras/view1/video"]) >= 90
         prefixes[suffix] = len(joints)
-    assert prefixes["rrd"] == prefixes["mcap"]
+    assert prefixes["rrd"] == 95 * 8  # all of it: the flusher wrote it while the writer slept
 
 
 def test_exception_in_stage_still_closes_both_files(tmp_path: Path) -> None:
