@@ -110,6 +110,34 @@ def _cos_sin(n: int) -> FloatArray:
     return np.stack([np.cos(ang), np.sin(ang)], axis=1)
 
 
+def _circle_pixels(
+    projs: tuple[FloatArray, FloatArray],
+    axis_xy: FloatArray,
+    z: FloatArray,
+    r: FloatArray,
+    cos_sin: FloatArray,
+) -> list[tuple[NDArray[np.float32], NDArray[np.float32]]]:
+    """Per view, pixel coordinates (u, v) (..., A) of circles at heights z (...) of radii r
+    (same shape) about vertical axes through ``axis_xy`` ((2,) or (..., 2)).
+
+    Uses that a circle point projects linearly in (1, z, r cos, r sin):
+    h = P·[a_x, a_y, z, 1] + r (cos θ P[:, 0] + sin θ P[:, 1]).
+    """
+    rr = r.astype(np.float32)[..., None]
+    ax = np.broadcast_to(np.asarray(axis_xy, float), (*r.shape, 2))
+    zz = np.broadcast_to(np.asarray(z, float), r.shape)
+    out = []
+    for p in projs:
+        bz = ax[..., 0:1] * p[:, 0] + ax[..., 1:2] * p[:, 1] + zz[..., None] * p[:, 2] + p[:, 3]
+        bz = bz.astype(np.float32)[..., None, :]  # (..., 1, 3)
+        ring = (cos_sin @ p[:, :2].T).astype(np.float32)  # (A, 3)
+        hw = bz[..., 2] + rr * ring[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(hw > 0, 1.0 / hw, np.nan).astype(np.float32)
+            out.append(((bz[..., 0] + rr * ring[:, 0]) * inv, (bz[..., 1] + rr * ring[:, 1]) * inv))
+    return out
+
+
 def _circle_inside(
     masks: tuple[BoolArray, BoolArray],
     projs: tuple[FloatArray, FloatArray],
@@ -118,27 +146,26 @@ def _circle_inside(
     r: FloatArray,
     cos_sin: FloatArray,
 ) -> BoolArray:
-    """All-points-inside test for circles at heights z (...) of radii r (same shape)
-    about vertical axes through ``axis_xy`` ((2,) or (..., 2)).
-
-    Uses that a circle point projects linearly in (1, z, r cos, r sin):
-    h = P·[a_x, a_y, z, 1] + r (cos θ P[:, 0] + sin θ P[:, 1]).
-    """
+    """All-points-inside test, in both views, of circles (see :func:`_circle_pixels`)."""
     ok = np.ones(r.shape, bool)
-    rr = r.astype(np.float32)[..., None]
-    ax = np.broadcast_to(np.asarray(axis_xy, float), (*r.shape, 2))
-    zz = np.broadcast_to(np.asarray(z, float), r.shape)
-    for mask, p in zip(masks, projs, strict=True):
-        bz = ax[..., 0:1] * p[:, 0] + ax[..., 1:2] * p[:, 1] + zz[..., None] * p[:, 2] + p[:, 3]
-        bz = bz.astype(np.float32)[..., None, :]  # (..., 1, 3)
-        ring = (cos_sin @ p[:, :2].T).astype(np.float32)  # (A, 3)
-        hw = bz[..., 2] + rr * ring[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = np.where(hw > 0, 1.0 / hw, np.nan).astype(np.float32)
-            u = (bz[..., 0] + rr * ring[:, 0]) * inv
-            v = (bz[..., 1] + rr * ring[:, 1]) * inv
+    for mask, (u, v) in zip(masks, _circle_pixels(projs, axis_xy, z, r, cos_sin), strict=True):
         ok &= _inside(mask, u, v).all(axis=-1)
     return ok
+
+
+def _circle_touches(
+    masks: tuple[BoolArray, BoolArray],
+    projs: tuple[FloatArray, FloatArray],
+    axis_xy: FloatArray,
+    z: FloatArray,
+    r: FloatArray,
+    cos_sin: FloatArray,
+) -> BoolArray:
+    """Whether any point of each circle falls on ``masks`` in either view."""
+    hit = np.zeros(r.shape, bool)
+    for mask, (u, v) in zip(masks, _circle_pixels(projs, axis_xy, z, r, cos_sin), strict=True):
+        hit |= _inside(mask, u, v).any(axis=-1)
+    return hit
 
 
 def fit_radii(
@@ -245,6 +272,31 @@ def _extent(r: FloatArray, i_center: int, dz: float, max_slope: float) -> tuple[
     return a, b
 
 
+def _occluded_only(
+    masks: tuple[BoolArray, BoolArray], occluders: tuple[BoolArray, BoolArray] | None
+) -> tuple[BoolArray, BoolArray] | None:
+    """Occluder pixels outside the masks per view, or None when there are none."""
+    if occluders is None:
+        return None
+    occ = tuple(np.asarray(o, bool) & ~m for o, m in zip(occluders, masks, strict=True))
+    return (occ[0], occ[1]) if any(o.any() for o in occ) else None
+
+
+def fill_hidden(r: FloatArray, hidden: BoolArray, a: int, b: int) -> tuple[int, int, FloatArray]:
+    """Resolve heights whose radius an occluder allowed (``hidden``) on the run [a, b]:
+    the run's ends move in to the first and last seen heights (an end behind a hand is not
+    measured), and hidden heights between are interpolated from the seen ones, never above
+    the occluder-allowed radius. Returns (a, b, radii). Pure."""
+    seen = np.flatnonzero(~hidden[a : b + 1]) + a
+    if seen.size == 0:
+        return a, b, r
+    a, b = int(seen[0]), int(seen[-1])
+    out = r.copy()
+    inner = np.arange(a, b + 1)
+    out[a : b + 1] = np.minimum(np.interp(inner, seen, r[seen]), r[a : b + 1])
+    return a, b, out
+
+
 def estimate(
     mask1: BoolArray,
     mask2: BoolArray,
@@ -252,16 +304,26 @@ def estimate(
     p2: FloatArray,
     centroid_m: FloatArray,
     config: LodeConfig | None = None,
+    occluders: tuple[BoolArray, BoolArray] | None = None,
 ) -> LodeResult:
     """Run LoDE on two boolean masks with projection matrices ``p1``, ``p2`` (3×4).
 
     ``centroid_m`` (3,) is the triangulated container centre (world, m): the
     axis is the vertical through it and heights are searched around it.
+    ``occluders``: per view, pixels known to be in front of the container (the
+    hands, :func:`perception.occlusion.hand_occlusion_mask`). They cannot refute
+    a circle, so the search runs on mask ∪ occluder; heights whose circle then
+    touches occluder pixels are *hidden* — the run is trimmed to the heights seen at
+    both ends and hidden heights between are interpolated (:func:`fill_hidden`).
+    A hand across the middle of a glass no longer cuts it in two.
     """
     c = config or LodeConfig()
     centroid = np.asarray(centroid_m, dtype=np.float64).reshape(3)
     if not np.isfinite(centroid).all():
         return failed(centroid)
+    occ = _occluded_only((np.asarray(mask1, bool), np.asarray(mask2, bool)), occluders)
+    if occ is not None:
+        mask1, mask2 = np.asarray(mask1, bool) | occ[0], np.asarray(mask2, bool) | occ[1]
     n = int(round(2 * c.half_range_m / c.dz_m)) + 1
     z = centroid[2] - c.half_range_m + c.dz_m * np.arange(n)
     axis = centroid[:2]
@@ -280,6 +342,9 @@ def estimate(
     if span is None:
         return failed(centroid)
     a, b = span
+    if occ is not None:
+        hidden = (r > 0) & _circle_touches(occ, (p1, p2), axis, z, r, _cos_sin(c.n_angles))
+        a, b, r = fill_hidden(r, hidden, a, b)
     z_run, r_run = z[a : b + 1], r[a : b + 1]
     # the rings are mid-slab samples: the solid spans half a step beyond each end
     z_bot, z_top = z_run[0] - c.dz_m / 2, z_run[-1] + c.dz_m / 2

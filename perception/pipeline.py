@@ -72,6 +72,7 @@ class PerceptionConfig:
     lode_max_runs: int = 12  # at most this many LoDE runs while looking for clear frames
     lode_every: int = 3  # frames between LoDE runs
     lode_min_score: float = 0.5
+    lode_occlusion: bool = True  # hand pixels (from the 2D keypoints) cannot refute LoDE
     centroid_correction: bool = False  # shift box-centre centroids by LoDE's axis centre
     max_correction_m: float = 0.02
     fine_boxes: bool = True  # tracked boxes from the upsampled probability, not the 1/4 mask
@@ -153,6 +154,17 @@ def scaled_projection(p: FloatArray, scale: int) -> FloatArray:
     """Projection onto a 1/scale image whose pixel i covers full-res pixels [s·i, s·i + s)."""
     s = np.array([[1 / scale, 0, 0.5 / scale - 0.5], [0, 1 / scale, 0.5 / scale - 0.5], [0, 0, 1]])
     return np.asarray(s @ p)
+
+
+def hand_occluders(kp_frame: FloatArray, shape: tuple[int, int], scale: int
+                   ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Per view, the pixels the hands cover (masks of ``shape`` at 1/``scale``) from one
+    frame's 2D keypoints (2 views, 2 hands, 21, 3) in full-resolution px."""
+    from perception.occlusion import hand_occlusion_mask
+
+    kp = np.array(kp_frame, dtype=np.float64)
+    kp[..., :2] /= scale
+    return hand_occlusion_mask(kp[0], shape), hand_occlusion_mask(kp[1], shape)
 
 
 def container_orientation(
@@ -290,8 +302,9 @@ def _perceive(
             cen = triangulate(p1, p2, box_centre_px(boxes[0]), box_centre_px(boxes[1]))
             (m1, m2), s = masker.fine_masks(masks, scale, shape)
             if m1 is not None and m2 is not None:
+                occ = hand_occluders(kp2d[f], m1.shape, s) if c.lode_occlusion else None
                 res = lode_mod.estimate(
-                    m1, m2, scaled_projection(p1, s), scaled_projection(p2, s), cen, c.lode
+                    m1, m2, scaled_projection(p1, s), scaled_projection(p2, s), cen, c.lode, occ
                 )
                 if res.ok:
                     lode_runs.append((f, res, cen, clear))

@@ -132,3 +132,53 @@ def test_lode_on_the_true_container_shapes(cid: str) -> None:
     stemmed = cid in ("C5", "C6", "C8")
     assert abs(res.volume_ml - v) / v < (0.15 if stemmed else 0.10)
     np.testing.assert_allclose(res.center_m, center, atol=0.006)
+
+
+def _hand_band(mask: np.ndarray, frac: tuple[float, float]) -> np.ndarray:
+    """A 'hand' hiding the rows frac[0]..frac[1] of the mask's height, wider than it."""
+    ys, xs = np.nonzero(mask)
+    y0 = int(ys.min() + frac[0] * (ys.max() - ys.min()))
+    y1 = int(ys.min() + frac[1] * (ys.max() - ys.min()))
+    band = np.zeros_like(mask)
+    band[y0:y1, max(xs.min() - 25, 0):xs.max() + 25] = True
+    return band
+
+
+def test_a_hand_across_the_middle_no_longer_cuts_the_container_in_two() -> None:
+    """Occluder pixels cannot refute LoDE: with the hand band given, height, widths and
+    volume come back as without a hand; without it, LoDE keeps only one side."""
+    cams = _stereo_pair()
+    profile = np.array([[-0.06, 0.03], [0.06, 0.045]])
+    center = np.array([0.0, 0.0, 0.06])
+    full = [render_revolution_mask(profile, center, c) for c in cams]
+    hands = [_hand_band(m, (0.35, 0.6)) for m in full]
+    seen = [m & ~h for m, h in zip(full, hands, strict=True)]
+    cen = _box_centroid(full, cams)
+    p1, p2 = cams[0].projection, cams[1].projection
+    clear = estimate(full[0], full[1], p1, p2, cen)
+    cut = estimate(seen[0], seen[1], p1, p2, cen)
+    occl = estimate(seen[0], seen[1], p1, p2, cen, occluders=(hands[0], hands[1]))
+    h = 0.12
+    assert cut.height_m < 0.7 * h  # the hand splits the silhouette: one piece only
+    assert abs(occl.height_m - h) / h < 0.05
+    assert abs(occl.height_m - clear.height_m) <= 2 * LodeConfig().dz_m
+    assert abs(occl.width_max_m - clear.width_max_m) < 0.003
+    assert abs(occl.volume_ml - clear.volume_ml) / clear.volume_ml < 0.05
+    # occluders that hide nothing change nothing
+    none = np.zeros_like(full[0])
+    same = estimate(full[0], full[1], p1, p2, cen, occluders=(none, none))
+    np.testing.assert_array_equal(same.profile_m, clear.profile_m)
+
+
+def test_an_end_behind_the_hand_is_not_measured() -> None:
+    """A hand over the top of the cup: LoDE reports the part it saw, not the hand."""
+    cams = _stereo_pair()
+    profile = np.array([[-0.06, 0.03], [0.06, 0.045]])
+    center = np.array([0.0, 0.0, 0.06])
+    full = [render_revolution_mask(profile, center, c) for c in cams]
+    hands = [_hand_band(m, (-0.5, 0.3)) for m in full]  # from above the rim down 30 %
+    seen = [m & ~h for m, h in zip(full, hands, strict=True)]
+    p1, p2 = cams[0].projection, cams[1].projection
+    res = estimate(seen[0], seen[1], p1, p2, _box_centroid(full, cams),
+                   occluders=(hands[0], hands[1]))  # fmt: skip
+    assert res.ok and res.height_m < 0.12 * 0.85
