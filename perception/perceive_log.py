@@ -22,11 +22,12 @@ from numpy.typing import NDArray
 
 from perception.lode import profile_mesh
 from perception.pipeline import FrameTrace, PerceptionConfig, PerceptionResult, perceive
-from perception.recording import Recording, codec_for_log, iter_packets, open_recording
+from perception.recording import Recording, codec_for_log, open_recording
 from replay import schema
 from replay.containers import CONTAINERS, parse_ccm_name
 from replay.log import RunLog
 from replay.schema import SIDES, VIEWS, Mesh
+from replay.video_packets import iter_packets
 
 FloatArray = NDArray[np.float64]
 

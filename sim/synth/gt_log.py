@@ -48,8 +48,8 @@ def write_gt_log(
     rec: RecordingPaths, gt: GroundTruth, cams: tuple[CameraCalibration, ...], row: dict[str, Any]
 ) -> None:
     """Write ``<container>/gt/<stem>.rrd`` and ``.mcap`` for one generated recording."""
-    from perception.recording import iter_packets
     from replay.log import RunLog
+    from replay.video_packets import iter_packets
 
     meta = {"source": "synth", "config": {"case": row.get("case"), "n_frames": gt.n_frames}}
     with RunLog(rec.ground_truth.parent, stem=rec.stem, recording_id=rec.recording_id,

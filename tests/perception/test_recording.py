@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from perception.recording import iter_frames, iter_packets, open_recording
+from perception.recording import iter_frames, open_recording
 from replay.dataset import RecordingPaths
 from replay.errors import InputError
+from replay.video_packets import iter_packets
 from tests.perception.conftest import N_FRAMES, H, W, make_recording
 
 
