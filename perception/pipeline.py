@@ -77,7 +77,7 @@ class PerceptionConfig:
     max_correction_m: float = 0.02
     fine_boxes: bool = True  # tracked boxes from the upsampled probability, not the 1/4 mask
     fine_container_only: bool = True  # ... of the container class (not container + jug)
-    fine_threshold: float = 0.7  # probability threshold of the full-resolution masks
+    fine_threshold: float = 0.4  # of the full-resolution masks (chosen on a dev set, benchmarks)
     centroid_gate_px: float = 25.0  # reprojection gate of the box-centre triangulation
     holding_distance_m: float = 0.15  # a hand this close to the centroid holds it
     filling: bool = True

@@ -50,11 +50,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--val-fraction", type=float, default=0.15,
                    help="held-out fraction when no --val-recordings are given")
     p.add_argument("--every", type=int, default=2, help="use every N-th recording frame")
-    p.add_argument("--steps", type=int, default=2200, help="optimiser steps")
+    p.add_argument("--steps", type=int, default=5000, help="optimiser steps")
     p.add_argument("--batch", type=int, default=12)
     p.add_argument("--patch", type=int, nargs=2, default=(96, 128), metavar=("H", "W"),
                    help="training patch size (low-res px), centred on the container 70%%")
     p.add_argument("--lr", type=float, default=4e-3)
+    p.add_argument("--weight-power", type=float, default=0.25,
+                   help="class weights = (1 / class frequency) ** this (0 = unweighted)")
+    p.add_argument("--dice", type=float, default=1.0,
+                   help="weight of a soft-Dice term on the container and jug maps")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--no-progress", action="store_true")
@@ -126,6 +130,18 @@ def mini_frames(n: int, seed: int, size: tuple[int, int], progress: bool
     return xs, ys
 
 
+def soft_dice_loss(logits: Any, labels: Any) -> Any:
+    """Mean (1 − soft Dice) of the container and jug classes over a batch: penalises a
+    mask that spills past the object as much as one that falls short (torch tensors)."""
+    import torch
+
+    prob = torch.softmax(logits, dim=1)[:, 1:]
+    onehot = torch.stack([labels == 1, labels == 2], 1).to(prob.dtype)
+    inter = (prob * onehot).sum(dim=(0, 2, 3))
+    total = prob.sum(dim=(0, 2, 3)) + onehot.sum(dim=(0, 2, 3))
+    return (1 - (2 * inter + 1) / (total + 1)).mean()
+
+
 def mask_iou(pred: NDArray[np.int64], labels: NDArray[np.uint8], k: int) -> float:
     """IoU of class ``k`` over a whole set."""
     a, b = pred == k, labels == k
@@ -186,7 +202,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         xv, yv = x[order[:n_val]], y[order[:n_val]]
         x, y = x[order[n_val:]], y[order[n_val:]]
     freq = np.bincount(y.reshape(-1), minlength=3) / y.size
-    inv = np.clip((1.0 / np.maximum(freq, 1e-6)) ** 0.5, 1, 30)
+    inv = np.clip((1.0 / np.maximum(freq, 1e-6)) ** args.weight_power, 1, 30)
     weights = torch.tensor(inv / inv[0], dtype=torch.float32)
     net = SegNet()
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
@@ -243,6 +259,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         logits = nn.functional.interpolate(net(xb), size=xb.shape[2:], mode="bilinear",
                                            align_corners=False)
         loss = nn.functional.cross_entropy(logits, yb, weight=weights)
+        if args.dice:
+            loss = loss + args.dice * soft_dice_loss(logits, yb)
         opt.zero_grad()
         loss.backward()
         opt.step()
