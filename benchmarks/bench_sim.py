@@ -84,7 +84,7 @@ def main() -> None:
     """Print a markdown table of the measurements."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--iterations", type=int, nargs="+", default=[150, 50, 30])
-    ap.add_argument("--pairs", type=int, default=5, help="off/on pairs per row")
+    ap.add_argument("--pairs", type=int, default=7, help="off/on pairs per row")
     args = ap.parse_args()
     print(f"{args.pairs} alternating off/on pairs per row; CPU = process time")
     print("| solver iterations | sim s | CPU s off (best) | CPU s rrd+mcap (best) "
@@ -93,7 +93,9 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        run_once(10, (), root / "warm")  # imports, URDF, caches
+        # imports (rerun and mcap are imported by the first logged run), URDF, caches
+        run_once(10, (), root / "warm_off")
+        run_once(10, ("rrd", "mcap"), root / "warm_on")
         for it in args.iterations:
             offs, ons = [], []
             calls: list[tuple[Any, ...]] = []
