@@ -1,10 +1,16 @@
 """Perception benchmark: 1280×720 stereo throughput and LoDE alone.
 
     .venv/bin/python benchmarks/bench_perception.py [--recording REC] [--frames 60]
+                                                    [--source synth|silhouette]
 
-Without ``--recording`` it writes a 1280×720 H.264 stereo recording (a
-container silhouette over a textured background, ground-truth masks, real
-CCM calibrations when ``../shared/corsmal`` is present) to a temp folder.
+Without ``--recording`` it makes a 1280×720 stereo recording in a temp folder:
+``--source synth`` (default) renders one with the recording generator
+(``handover synth --size 1280x720``: a person pouring into a C4 glass and
+handing it over, the scenes the segmenter is trained for, so the tracker
+tracks and LoDE runs as on a real recording); ``--source silhouette`` writes
+an H.264 one of a container silhouette over a textured background (real CCM
+calibrations when ``../shared/corsmal`` is present), where the segmenter finds
+nothing — it times the stages without LoDE runs.
 
 Measured in one process (wall time, this machine):
 
@@ -92,6 +98,17 @@ def make_recording(root: Path, n_frames: int) -> Path:
     return root
 
 
+def synth_recording(root: Path, n_frames: int) -> Path:
+    """A 1280×720 recording rendered by ``handover synth``; returns the dataset root."""
+    import subprocess
+
+    cmd = [str(Path(sys.executable).parent / "handover"), "synth", "--out", str(root),
+           "--containers", "C4", "--fillings", "water50", "--scenarios", "1",
+           "--size", "1280x720", "--frames", str(n_frames), "--seed", "3", "--no-progress"]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return root
+
+
 def bench_decode(rec_arg: Path) -> tuple[float, int]:
     from perception.recording import iter_frames, open_recording
 
@@ -165,11 +182,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--recording", type=Path, help="a 1280x720 recording (default: generated)")
     ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--source", choices=("synth", "silhouette"), default="synth",
+                    help="the recording made when --recording is not given")
     ap.add_argument("--lode-repeats", type=int, default=20)
     ap.add_argument("--skip-lode", action="store_true")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        rec = args.recording or make_recording(Path(tmp) / "ds", args.frames)
+        make = synth_recording if args.source == "synth" else make_recording
+        rec = args.recording or make(Path(tmp) / "ds", args.frames)
         have_weights = (ROOT / "perception" / "models" / "segmentation.pt").exists()
         dec, n = bench_decode(rec)
         import os
