@@ -151,6 +151,7 @@ class RunLog:
         self._lock = threading.Lock()  # sinks are touched by the writer and the flusher
         self._flusher_error: BaseException | None = None
         self._stop_flusher = threading.Event()
+        self._flusher: threading.Thread | None = None
         header = {
             "schema_version": schema.SCHEMA_VERSION,
             "run_id": self.run_id,
@@ -189,7 +190,6 @@ class RunLog:
         self._wall_sinks = [k for k in self._sinks if k.wall_clock_flush]
         self.log_static(schema.META_RUN, self.metadata)
         self.flush()  # a killed run's prefix always names itself
-        self._flusher: threading.Thread | None = None
         if self._wall_sinks:
             self._flusher = threading.Thread(
                 target=_flush_loop, args=(weakref.ref(self), self._stop_flusher,
