@@ -235,7 +235,9 @@ class McapSink:
         self._emit(channel, 0, msg.SerializeToString())
 
     def write(self, entity: Entity, frame: int, t_ns: int, value: object) -> None:
-        """Buffer one message at ``t_ns`` (a checked value: the caller's copy).
+        """Buffer one message at ``t_ns``. ``value`` is RunLog's checked copy (arrays,
+        records and events are copied, bytes and text immutable), so a caller reusing
+        its buffers cannot change what is written.
 
         It is encoded at the next :meth:`flush`, in one loop with the others: encoding
         between physics steps ran ~2.5× slower than in a loop (cold caches)."""
