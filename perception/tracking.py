@@ -23,7 +23,8 @@ overlap between frames, like a real mask tracker:
   (:func:`merge_parts`: container-like parts stacked vertically);
 - initialisation picks the candidate with the best container score, favouring
   candidates near the hands (when their 2D keypoints are given) and near the
-  image centre, and avoiding blobs on the image border.
+  image centre, and avoiding blobs on the image border and specks smaller than
+  ``min_init_area`` of the frame (the view stays lost until a real candidate shows).
 
 Deterministic: the same frames give the same tracks.
 
@@ -95,6 +96,9 @@ class TrackerParams:
     min_score: float = 0.35
     patience: int = 8  # frames of low score before re-initialising
     min_init_score: float = 0.45
+    min_init_area: float = 0.001  # fraction of the frame a candidate must cover to start a
+    # track on (a container at CCM distance covers ~0.3-2 %; specks and a glass foot
+    # showing below the fingers cover less — starting on them loses the container for good)
     merge_score: float = 0.5  # parts this container-like are merged (a container split by a hand)
     merge_gap: float = 0.6  # max vertical gap between parts, fraction of the main part's height
     hand_weight: float = 0.5  # how much nearness to a hand counts at initialisation
@@ -126,7 +130,9 @@ def merge_parts(main: Candidate, candidates: tuple[Candidate, ...],
     container splits its mask into pieces above and below the fingers. A part is merged
     when ``main`` and the part both have score >= ``merge_score``, their x-ranges overlap
     by half the narrower width and the vertical gap is below ``merge_gap`` × the height
-    of ``main``. A jug-like main part (low score) merges nothing. Pure function."""
+    of the taller of the two (so a track that is on the small piece — a glass's foot
+    below the fingers — still finds the bowl above them). A jug-like main part (low
+    score) merges nothing. Pure function."""
     mask = main.mask_lowres
     if main.score < params.merge_score:
         return mask
@@ -139,7 +145,7 @@ def merge_parts(main: Candidate, candidates: tuple[Candidate, ...],
         cx0, cy0, cx1, cy1 = c.box_px
         overlap = min(x1, cx1) - max(x0, cx0)
         gap = max(cy0 - y1, y0 - cy1, 0.0)
-        if overlap >= 0.5 * min(x1 - x0, cx1 - cx0) and gap <= params.merge_gap * h:
+        if overlap >= 0.5 * min(x1 - x0, cx1 - cx0) and gap <= params.merge_gap * max(h, cy1 - cy0):
             out |= c.mask_lowres
     return out
 
@@ -222,7 +228,10 @@ class ContainerTracker:
     def _start(self, seg: Segmentation, hands_px: NDArray[np.float64] | None,
                reason: str) -> TrackResult:
         p = self.params
-        ok = [c for c in seg.candidates if c.score >= p.min_init_score]
+        h, w = seg.frame_shape
+        min_area = p.min_init_area * h * w
+        ok = [c for c in seg.candidates
+              if c.score >= p.min_init_score and c.area_px >= min_area]  # fmt: skip
         inside = [c for c in ok if not touches_border(c, seg.frame_shape)]
         scored = [(init_score(c, seg.frame_shape, hands_px, p), i, c)
                   for i, c in enumerate(inside)]

@@ -127,3 +127,30 @@ def test_container_split_by_fingers_is_tracked_whole() -> None:
     assert r.box_px.tolist() == [70 * SCALE, 30 * SCALE, 84 * SCALE, 60 * SCALE]
     r2 = ContainerTracker().update(None, segmentation=seg_of(whole & ~fingers, None))
     assert iou(r2.mask, whole & ~fingers) == 1.0
+
+
+def test_a_track_on_the_foot_below_the_fingers_finds_the_bowl_above() -> None:
+    """Started on the small piece under the fingers (the bowl was merged with the jug),
+    the track takes the bowl back once it shows on its own: the parts are stacked within
+    the gap allowed by the taller part, not the small one."""
+    bowl = np.zeros((H, W), bool)
+    bowl[20:50, 70:84] = True
+    foot = np.zeros((H, W), bool)
+    foot[56:59, 72:82] = True  # 3 px tall, 6 px below the bowl
+    tr = ContainerTracker(params=TrackerParams(min_init_area=0.0))
+    first = tr.update(None, segmentation=seg_of(foot, bowl, jug_as_container=0.0))
+    assert iou(first.mask, foot) == 1.0
+    later = tr.update(None, segmentation=seg_of(bowl | foot, None))
+    assert iou(later.mask, bowl | foot) == 1.0
+
+
+def test_specks_never_start_a_track() -> None:
+    """A container-like speck (< min_init_area of the frame) does not start a track: the
+    view stays lost until a real candidate shows, then the track starts there."""
+    speck = np.zeros((H, W), bool)
+    speck[80:83, 5:8] = True  # 9 px at 1/4: 0.06 % of the frame
+    tr = ContainerTracker()
+    assert tr.update(None, segmentation=seg_of(speck, None)).lost
+    cup = disc(80, 40, 8)
+    r = tr.update(None, segmentation=seg_of(speck | cup, None))
+    assert not r.lost and r.reinitialised and iou(r.mask, cup) == 1.0
