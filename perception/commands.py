@@ -194,13 +194,18 @@ def _lode_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calib2", type=Path, required=True)
     p.add_argument("--mask1", type=Path, help="binary PNG mask of the container in view 1")
     p.add_argument("--mask2", type=Path)
+    p.add_argument("--occluder1", type=Path,
+                   help="binary PNG of what hides the container in view 1 (a hand): unknown, "
+                        "not background, for LoDE")
+    p.add_argument("--occluder2", type=Path)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
 def _lode_run(args: argparse.Namespace) -> int:
     from perception.lode_cli import lode_pair
 
-    doc = lode_pair(args.image1, args.image2, args.calib1, args.calib2, args.mask1, args.mask2)
+    doc = lode_pair(args.image1, args.image2, args.calib1, args.calib2, args.mask1, args.mask2,
+                    args.occluder1, args.occluder2)
     if args.json:
         print(json.dumps(doc, indent=1))
     else:

@@ -38,6 +38,24 @@ def _mask_box(mask: NDArray[np.bool_], where: str) -> NDArray[np.float64]:
     return np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], np.float64)
 
 
+def _read_masks(paths: tuple[Path | None, Path | None], imgs: list[NDArray[np.uint8]],
+                what: str) -> list[NDArray[np.bool_]] | None:
+    """Both binary PNGs of ``--{what}1/2`` (each the size of its image), or None."""
+    import cv2
+
+    if (paths[0] is None) != (paths[1] is None):
+        raise InputError(f"--{what}1/--{what}2: give both or neither")
+    if paths[0] is None or paths[1] is None:
+        return None
+    out = []
+    for path, im in zip(paths, imgs, strict=True):
+        m = _read_image(path, cv2.IMREAD_GRAYSCALE) > 127
+        if m.shape != im.shape[:2]:
+            raise InputError(f"{path}: {what} size {m.shape[::-1]} differs from its image")
+        out.append(m)
+    return out
+
+
 def _segment(images: list[NDArray[np.uint8]]) -> tuple[list[NDArray[np.bool_]], int]:
     """Best container candidate per image from the segmenter, masks at 1/scale."""
     from perception.segmentation import ContainerSegmenter
@@ -61,8 +79,13 @@ def lode_pair(
     calib2: Path,
     mask1: Path | None = None,
     mask2: Path | None = None,
+    occluder1: Path | None = None,
+    occluder2: Path | None = None,
 ) -> dict[str, Any]:
-    """Run LoDE on a stereo pair; returns a JSON-ready dict (dimensions mm/mL, centre m)."""
+    """Run LoDE on a stereo pair; returns a JSON-ready dict (dimensions mm/mL, centre m).
+
+    ``occluder1/2``: binary PNGs of what is in front of the container in each view (a
+    hand), which LoDE treats as unknown rather than background."""
     import cv2
 
     imgs = [_read_image(image1, cv2.IMREAD_COLOR), _read_image(image2, cv2.IMREAD_COLOR)]
@@ -71,22 +94,23 @@ def lode_pair(
         dataclasses.replace(c, width_px=im.shape[1], height_px=im.shape[0])
         for c, im in zip(cals, imgs, strict=True)
     ]
-    if (mask1 is None) != (mask2 is None):
-        raise InputError("--mask1/--mask2: give both masks or neither")
-    if mask1 is not None and mask2 is not None:
-        masks = [_read_image(m, cv2.IMREAD_GRAYSCALE) > 127 for m in (mask1, mask2)]
-        for m, im, name in zip(masks, imgs, (mask1, mask2), strict=True):
-            if m.shape != im.shape[:2]:
-                raise InputError(f"{name}: mask size {m.shape[::-1]} differs from its image")
-        scale, source = 1, "given"
+    given = _read_masks((mask1, mask2), imgs, "mask")
+    if given is not None:
+        masks, scale, source = given, 1, "given"
     else:
         masks, scale = _segment(imgs)
         source = "segmented"
+    occ = _read_masks((occluder1, occluder2), imgs, "occluder")
+    if occ is not None and scale > 1:  # to the segmenter's grid: a block any pixel hides
+        occ = [cv2.resize(o.astype(np.float32), (m.shape[1], m.shape[0]),
+                          interpolation=cv2.INTER_AREA) > 0
+               for o, m in zip(occ, masks, strict=True)]  # fmt: skip
     boxes = [_mask_box(m, f"mask{i + 1}") * scale for i, m in enumerate(masks)]
     p1, p2 = cals[0].projection, cals[1].projection
     centre = triangulate(p1, p2, box_centre_px(boxes[0]), box_centre_px(boxes[1]), gate_px=None)
     res = estimate(masks[0], masks[1], scaled_projection(p1, scale),
-                   scaled_projection(p2, scale), centre)  # fmt: skip
+                   scaled_projection(p2, scale), centre,
+                   occluders=None if occ is None else (occ[0], occ[1]))  # fmt: skip
     if not res.ok:
         raise InputError(f"{image1}, {image2}: LoDE found no consistent container in both masks")
     return {

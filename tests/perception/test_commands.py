@@ -40,7 +40,20 @@ def test_lode_command_on_a_stereo_pair(tmp_path: Path) -> None:
     text = _run("lode", *args)
     assert "height" in text.stdout and "mL" in text.stdout
     bad = _run("lode", *args[:6], "--mask1", tmp_path / "m1.png")
-    assert bad.returncode == 2 and "give both masks" in bad.stderr
+    assert bad.returncode == 2 and "--mask1/--mask2: give both" in bad.stderr
+    # a hand band across the middle: cut out of the masks, given as occluders instead
+    for i in (1, 2):
+        m = cv2.imread(str(tmp_path / f"m{i}.png"), cv2.IMREAD_GRAYSCALE) > 127
+        ys = np.flatnonzero(m.any(axis=1))
+        band = np.zeros_like(m)
+        band[ys[0] + (ys[-1] - ys[0]) * 2 // 5:ys[0] + (ys[-1] - ys[0]) * 3 // 5] = True
+        cv2.imwrite(str(tmp_path / f"cut{i}.png"), (m & ~band).astype(np.uint8) * 255)
+        cv2.imwrite(str(tmp_path / f"hand{i}.png"), band.astype(np.uint8) * 255)
+    cut = [*args[:6], "--mask1", tmp_path / "cut1.png", "--mask2", tmp_path / "cut2.png"]
+    halved = json.loads(_run("lode", *cut, "--json").stdout)["dimensions"]["height_mm"]
+    whole = json.loads(_run("lode", *cut, "--occluder1", tmp_path / "hand1.png",
+                            "--occluder2", tmp_path / "hand2.png", "--json").stdout)
+    assert halved < 0.7 * 119 and abs(whole["dimensions"]["height_mm"] - 119) < 12
 
 
 def test_import_estimates_command(tmp_path: Path) -> None:
