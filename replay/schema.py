@@ -203,6 +203,7 @@ EVENT_NAMES: tuple[str, ...] = (
     "tip_over",
     "delivered",
     "hand_contact",
+    "ik_residual",  # the arm cannot follow the commanded TCP path (IK residual above 1 cm)
     "outcome",
     "finding",  # written by `handover diagnose`
     "error",

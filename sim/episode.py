@@ -72,7 +72,11 @@ def _finish(
     log.log(schema.DELIVERY, [st.alpha, st.beta], step=st.step)
     log.log(schema.SCORES, result.as_array(), step=st.step)
     log.log(schema.OUTCOME, st.outcome, step=st.step)
-    log.event("outcome", step=st.step, outcome=st.outcome)
+    detail: dict[str, object] = {"outcome": st.outcome}
+    if st.outcome == "not_executed" and st.ik_blocked_grasp:
+        detail["reason"] = (f"the arm could not follow the approach path "
+                            f"(IK residual up to {st.ik_worst_m * 100:.1f} cm)")
+    log.event("outcome", step=st.step, **detail)
     st.events.append("outcome")
     return EpisodeResult(st.outcome, meas, scores, st.step, tuple(st.events))
 
@@ -199,7 +203,8 @@ def _simulate(
                 dv *= cfg.max_accel_m_s2 * dt_frame / n
             st.velocity = st.velocity + dv
             if float(np.linalg.norm(st.velocity)) > 1e-6:
-                q_next = scene.ik(tcp + st.velocity * dt_frame, q_cmd)
+                q_next, residual = scene.ik_with_residual(tcp + st.velocity * dt_frame, q_cmd)
+                _watch_ik(st, flog, frame, residual)
         else:
             st.velocity = np.zeros(3)
         qdot = (q_next - q_cmd) / dt_frame
@@ -219,6 +224,27 @@ def _simulate(
         flog.phase(st.step, "done")
     st.min_dist = min(st.min_dist, flog.min_distance)
     return _finish(log, st, est, true_mass, cfg)
+
+
+IK_RESIDUAL_WARN_M = 0.01
+"""An IK solution leaving the TCP this far from the commanded point: the arm cannot follow."""
+IK_STREAK_FRAMES = 5
+
+
+def _watch_ik(st: State, flog: FrameLogger, frame: int, residual_m: float) -> None:
+    """Count frames the arm cannot follow the commanded path; log ``ik_residual`` (warn) when
+    that lasts :data:`IK_STREAK_FRAMES` frames (once per streak)."""
+    st.ik_worst_m = max(st.ik_worst_m, residual_m)
+    if residual_m <= IK_RESIDUAL_WARN_M:
+        st.ik_bad_frames = 0
+        return
+    st.ik_bad_frames += 1
+    if st.ik_bad_frames == IK_STREAK_FRAMES:
+        toward_goal = st.phase == "approach" and st.goal is not None
+        flog.log.event("ik_residual", step=st.step, level="warn", frame=frame,
+                       residual_m=residual_m, phase=st.phase, toward_grasp=toward_goal)  # fmt: skip
+        st.events.append("ik_residual")
+        st.ik_blocked_grasp |= toward_goal
 
 
 def _physics_step(

@@ -68,6 +68,9 @@ class State:
     prev_part: tuple[int, float] | None = None
     had_region: bool | None = None
     out_of_reach: int = 0
+    ik_bad_frames: int = 0  # consecutive frames whose IK residual exceeded IK_RESIDUAL_WARN_M
+    ik_worst_m: float = 0.0  # largest IK residual of the run, m
+    ik_blocked_grasp: bool = False  # a streak happened on the way to a grasp goal
     min_dist: float = math.inf
     grasp_dist: float = math.nan
     measured_force: float = math.nan

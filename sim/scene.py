@@ -105,9 +105,12 @@ class Scene:
     def ik(self, position_m: FloatArray, q0: FloatArray) -> FloatArray:
         """Arm joint angles (6,) rad putting the TCP at ``position_m`` with the tool orientation
         (damped least squares from ``q0``, within the ±2π joint limits)."""
-        q, _ = kin.ik(np.asarray(position_m, np.float64), TOOL_ROTATION, q0, self.base_transform,
+        return self.ik_with_residual(position_m, q0)[0]
+
+    def ik_with_residual(self, position_m: FloatArray, q0: FloatArray) -> tuple[FloatArray, float]:
+        """:meth:`ik` and the TCP position error (m) its solution leaves."""
+        return kin.ik(np.asarray(position_m, np.float64), TOOL_ROTATION, q0, self.base_transform,
                       rest=np.asarray(HOME_JOINTS_RAD))  # fmt: skip
-        return q
 
     @property
     def base_transform(self) -> FloatArray:

@@ -192,3 +192,31 @@ def test_rescore_from_the_log_reproduces_the_live_scores(tmp_path: Path) -> None
                 ep.require(schema.SCORES).values[-1], err_msg=f"{name} {ext}",
             )  # fmt: skip
             assert m.executed == r.measurements.executed
+
+
+def test_an_arm_that_cannot_follow_its_path_is_logged_once_per_streak(tmp_path: Path) -> None:
+    """IK residuals above 1 cm for 5 frames give one ``ik_residual`` warning (with the
+    residual); a good frame ends the streak; the worst residual is kept, and a streak on the
+    way to a grasp goal becomes the NE reason."""
+    from sim.episode import IK_STREAK_FRAMES, _watch_ik
+    from sim.episode_log import FrameLogger
+    from sim.episode_state import State
+
+    st = State()
+    with RunLog(tmp_path, formats=("mcap",)) as log:
+        flog = FrameLogger.__new__(FrameLogger)
+        flog.log = log
+        for frame, r in enumerate([0.02] * 8 + [0.001] + [0.03] * IK_STREAK_FRAMES):
+            st.step = 8 * frame
+            if frame == 9:
+                st.goal = np.zeros(3)  # the second streak is on the way to a grasp
+            _watch_ik(st, flog, frame, r)
+    assert st.events == ["ik_residual", "ik_residual"] and st.ik_worst_m == 0.03
+    assert st.ik_blocked_grasp
+    ep = read_episode(tmp_path / "run.mcap")
+    ch = ep.channels["events"]
+    rows = [(int(f), e) for f, e in zip(ch.frames, ch.values, strict=True)
+            if e.name == "ik_residual"]  # fmt: skip
+    assert [f for f, _ in rows] == [IK_STREAK_FRAMES - 1, 8 + IK_STREAK_FRAMES]
+    assert rows[0][1].level == "warn" and rows[0][1].detail["residual_m"] == 0.02
+    assert [e.detail["toward_grasp"] for _, e in rows] == [False, True]
