@@ -138,6 +138,20 @@ def _circle_pixels(
     return out
 
 
+def _circle_points_on(
+    masks: tuple[BoolArray, BoolArray],
+    projs: tuple[FloatArray, FloatArray],
+    axis_xy: FloatArray,
+    z: FloatArray,
+    r: FloatArray,
+    cos_sin: FloatArray,
+) -> list[BoolArray]:
+    """Per view, whether each point of each circle (see :func:`_circle_pixels`) falls on
+    that view's mask: bool (..., A)."""
+    pixels = _circle_pixels(projs, axis_xy, z, r, cos_sin)
+    return [_inside(mask, u, v) for mask, (u, v) in zip(masks, pixels, strict=True)]
+
+
 def _circle_inside(
     masks: tuple[BoolArray, BoolArray],
     projs: tuple[FloatArray, FloatArray],
@@ -146,11 +160,10 @@ def _circle_inside(
     r: FloatArray,
     cos_sin: FloatArray,
 ) -> BoolArray:
-    """All-points-inside test, in both views, of circles (see :func:`_circle_pixels`)."""
-    ok = np.ones(r.shape, bool)
-    for mask, (u, v) in zip(masks, _circle_pixels(projs, axis_xy, z, r, cos_sin), strict=True):
-        ok &= _inside(mask, u, v).all(axis=-1)
-    return ok
+    """Whether all points of each circle fall inside the masks, in both views."""
+    a, b = _circle_points_on(masks, projs, axis_xy, z, r, cos_sin)
+    out: BoolArray = a.all(axis=-1) & b.all(axis=-1)
+    return out
 
 
 def _circle_touches(
@@ -161,11 +174,10 @@ def _circle_touches(
     r: FloatArray,
     cos_sin: FloatArray,
 ) -> BoolArray:
-    """Whether any point of each circle falls on ``masks`` in either view."""
-    hit = np.zeros(r.shape, bool)
-    for mask, (u, v) in zip(masks, _circle_pixels(projs, axis_xy, z, r, cos_sin), strict=True):
-        hit |= _inside(mask, u, v).any(axis=-1)
-    return hit
+    """Whether any point of each circle falls on the masks, in either view."""
+    a, b = _circle_points_on(masks, projs, axis_xy, z, r, cos_sin)
+    out: BoolArray = a.any(axis=-1) | b.any(axis=-1)
+    return out
 
 
 def fit_radii(
