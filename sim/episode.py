@@ -204,7 +204,7 @@ def _simulate(
             st.velocity = st.velocity + dv
             if float(np.linalg.norm(st.velocity)) > 1e-6:
                 q_next, residual = scene.ik_with_residual(tcp + st.velocity * dt_frame, q_cmd)
-                _watch_ik(st, flog, frame, residual)
+                _watch_ik(st, flog, residual)
         else:
             st.velocity = np.zeros(3)
         qdot = (q_next - q_cmd) / dt_frame
@@ -231,7 +231,7 @@ IK_RESIDUAL_WARN_M = 0.01
 IK_STREAK_FRAMES = 5
 
 
-def _watch_ik(st: State, flog: FrameLogger, frame: int, residual_m: float) -> None:
+def _watch_ik(st: State, flog: FrameLogger, residual_m: float) -> None:
     """Count frames the arm cannot follow the commanded path; log ``ik_residual`` (warn) when
     that lasts :data:`IK_STREAK_FRAMES` frames (once per streak)."""
     st.ik_worst_m = max(st.ik_worst_m, residual_m)
@@ -241,8 +241,8 @@ def _watch_ik(st: State, flog: FrameLogger, frame: int, residual_m: float) -> No
     st.ik_bad_frames += 1
     if st.ik_bad_frames == IK_STREAK_FRAMES:
         toward_goal = st.phase == "approach" and st.goal is not None
-        flog.log.event("ik_residual", step=st.step, level="warn", frame=frame,
-                       residual_m=residual_m, phase=st.phase, toward_grasp=toward_goal)  # fmt: skip
+        flog.log.event("ik_residual", step=st.step, level="warn", residual_m=residual_m,
+                       phase=st.phase, toward_grasp=toward_goal)  # fmt: skip
         st.events.append("ik_residual")
         st.ik_blocked_grasp |= toward_goal
 

@@ -37,7 +37,7 @@ ROBOT_BASE_M = (0.0, 0.75, TABLE_TOP_Z_M)
 HANDOVER_TABLE = ((0.0, -0.20), (0.60, 0.40))  # centre xy, half sizes xy
 DELIVERY_TABLE = ((0.55, 0.40), (0.20, 0.20))
 DELIVERY_TARGET_M = (0.50, 0.40, TABLE_TOP_Z_M)
-HOME_JOINTS_RAD = (-0.5389, -2.055, 2.3014, -0.2463, -5.2513, 1.5708)  # TCP 0.4 m in front, 0.9 m up
+HOME_JOINTS_RAD = (-0.5389, -2.055, 2.3014, -0.2463, -5.2513, 1.5708)  # TCP 0.4 m out, 0.9 m up
 G_ROBOT, G_CONTAINER, G_HAND, G_TABLE = 1, 2, 4, 8
 CLOSEST_QUERY_M = 1.0
 """Closest-point queries look this far; farther counts as this distance."""

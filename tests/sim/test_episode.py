@@ -210,7 +210,7 @@ def test_an_arm_that_cannot_follow_its_path_is_logged_once_per_streak(tmp_path: 
             st.step = 8 * frame
             if frame == 9:
                 st.goal = np.zeros(3)  # the second streak is on the way to a grasp
-            _watch_ik(st, flog, frame, r)
+            _watch_ik(st, flog, r)
     assert st.events == ["ik_residual", "ik_residual"] and st.ik_worst_m == 0.03
     assert st.ik_blocked_grasp
     ep = read_episode(tmp_path / "run.mcap")
