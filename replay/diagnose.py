@@ -171,6 +171,25 @@ def detect_not_executed(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> lis
     )]
 
 
+def detect_arm_cannot_follow(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> list[Finding]:
+    """The arm missing its commanded TCP path (the simulator's ``ik_residual`` events: the
+    IK solution left the TCP > 1 cm off for several frames). An error when it happened on
+    the way to a grasp that never came, else a warning."""
+    found = events(ep, "ik_residual")
+    if not found:
+        return []
+    blocked = grasp_frame(ep) is None and any(ev.detail.get("toward_grasp") for _, _, ev in found)
+    residuals = [ev.detail.get("residual_m") for _, _, ev in found]
+    worst = max((float(r) for r in residuals if isinstance(r, int | float)), default=math.nan)
+    frames = [f for f, _, _ in found]
+    return [Finding(
+        "arm_cannot_follow", frames[0], frames[-1], "error" if blocked else "warn",
+        f"the arm could not follow its path {len(found)}x (IK residual ≥ {worst * 100:.1f} cm)"
+        + ("; no grasp followed" if blocked else ""),
+        {"streaks": len(found), "residual_m": worst, "blocked_grasp": blocked},
+    )]
+
+
 def detect_slip_or_drop(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> list[Finding]:
     """The container slipping or dropping after the person's constraint is released.
 
@@ -258,6 +277,7 @@ DETECTORS: dict[str, Detector] = {
     "hand_pose": detect_hand_pose_failures,
     "no_safe_region": detect_no_safe_region,
     "not_executed": detect_not_executed,
+    "arm_cannot_follow": detect_arm_cannot_follow,
     "slip_or_drop": detect_slip_or_drop,
     "delivery": detect_delivery_failure,
     "perception_sim_mismatch": detect_perception_sim_mismatch,

@@ -32,6 +32,7 @@ KINDS: tuple[str, ...] = (
     "hands_swapped",
     "no_safe_region",
     "not_executed",
+    "arm_cannot_follow",
     "slip",
     "drop",
     "tip_over",

@@ -42,6 +42,7 @@ class Faults:
     hand_jump: bool = False  # right hand offset 0.2 m at frame 25
     hands_swapped: bool = False  # left/right exchanged frames 50-60
     no_region: bool = False  # no safe region from frame 20: robot held back (NE)
+    arm_stuck: bool = False  # the arm cannot follow its approach path from frame 30 (NE)
     slip: bool = False  # container contact lost for 40 steps while held
     drop: bool = False  # container contact lost until the release
     tip_over: bool = False
@@ -186,7 +187,7 @@ def write_case(out_dir: Path, name: str, faults: Faults | None = None,
             if f * LOG_EVERY <= GRASP_STEP:
                 log.log(schema.SAFE_REGION_INTERVAL, region, frame=f)
                 log.log(schema.GRASP_TARGET, target[None], frame=f)
-        executed = not fl.no_region
+        executed = not (fl.no_region or fl.arm_stuck)
         phase_steps = {0: "approach"}
         if executed:
             phase_steps.update({GRASP_STEP: "grasp", RELEASE_CONSTRAINT_STEP: "hold",
@@ -233,8 +234,11 @@ def write_case(out_dir: Path, name: str, faults: Faults | None = None,
                 g_sum = params.g + params.a_max
                 log.log(schema.GRASP_FORCES, np.array([est_mass * g_sum, true_mass * g_sum,
                                                        measured, 0.55]), step=step)
-        if not executed:
+        if fl.no_region:
             log.event("no_safe_region", step=160, level="warn")
+        if fl.arm_stuck:
+            log.event("ik_residual", step=30 * LOG_EVERY, level="warn", residual_m=0.034,
+                      phase="approach", toward_grasp=True)  # fmt: skip
         dist_m, tilt = 0.6 if fl.miss else 0.045, 1.0 if fl.tip_over else 0.05
         if executed:
             log.log(schema.DELIVERY, np.array([dist_m, tilt]), step=RELEASE_STEP)
@@ -250,7 +254,7 @@ def write_case(out_dir: Path, name: str, faults: Faults | None = None,
         end = N_STEPS - LOG_EVERY
         log.log(schema.OUTCOME, outcome, step=end)
         log.event("outcome", step=end, outcome=outcome,
-                  **({"reason": "no safe grasp region"} if not executed else {}))
+                  **({"reason": "no safe grasp region"} if fl.no_region else {}))
         m = Measurements(
             estimated_mass_kg=est_mass, true_mass_kg=true_mass,
             min_hand_distance_m=float(np.min(distances)),

@@ -28,6 +28,7 @@ CASES: dict[str, Faults] = {
     "hands_swapped": Faults(hands_swapped=True),
     "hands_swapped_nogt": Faults(hands_swapped=True, gt=False),
     "no_region": Faults(no_region=True),
+    "arm_stuck": Faults(arm_stuck=True),
     "slip": Faults(slip=True),
     "drop": Faults(drop=True),
     "tip_over": Faults(tip_over=True),
@@ -60,6 +61,7 @@ POSITIVE = [
     (dxp.detect_hand_pose_failures, "hands_swapped_nogt", "hands_swapped", (50, 60), "error"),
     (dx.detect_no_safe_region, "no_region", "no_safe_region", (20, 70), "error"),
     (dx.detect_not_executed, "no_region", "not_executed", None, "error"),
+    (dx.detect_arm_cannot_follow, "arm_stuck", "arm_cannot_follow", (30, 30), "error"),
     (dx.detect_slip_or_drop, "slip", "slip", (100, 105), "error"),
     (dx.detect_slip_or_drop, "drop", "drop", (100, 137), "error"),
     (dx.detect_delivery_failure, "tip_over", "tip_over", (138, 138), "error"),
@@ -99,6 +101,7 @@ def test_detectors_do_not_blame_each_other(episodes):
         "slip": {"slip"},
         "target_switch": {"target_switching"},
         "no_region": {"no_safe_region", "not_executed"},
+        "arm_stuck": {"arm_cannot_follow", "not_executed"},
     }
     for case, kinds in expected.items():
         assert {f.kind for f in dx.diagnose(episodes[case])} == kinds, case
