@@ -166,20 +166,6 @@ def _circle_inside(
     return out
 
 
-def _circle_touches(
-    masks: tuple[BoolArray, BoolArray],
-    projs: tuple[FloatArray, FloatArray],
-    axis_xy: FloatArray,
-    z: FloatArray,
-    r: FloatArray,
-    cos_sin: FloatArray,
-) -> BoolArray:
-    """Whether any point of each circle falls on the masks, in either view."""
-    a, b = _circle_points_on(masks, projs, axis_xy, z, r, cos_sin)
-    out: BoolArray = a.any(axis=-1) | b.any(axis=-1)
-    return out
-
-
 def fit_radii(
     mask1: BoolArray,
     mask2: BoolArray,
@@ -355,7 +341,8 @@ def estimate(
         return failed(centroid)
     a, b = span
     if occ is not None:
-        hidden = (r > 0) & _circle_touches(occ, (p1, p2), axis, z, r, _cos_sin(c.n_angles))
+        on_a, on_b = _circle_points_on(occ, (p1, p2), axis, z, r, _cos_sin(c.n_angles))
+        hidden = (r > 0) & (on_a.any(axis=-1) | on_b.any(axis=-1))  # touches an occluder
         a, b, r = fill_hidden(r, hidden, a, b)
     z_run, r_run = z[a : b + 1], r[a : b + 1]
     # the rings are mid-slab samples: the solid spans half a step beyond each end

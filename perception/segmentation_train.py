@@ -155,6 +155,14 @@ def _cached(folder: Path | None, key: str, make: Any) -> Any:
     return d["x"], d["y"]
 
 
+def _joined(x: NDArray[np.uint8], y: NDArray[np.uint8], x2: NDArray[np.uint8],
+            y2: NDArray[np.uint8]) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+    """Frames and labels ``x2, y2`` appended to ``x, y`` (which may be empty)."""
+    if not len(x):
+        return x2, y2
+    return np.concatenate([x, x2]), np.concatenate([y, y2])
+
+
 def train(args: argparse.Namespace) -> dict[str, Any]:
     """Load/render data, train, evaluate, write weights + metrics + PNG."""
     import torch
@@ -171,31 +179,24 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     for root in [*args.recordings, *args.val_recordings]:
         if not Path(root).is_dir():
             raise InputError(f"{root}: recordings folder not found")
+    def synth_set(prefix: str, n_scenes: int, seed_offset: int) -> tuple[Any, Any]:
+        return _cached(args.cache, f"{prefix}_{n_scenes}_{args.frames_per_scene}_{args.seed}",
+                       lambda: synth_frames(n_scenes, args.seed * 1000 + seed_offset,
+                                            args.frames_per_scene, SCALE, progress=progress))
+
     x, y = recording_frames(args.recordings, args.every, SCALE, progress)
     if args.synth_scenes:
-        xs, ys = _cached(args.cache, f"seg_{args.synth_scenes}_{args.frames_per_scene}_"
-                         f"{args.seed}", lambda: synth_frames(
-            args.synth_scenes, args.seed * 1000 + 5, args.frames_per_scene, SCALE,
-            progress=progress))
-        x = np.concatenate([x, xs]) if len(x) else xs
-        y = np.concatenate([y, ys]) if len(y) else ys
+        x, y = _joined(x, y, *synth_set("seg", args.synth_scenes, 5))
     if args.n_mini:
         size = (x.shape[1], x.shape[2]) if len(x) else (180, 320)
-        xm, ym = mini_frames(args.n_mini, args.seed * 1000 + 7, size, progress)
-        x = np.concatenate([x, xm]) if len(x) else xm
-        y = np.concatenate([y, ym]) if len(y) else ym
+        x, y = _joined(x, y, *mini_frames(args.n_mini, args.seed * 1000 + 7, size, progress))
     if len(x) < 4:
         raise InputError("no training frames: give --recordings DIR or --n-mini N")
     rng = np.random.default_rng(args.seed)
     if args.val_recordings or args.val_synth_scenes:
         xv, yv = recording_frames(args.val_recordings, args.every, SCALE, progress)
         if args.val_synth_scenes:
-            a, b = _cached(args.cache, f"segval_{args.val_synth_scenes}_"
-                           f"{args.frames_per_scene}_{args.seed}", lambda: synth_frames(
-                args.val_synth_scenes, args.seed * 1000 + 6, args.frames_per_scene, SCALE,
-                progress=progress))
-            xv = np.concatenate([xv, a]) if len(xv) else a
-            yv = np.concatenate([yv, b]) if len(yv) else b
+            xv, yv = _joined(xv, yv, *synth_set("segval", args.val_synth_scenes, 6))
     else:
         order = rng.permutation(len(x))
         n_val = max(1, int(len(x) * args.val_fraction))
