@@ -10,13 +10,18 @@ $(BIN)/.installed: pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $@
 
-.PHONY: install demo test lint system-deps
-install: $(BIN)/.installed
+# The MediaPipe hand models (Apache-2.0): extracted from the pinned mediapipe wheel,
+# sha256-checked, cached in ~/.cache/handover/models (no-op when already there).
+models: $(BIN)/.installed
+	$(BIN)/python -m perception.hand_models
+
+.PHONY: install models demo test lint system-deps
+install: $(BIN)/.installed models
 
 system-deps:
 	bash .ci/system-deps.sh
 
-demo: $(BIN)/.installed
+demo: $(BIN)/.installed models
 	$(BIN)/handover demo
 
 lint: $(BIN)/.installed
@@ -24,5 +29,5 @@ lint: $(BIN)/.installed
 	$(BIN)/mypy replay
 	$(BIN)/lint-imports
 
-test: lint system-deps
+test: lint system-deps models
 	$(BIN)/python -m pytest -n 2 --durations=15

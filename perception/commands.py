@@ -31,7 +31,11 @@ DEMO_RECORDING = REPO / "recordings" / "demo"
 def _perception_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--masks", choices=("tracker", "gt"), default="tracker",
                    help="container masks: the tracker (default) or ground truth")  # fmt: skip
-    p.add_argument("--hands", choices=("auto", "openpose", "synthetic", "none"), default="auto")
+    p.add_argument("--hands", choices=("auto", "openpose", "mediapipe", "synthetic", "none"),
+                   default="auto",
+                   help="2D hand keypoints: OpenPose JSON, the real detector (MediaPipe models), "
+                        "the synthetic detector model on ground truth, or none; auto = OpenPose "
+                        "when present, synthetic on our renders, else mediapipe")  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-frames", type=int, default=None)
     p.add_argument("--segmentation-weights", default=None, help="segmenter .pt (default: ours)")

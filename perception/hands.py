@@ -266,3 +266,44 @@ def hand_poses(keypoints_m: FloatArray) -> FloatArray:
         out[:, i, :3] = centre
         out[:, i, 3:] = quaternion_from_matrix(rot)
     return out
+
+
+def holding_hand(
+    centroid_m: FloatArray, hands_m: FloatArray, holding_distance_m: float = 0.15
+) -> NDArray[np.int64]:
+    """Which hand holds the container per frame: (T,) 0 left, 1 right, −1 none.
+
+    The hand whose palm centre (wrist and finger bases, m) is nearest to the container
+    centroid (T, 3) m, when within ``holding_distance_m``; hands (T, 2, 21, 3) m.
+    """
+    c = np.asarray(centroid_m, dtype=np.float64)
+    palms = np.asarray(hands_m, dtype=np.float64)[:, :, PALM, :].mean(axis=2)  # (T, 2, 3)
+    d = np.linalg.norm(palms - c[:, None, :], axis=-1)
+    d = np.where(np.isfinite(d), d, np.inf)
+    best = np.argmin(d, axis=1)
+    near = d[np.arange(len(d)), best] < holding_distance_m
+    return np.where(near, best, -1).astype(np.int64)
+
+
+def handover_start_frame(
+    centroid_m: FloatArray,
+    holder: NDArray[np.int64],
+    towards: FloatArray | None = None,
+    min_move_m: float = 0.05,
+    window: int = 30,
+) -> int:
+    """The first frame from which a held container (``holder`` ≥ 0) moves at least
+    ``min_move_m`` along ``towards`` (unit vector, default world +y: towards the robot)
+    within ``window`` frames while still held; −1 when it never does."""
+    c = np.asarray(centroid_m, dtype=np.float64)
+    u = np.array([0.0, 1.0, 0.0]) if towards is None else np.asarray(towards, np.float64)
+    along = c @ (u / np.linalg.norm(u))
+    held = np.asarray(holder) >= 0
+    for f in np.flatnonzero(held & np.isfinite(along)):
+        stop = min(len(c), f + window + 1)
+        seg_held = held[f:stop]
+        n = int(np.argmin(seg_held)) if not seg_held.all() else len(seg_held)
+        ahead = along[f : f + n]
+        if np.isfinite(ahead).any() and np.nanmax(ahead) - along[f] >= min_move_m:
+            return int(f)
+    return -1

@@ -128,6 +128,17 @@ class _Logger:
 
     def finish(self, res: PerceptionResult) -> None:
         log, est = self.log, res.estimates
+        ex = est.extra
+        if hands_warning(est) is not None:
+            log.event("hands_not_found", frame=0, level="warning",
+                      source=ex.get("hands_source"), n_frames=est.n_frames,
+                      frames_with_hands_per_view=ex.get("hands_found_frames"),
+                      frames_with_3d_hands=ex.get("hands_3d_frames"))  # fmt: skip
+        start = int(ex.get("handover_start_frame", -1))
+        if start >= 0:
+            side = SIDES[int(ex["holding_hand"][start])]
+            log.event("phase", frame=start, stage="perception", what="handover_start",
+                      hand=side)  # fmt: skip
         for f in range(est.n_frames):
             for v, view in enumerate(VIEWS):
                 for s, side in enumerate(SIDES):
@@ -161,6 +172,18 @@ class _Logger:
                   mass_kg=_num(est.mass_kg))  # fmt: skip
 
 
+def hands_warning(est: Any) -> str | None:
+    """One line when the run's hand source found no hand in 3D in any frame (ψ_h then has
+    no hand to measure); None otherwise or when hands were not asked for."""
+    ex = est.extra
+    if ex.get("hands_source") in (None, "none") or ex.get("hands_3d_frames", 1) > 0:
+        return None
+    per_view = ex.get("hands_found_frames", [0, 0])
+    return (f"{est.recording_id}: no hand found in 3D in any of {est.n_frames} frames "
+            f"(hands source {ex.get('hands_source')}; frames with a hand per view: "
+            f"{per_view[0]}, {per_view[1]}): the simulated person has no hands")  # fmt: skip
+
+
 def _num(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
@@ -192,6 +215,11 @@ def perceive_to_dir(
         res = perceive(rec, c, on_frame=logger.frame if logger else None, progress=progress)
         if logger is not None:
             logger.finish(res)
+        warning = hands_warning(res.estimates)
+        if warning is not None:
+            import sys
+
+            print(f"warning: {warning}", file=sys.stderr)
     finally:
         if own:
             log.close()

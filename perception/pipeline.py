@@ -44,6 +44,8 @@ from perception.hands import (
     filter_hands,
     hand_frames,
     hand_poses,
+    handover_start_frame,
+    holding_hand,
     quaternion_from_matrix,
     read_keypoints_3d,
     read_openpose_dir,
@@ -51,6 +53,7 @@ from perception.hands import (
     triangulate_hands,
 )
 from perception.kalman import filter_track
+from perception.mediapipe_hands import HandDetectorConfig
 from perception.recording import Recording, iter_frames
 from perception.triangulation import triangulate
 from replay.containers import CONTAINERS, DENSITY_G_PER_ML, parse_filling_class
@@ -66,7 +69,8 @@ class PerceptionConfig:
     """Parameters of one perception run."""
 
     masks: str = "tracker"  # "tracker" | "gt" (oracle masks from the ground truth)
-    hands: str = "auto"  # "auto" | "openpose" | "synthetic" | "none"
+    hands: str = "auto"  # "auto" | "openpose" | "mediapipe" | "synthetic" | "none"
+    hand_detector: HandDetectorConfig = dataclasses.field(default_factory=HandDetectorConfig)
     seed: int = 0
     lode_runs: int = 5  # LoDE estimates fused (median by width), hands clear of the container
     lode_max_runs: int = 12  # at most this many LoDE runs while looking for clear frames
@@ -122,26 +126,56 @@ def recording_rng(recording_id: str, seed: int) -> np.random.Generator:
     return np.random.default_rng([seed, zlib.crc32(recording_id.encode())])
 
 
+HAND_SOURCES = ("auto", "openpose", "mediapipe", "synthetic", "none")
+
+
+def hand_source(rec: Recording, mode: str) -> str:
+    """Where a run's 2D hand keypoints come from: ``mode`` itself, or for ``"auto"``
+    OpenPose JSON when the recording has it, the synthetic detector model on a recording
+    made by our generator (it has ground-truth hand projections), else the real detector
+    (``"mediapipe"``)."""
+    if mode not in HAND_SOURCES:
+        from replay.errors import InputError
+
+        raise InputError(f"--hands {mode}: not one of {', '.join(HAND_SOURCES)}")
+    if mode != "auto":
+        return mode
+    if all(d is not None for d in rec.keypoint_dirs):
+        return "openpose"
+    if rec.ground_truth_path is not None:
+        return "synthetic"
+    return "mediapipe"
+
+
 def keypoints_2d(rec: Recording, config: PerceptionConfig, n: int) -> tuple[FloatArray, str]:
-    """2D hand keypoints (T, 2 views, 2 hands, 21, 3) and where they came from."""
+    """2D hand keypoints (T, 2 views, 2 hands, 21, 3) and where they came from. For the
+    real detector (``"mediapipe"``) the array comes back empty: the runner fills it frame
+    by frame from the images."""
     empty = np.full((n, 2, 2, N_HAND_KEYPOINTS, 3), np.nan)
     empty[..., 2] = 0.0
-    mode = config.hands
-    have_openpose = all(d is not None for d in rec.keypoint_dirs)
-    if mode == "openpose" or (mode == "auto" and have_openpose):
+    mode = hand_source(rec, config.hands)
+    if mode == "openpose":
+        if not all(d is not None for d in rec.keypoint_dirs):
+            from replay.errors import InputError
+
+            raise InputError(f"{rec.recording_id}: --hands openpose needs OpenPose JSON "
+                             "folders beside the videos")  # fmt: skip
         views = [read_openpose_dir(d, n) for d in rec.keypoint_dirs if d is not None]
-        if len(views) == 2:
-            return np.stack(views, axis=1), "openpose"
-    if mode in ("synthetic", "auto") and rec.ground_truth_path is not None:
+        return np.stack(views, axis=1), "openpose"
+    if mode == "synthetic":
         gt = rec.ground_truth(masks=False)
-        assert gt is not None
+        if gt is None:
+            from replay.errors import InputError
+
+            raise InputError(f"{rec.recording_id}: --hands synthetic needs a ground-truth "
+                             "file (our synthetic recordings)")  # fmt: skip
         det = synthetic_detections(
             gt.hands_px[:n], gt.hands_visible[:n], recording_rng(rec.recording_id, config.seed)
         )
         out = empty.copy()
         out[: len(det)] = det
         return out, "synthetic"
-    return empty, "none"
+    return empty, mode
 
 
 def box_centre_px(box: FloatArray) -> FloatArray:
@@ -270,6 +304,12 @@ def _perceive(
     n = rec.n_frames if c.max_frames is None else min(rec.n_frames, c.max_frames)
     kp2d, kp_source = keypoints_2d(rec, c, n)
     p1, p2 = (cal.projection for cal in rec.calibrations)
+    stereo = None
+    if kp_source == "mediapipe":
+        from perception.mediapipe_hands import HandModels, StereoHands
+
+        stereo = StereoHands(HandModels(threads=c.hand_detector.threads), (p1, p2),
+                             c.hand_detector)  # fmt: skip
     classifier = _load_classifier(c.filling_weights) if c.filling else None
     masker = _Masker(rec, c)
     traces: list[FrameTrace] = []
@@ -282,6 +322,8 @@ def _perceive(
 
         frames = tqdm(frames, total=n, desc=f"perceive {rec.recording_id}", unit="frame")
     for f, img1, img2 in frames:
+        if stereo is not None:
+            kp2d[f] = stereo.step(img1, img2)
         boxes, masks, lost, reinit, scores, scale = masker.step(f, (img1, img2), kp2d[f])
         views = np.full((2, N_CLASSES), np.nan)
         if f % c.filling_every == 0:
@@ -310,7 +352,10 @@ def _perceive(
                     lode_runs.append((f, res, cen, clear))
         if on_frame is not None:
             on_frame(tr, img1, img2)
-    return _finish(rec, c, traces, kp2d, kp_source, lode_runs, (p1, p2), classifier is not None)
+    res = _finish(rec, c, traces, kp2d, kp_source, lode_runs, (p1, p2), classifier is not None)
+    if stereo is not None:
+        res.estimates.extra["hand_detector"] = stereo.counts()
+    return res
 
 
 def _load_classifier(path: str | None) -> Any:
@@ -454,6 +499,8 @@ def _finish(
         hands_raw = triangulate_hands(kp2d[:, 0], kp2d[:, 1], p1, p2)
     hands = filter_hands(hands_raw) if n else hands_raw
     orientation = container_orientation(centroid, hands, c.holding_distance_m)
+    holder = holding_hand(centroid, hands, c.holding_distance_m) if n else np.zeros(0, int)
+    seen_2d = np.isfinite(kp2d[..., 0]).any(axis=(2, 3)) if n else np.zeros((0, 2), bool)
     fused = np.stack([t.filling_fused for t in traces]) if n else np.zeros((0, N_CLASSES))
     # One decision per recording: the fused status averaged over the end of the recording
     # (the per-frame status reacts within frames; the content is settled once pouring ends).
@@ -487,6 +534,10 @@ def _finish(
         extra={
             "masks": c.masks,
             "hands_source": kp_source,
+            "hands_found_frames": [int(seen_2d[:, v].sum()) for v in range(2)],
+            "hands_3d_frames": int(np.isfinite(hands_raw[..., 0]).any(axis=(1, 2)).sum()),
+            "holding_hand": holder.tolist(),
+            "handover_start_frame": handover_start_frame(centroid, holder) if n else -1,
             "lode_frame": lode_frame,
             "lode_runs": len(lode_runs),
             "lode_clear_runs": int(sum(r[3] for r in lode_runs)),
