@@ -291,18 +291,21 @@ def handover_start_frame(
     towards: FloatArray | None = None,
     min_move_m: float = 0.05,
     window: int = 30,
+    min_step_m: float = 0.002,
 ) -> int:
-    """The first frame from which a held container (``holder`` ≥ 0) moves at least
-    ``min_move_m`` along ``towards`` (unit vector, default world +y: towards the robot)
-    within ``window`` frames while still held; −1 when it never does."""
+    """The frame the handover starts: the first frame f where the container is held
+    (``holder`` ≥ 0), moves along ``towards`` (unit vector, default world +y: towards the
+    robot) by more than ``min_step_m`` to the next frame, and goes on to move at least
+    ``min_move_m`` along it within ``window`` frames while still held; −1 if never."""
     c = np.asarray(centroid_m, dtype=np.float64)
     u = np.array([0.0, 1.0, 0.0]) if towards is None else np.asarray(towards, np.float64)
     along = c @ (u / np.linalg.norm(u))
     held = np.asarray(holder) >= 0
-    for f in np.flatnonzero(held & np.isfinite(along)):
-        stop = min(len(c), f + window + 1)
-        seg_held = held[f:stop]
-        n = int(np.argmin(seg_held)) if not seg_held.all() else len(seg_held)
+    for f in np.flatnonzero(held[:-1] & np.isfinite(along[:-1])):
+        if not along[f + 1] - along[f] > min_step_m:
+            continue
+        seg_held = held[f : f + window + 1]
+        n = len(seg_held) if seg_held.all() else int(np.argmin(seg_held))
         ahead = along[f : f + n]
         if np.isfinite(ahead).any() and np.nanmax(ahead) - along[f] >= min_move_m:
             return int(f)

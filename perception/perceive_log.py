@@ -130,7 +130,7 @@ class _Logger:
         log, est = self.log, res.estimates
         ex = est.extra
         if hands_warning(est) is not None:
-            log.event("hands_not_found", frame=0, level="warning",
+            log.event("hands_not_found", frame=0, level="warn",
                       source=ex.get("hands_source"), n_frames=est.n_frames,
                       frames_with_hands_per_view=ex.get("hands_found_frames"),
                       frames_with_3d_hands=ex.get("hands_3d_frames"))  # fmt: skip
