@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from replay.dataset import atomic_write_bytes
 from replay.errors import InputError
+from sim.portable_linalg import matmul
 
 FloatArray = NDArray[np.float64]
 
@@ -199,7 +200,7 @@ class ContainerBody:
 
     def com_position(self, centroid_m: FloatArray, orientation_xyzw: FloatArray) -> FloatArray:
         """World position of the centre of mass for a container pose (centroid, quaternion)."""
-        return np.asarray(centroid_m, np.float64) + _rot(orientation_xyzw) @ self.com_m
+        return np.asarray(centroid_m, np.float64) + matmul(_rot(orientation_xyzw), self.com_m)
 
     def centroid_pose(self) -> tuple[FloatArray, FloatArray]:
         """Current container pose: centroid (3,) m and quaternion xyzw (4,)."""
@@ -207,7 +208,7 @@ class ContainerBody:
 
         pos, q = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)
         qa = np.asarray(q, np.float64)
-        return np.asarray(pos, np.float64) - _rot(qa) @ self.com_m, qa
+        return np.asarray(pos, np.float64) - matmul(_rot(qa), self.com_m), qa
 
 
 def _rot(q: FloatArray) -> FloatArray:
@@ -259,7 +260,7 @@ def create_container_body(
     pos = np.asarray(position_m, np.float64)
     rot = _rot(np.asarray(orientation_xyzw, np.float64))
     body = p.createMultiBody(
-        mass_kg, col, vis, (pos + rot @ com).tolist(), list(orientation_xyzw),
+        mass_kg, col, vis, (pos + matmul(rot, com)).tolist(), list(orientation_xyzw),
         physicsClientId=client,
     )  # fmt: skip
     p.changeDynamics(

@@ -39,6 +39,7 @@ from sim.episode_log import FrameLogger
 from sim.episode_state import EpisodeConfig, EpisodeResult, State
 from sim.hand_body import HandBody
 from sim.person import PersonTrack, person_track
+from sim.portable_linalg import matmul
 from sim.scene import (
     G_CONTAINER,
     G_HAND,
@@ -296,7 +297,7 @@ def _relative(scene: Scene, body: ContainerBody) -> FloatArray:
     tcp, q = scene.tcp_pose()
     centroid, _ = body.centroid_pose()
     rot = np.array(p.getMatrixFromQuaternion(list(q))).reshape(3, 3)
-    return np.asarray(rot.T @ (centroid - tcp))
+    return matmul(rot.T, centroid - tcp)
 
 
 def _check_slip(st: State, scene: Scene, body: ContainerBody, flog: FrameLogger) -> None:

@@ -31,6 +31,7 @@ import pybullet as p
 from numpy.typing import NDArray
 
 from replay.schema import HAND_SKELETON
+from sim.portable_linalg import dot, matmul
 
 FloatArray = NDArray[np.float64]
 
@@ -77,13 +78,13 @@ def palm_pose(keypoints_m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArr
     x = index_k - little_k
     x /= max(float(np.linalg.norm(x)), 1e-9)
     y = 0.5 * (index_k + little_k) - wrist
-    y -= x * float(x @ y)
+    y -= x * dot(x, y)
     y /= max(float(np.linalg.norm(y)), 1e-9)
     z = np.cross(x, y)
     rot = np.stack([x, y, z], axis=1)
-    local = (kp - kp.mean(axis=0)) @ rot
+    local = matmul(kp - kp.mean(axis=0), rot)
     lo, hi = local.min(axis=0), local.max(axis=0)
-    centre = kp.mean(axis=0) + rot @ (0.5 * (lo + hi))
+    centre = kp.mean(axis=0) + matmul(rot, 0.5 * (lo + hi))
     half = np.maximum(0.5 * (hi - lo), 0.004)
     half[2] = 0.5 * PALM_THICKNESS_M
     return centre, _quat_from_matrix(rot), half

@@ -23,6 +23,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from sim.portable_linalg import matmul, norm, solve_spd
 from sim.robot_model import TCP_OFFSET_M, UR5_DH, UR5_JOINT_LIMIT_RAD
 
 FloatArray = NDArray[np.float64]
@@ -55,10 +56,10 @@ def frames(q: FloatArray, base: FloatArray) -> list[FloatArray]:
     t = base
     for qi, const in zip(q, _CONST, strict=True):
         c, s = math.cos(float(qi)), math.sin(float(qi))
-        rz = t[:, :2] @ np.array([[c, -s], [s, c]])  # t @ Rz(qi), only the first two columns
-        t = np.concatenate([rz, t[:, 2:]], axis=1) @ const
+        rz = matmul(t[:, :2], np.array([[c, -s], [s, c]]))  # t @ Rz(qi), first two columns
+        t = matmul(np.concatenate([rz, t[:, 2:]], axis=1), const)
         out.append(t)
-    out.append(t @ _TCP)
+    out.append(matmul(t, _TCP))
     return out
 
 
@@ -83,12 +84,12 @@ def jacobian(q: FloatArray, base: FloatArray) -> FloatArray:
 
 def _rot_error(r_target: FloatArray, r: FloatArray) -> FloatArray:
     """Axis-angle vector (3,) rotating ``r`` onto ``r_target`` (world frame)."""
-    e = r_target @ r.T
+    e = matmul(r_target, r.T)
     angle = math.acos(max(-1.0, min(1.0, (float(np.trace(e)) - 1.0) / 2.0)))
     if angle < 1e-9:
         return np.zeros(3)
     axis = np.array([e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1]])
-    n = float(np.linalg.norm(axis))
+    n = norm(axis)
     if n < 1e-9:  # 180°: any perpendicular axis
         w, v = np.linalg.eigh(e + e.T)
         axis = v[:, int(np.argmax(w))]
@@ -110,17 +111,19 @@ def ik(
     for it in range(iterations):
         t = fk(q, base)
         e = np.concatenate([target - t[:3, 3], 0.5 * _rot_error(rotation, t[:3, :3])])
-        err_pos = float(np.linalg.norm(e[:3]))
-        if err_pos < tol_m and float(np.linalg.norm(e[3:])) < 10 * tol_m:
+        err_pos = norm(e[:3])
+        if err_pos < tol_m and norm(e[3:]) < 10 * tol_m:
             break
         jac = jacobian(q, base)
-        pinv = jac.T @ np.linalg.inv(jac @ jac.T + damping**2 * np.eye(6))
-        dq = pinv @ e
+        # dq = Jᵀ (J Jᵀ + λ²I)⁻¹ e, solved without BLAS (see sim.portable_linalg)
+        gram = matmul(jac, jac.T) + damping**2 * np.eye(6)
+        dq = matmul(jac.T, solve_spd(gram, e))
         if rest is not None and it == 0:  # pull towards the rest posture in the null space
-            dq += (np.eye(6) - pinv @ jac) @ (rest_gain * (np.asarray(rest) - q))
+            v = rest_gain * (np.asarray(rest) - q)
+            dq += v - matmul(jac.T, solve_spd(gram, matmul(jac, v)))
         n = float(np.max(np.abs(dq)))
         if n > max_step_rad:
             dq *= max_step_rad / n
         q = np.clip(q + dq, -UR5_JOINT_LIMIT_RAD, UR5_JOINT_LIMIT_RAD)
     t = fk(q, base)
-    return q, float(np.linalg.norm(target - t[:3, 3]))
+    return q, norm(target - t[:3, 3])

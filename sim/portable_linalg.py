@@ -1,0 +1,77 @@
+"""Small-matrix linear algebra that rounds the same on every CPU (no BLAS, no LAPACK).
+
+NumPy sends ``a @ b``, ``np.dot``, ``np.linalg.norm`` of a vector and
+``np.linalg.inv`` to OpenBLAS, which picks its kernels by CPU at run time
+(Haswell, Zen, SkylakeX, …): they sum in different orders and use FMA or not,
+so the last bit of a 4×4 product differs between machines. The simulator's
+contacts amplify a last-bit difference in the arm's joint angles into
+percent-level differences of the grasp forces, and the golden logs would only
+match on the CPU that wrote them. These functions use element-wise products
+and sums over short axes, whose rounding NumPy fixes for every CPU, so a run
+gives the same numbers on every x86-64 machine (tested with
+``OPENBLAS_CORETYPE`` set to other kernels).
+
+>>> import numpy as np
+>>> a = np.arange(6.0).reshape(2, 3)
+>>> bool(np.array_equal(matmul(a, a.T), np.array([[5.0, 14.0], [14.0, 50.0]])))
+True
+>>> norm(np.array([3.0, 4.0]))
+5.0
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def matmul(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a @ b`` for a matrix ``a`` (m, k) and a matrix (k, n) or vector (k,) ``b``."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if b.ndim == 1:
+        return np.sum(a * b[None, :], axis=1)
+    return np.sum(a[:, :, None] * b[None, :, :], axis=1)
+
+
+def rows_matmul(points: FloatArray, m: FloatArray) -> FloatArray:
+    """``points @ m`` for row vectors ``points`` (n, k) and a matrix ``m`` (k, j)."""
+    return matmul(np.asarray(points, dtype=np.float64), m)
+
+
+def dot(u: FloatArray, v: FloatArray) -> float:
+    """Inner product of two vectors of the same length."""
+    return float(np.sum(np.asarray(u, dtype=np.float64) * np.asarray(v, dtype=np.float64)))
+
+
+def norm(v: FloatArray) -> float:
+    """Euclidean length of a vector (same units as ``v``)."""
+    return math.sqrt(dot(v, v))
+
+
+def solve_spd(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``x`` with ``a @ x = b`` for a symmetric positive-definite ``a`` (n, n), by Cholesky.
+
+    ``b`` is a vector (n,) or a matrix (n, k)."""
+    a = np.asarray(a, dtype=np.float64)
+    n = a.shape[0]
+    lower = np.zeros((n, n))
+    for j in range(n):
+        d = a[j, j] - float(np.sum(lower[j, :j] * lower[j, :j]))
+        if not d > 0.0:
+            raise np.linalg.LinAlgError("matrix is not positive definite")
+        lower[j, j] = math.sqrt(d)
+        if j + 1 < n:
+            lower[j + 1:, j] = (a[j + 1:, j] - np.sum(lower[j + 1:, :j] * lower[j, :j], axis=1)
+                                ) / lower[j, j]
+    rhs = np.array(b, dtype=np.float64)
+    y = rhs.reshape(n, -1)  # a view: the solves below fill rhs in place
+    for i in range(n):  # forward: L y = b
+        y[i] = (y[i] - np.sum(lower[i, :i, None] * y[:i], axis=0)) / lower[i, i]
+    for i in reversed(range(n)):  # backward: Lᵀ x = y
+        y[i] = (y[i] - np.sum(lower[i + 1:, i, None] * y[i + 1:], axis=0)) / lower[i, i]
+    return rhs
