@@ -1,7 +1,8 @@
 """Perception benchmark: 1280×720 stereo throughput and LoDE alone.
 
     .venv/bin/python benchmarks/bench_perception.py [--recording REC] [--frames 60]
-                                                    [--source synth|silhouette]
+                                                    [--source synth|silhouette|real]
+                                                    [--hands auto|mediapipe|...]
 
 Without ``--recording`` it makes a 1280×720 stereo recording in a temp folder:
 ``--source synth`` (default) renders one with the recording generator
@@ -10,7 +11,14 @@ handing it over, the scenes the segmenter is trained for, so the tracker
 tracks and LoDE runs as on a real recording); ``--source silhouette`` writes
 an H.264 one of a container silhouette over a textured background (real CCM
 calibrations when ``../shared/corsmal`` is present), where the segmenter finds
-nothing — it times the stages without LoDE runs.
+nothing — it times the stages without LoDE runs; ``--source real`` writes an H.264
+one from two real CCM frames (``../shared/corsmal/real/frames/ccm_s2.png`` in view 1,
+``ccm_s3.png`` in view 2, two hands each, panned sideways a few pixels per frame; real
+calibrations), which has no keypoint files and no ground truth: ``--hands auto`` then
+runs the real hand detector on it, tracking the hands as on a real recording.
+
+With ``--stages`` the log-on tracker run also reports where the time goes per stage
+(wall time inside each stage's function, summed over the run).
 
 Measured in one process (wall time, this machine):
 
@@ -98,6 +106,81 @@ def make_recording(root: Path, n_frames: int) -> Path:
     return root
 
 
+def real_recording(root: Path, n_frames: int) -> Path:
+    """A 1280×720 H.264 stereo recording from two real CCM frames, panned sideways."""
+    import av
+    import cv2
+
+    from replay.dataset import RecordingPaths
+
+    rec = RecordingPaths(root, "C1", "s1_fi0_fu0_b0_l0")
+    frames_dir = SHARED / "real" / "frames"
+    cams = _cameras()
+    for v, (cam, name) in enumerate(zip(cams, ("ccm_s2.png", "ccm_s3.png"), strict=True)):
+        img = cv2.imread(str(frames_dir / name))
+        if img is None:
+            raise SystemExit(f"error: {frames_dir / name}: absent (--source real needs it)")
+        write_ccm_pickle(rec.calibration(v + 1), cam.k, cam.camera_from_world[:3, :3],
+                         cam.camera_from_world[:3, 3])  # fmt: skip
+        rec.video(v + 1).parent.mkdir(parents=True, exist_ok=True)
+        with av.open(str(rec.video(v + 1)), "w") as box:
+            s = box.add_stream("libx264", rate=30)
+            s.width, s.height, s.pix_fmt = W, H, "yuv420p"
+            s.options = {"preset": "veryfast", "crf": "23", "bf": "0"}
+            for f in range(n_frames):
+                dx = 12.0 * np.sin(2 * np.pi * f / 60)
+                m = np.float32([[1, 0, dx], [0, 1, 0]])
+                moved = cv2.warpAffine(img, m, (W, H), borderMode=cv2.BORDER_REPLICATE)
+                for pkt in s.encode(av.VideoFrame.from_ndarray(moved, format="bgr24")):
+                    box.mux(pkt)
+            for pkt in s.encode():
+                box.mux(pkt)
+    return root
+
+
+class StageTimer:
+    """Wall time spent inside named functions (patched for the benchmark's duration)."""
+
+    def __init__(self) -> None:
+        from perception import lode as lode_mod
+        from perception import perceive_log, pipeline
+        from perception.filling.model import FillingClassifier
+        from perception.mediapipe_hands import HandModels
+
+        self.targets = {
+            "hands: palm model (incl. letterbox)": (HandModels, "palms"),
+            "hands: landmark model (incl. crop)": (HandModels, "landmarks"),
+            "container masks (segmenter, tracker, fine boxes)": (pipeline._Masker, "step"),
+            "filling CNN": (FillingClassifier, "predict"),
+            "LoDE": (lode_mod, "estimate"),
+            "logging per frame (video packets, masks, boxes)": (perceive_log._Logger, "frame"),
+            "logging at the end (keypoints, tracks, ...)": (perceive_log._Logger, "finish"),
+        }
+        self.total: dict[str, float] = {k: 0.0 for k in self.targets}
+        self.calls: dict[str, int] = {k: 0 for k in self.targets}
+        self._saved: dict[str, object] = {}
+
+    def __enter__(self) -> StageTimer:
+        for name, (owner, attr) in self.targets.items():
+            fn = getattr(owner, attr)
+            self._saved[name] = fn
+
+            def timed(*a, _fn=fn, _name=name, **k):  # type: ignore[no-untyped-def]
+                t = time.perf_counter()
+                try:
+                    return _fn(*a, **k)
+                finally:
+                    self.total[_name] += time.perf_counter() - t
+                    self.calls[_name] += 1
+
+            setattr(owner, attr, timed)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for name, (owner, attr) in self.targets.items():
+            setattr(owner, attr, self._saved[name])
+
+
 def synth_recording(root: Path, n_frames: int) -> Path:
     """A 1280×720 recording rendered by ``handover synth``; returns the dataset root."""
     import subprocess
@@ -130,19 +213,25 @@ def untrained_segmenter(path: Path) -> Path:
 
 
 def bench_perceive(
-    rec_arg: Path, masks: str, log: bool, out: Path, weights: str | None = None
+    rec_arg: Path, masks: str, log: bool, out: Path, weights: str | None = None,
+    hands: str = "auto", stages: StageTimer | None = None, hands_parallel: bool = True,
 ) -> tuple[float, int, dict]:  # type: ignore[type-arg]
+    import contextlib
+
     from perception.perceive_log import perceive_to_dir
     from perception.pipeline import PerceptionConfig
 
-    cfg = PerceptionConfig(masks=masks, segmentation_weights=weights)
+    cfg = PerceptionConfig(masks=masks, segmentation_weights=weights, hands=hands,
+                           hands_in_parallel=hands_parallel)  # fmt: skip
     # warm up (imports, weights) on two frames, then time the whole recording
     perceive_to_dir(rec_arg, out / "warm", dataclasses.replace(cfg, max_frames=2),
                     formats=(), progress=False)  # fmt: skip
-    t = time.perf_counter()
-    res, _ = perceive_to_dir(rec_arg, out, cfg,
-                             formats=("rrd", "mcap") if log else (), progress=False)  # fmt: skip
-    return time.perf_counter() - t, res.estimates.n_frames, res.estimates.extra
+    with stages if stages is not None else contextlib.nullcontext():
+        t = time.perf_counter()
+        fmts = ("rrd", "mcap") if log else ()
+        res, _ = perceive_to_dir(rec_arg, out, cfg, formats=fmts, progress=False)
+        wall = time.perf_counter() - t
+    return wall, res.estimates.n_frames, res.estimates.extra
 
 
 def bench_lode(repeats: int) -> list[tuple[str, float, float, float]]:
@@ -182,13 +271,19 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--recording", type=Path, help="a 1280x720 recording (default: generated)")
     ap.add_argument("--frames", type=int, default=60)
-    ap.add_argument("--source", choices=("synth", "silhouette"), default="synth",
+    ap.add_argument("--source", choices=("synth", "silhouette", "real"), default="synth",
                     help="the recording made when --recording is not given")
+    ap.add_argument("--hands", default="auto", help="--hands of perceive (default auto)")
+    ap.add_argument("--stages", action="store_true", help="time per stage (tracker, log on)")
+    ap.add_argument("--skip-gt", action="store_true", help="only the tracker runs")
+    ap.add_argument("--hands-serial", action="store_true",
+                    help="the real hand detector in the main thread (default: a worker)")
     ap.add_argument("--lode-repeats", type=int, default=20)
     ap.add_argument("--skip-lode", action="store_true")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        make = synth_recording if args.source == "synth" else make_recording
+        make = {"synth": synth_recording, "silhouette": make_recording,
+                "real": real_recording}[args.source]  # fmt: skip
         rec = args.recording or make(Path(tmp) / "ds", args.frames)
         have_weights = (ROOT / "perception" / "models" / "segmentation.pt").exists()
         dec, n = bench_decode(rec)
@@ -200,14 +295,28 @@ def main() -> int:
         weights = None if have_weights else str(untrained_segmenter(Path(tmp) / "seg.pt"))
         if not have_weights:
             print("no perception/models/segmentation.pt: tracker timed with untrained weights")
-        for masks in ("tracker", "gt"):
+        for masks in ("tracker",) if args.skip_gt or args.source == "real" else ("tracker", "gt"):
             for log in (False, True):
+                timer = StageTimer() if args.stages and log and masks == "tracker" else None
                 t, n, extra = bench_perceive(rec, masks, log, Path(tmp) / f"out_{masks}_{log}",
-                                             weights if masks == "tracker" else None)  # fmt: skip
+                                             weights if masks == "tracker" else None,
+                                             args.hands, timer, not args.hands_serial)  # fmt: skip
+                det = extra.get("hand_detector")
+                runs = (f", hand model runs palm {det['palm_runs']} landmark "
+                        f"{det['landmark_runs']}" if det else "")  # fmt: skip
                 print(f"perceive masks={masks:7s} log={'on ' if log else 'off'}: {n / t:6.1f} "
                       f"pairs/s  ({t / n * 1000:.1f} ms/pair, {dec / t:.2f}x decode speed; "
                       f"lode runs {extra['lode_runs']}, "
-                      f"filling clf {extra['filling_classifier']})")  # fmt: skip
+                      f"filling clf {extra['filling_classifier']}, "
+                      f"hands {extra['hands_source']}{runs})")  # fmt: skip
+                if timer is not None:
+                    inside = 0.0
+                    for name, tot in timer.total.items():
+                        inside += tot
+                        print(f"    {name:50s}: {tot / n * 1000:6.1f} ms/pair "
+                              f"({timer.calls[name]} calls)")  # fmt: skip
+                    print(f"    {'decode, triangulation, filters, the rest':50s}: "
+                          f"{(t - inside) / n * 1000:6.1f} ms/pair")  # fmt: skip
     for cid, ms, cpu, ratio in [] if args.skip_lode else bench_lode(args.lode_repeats):
         print(f"LoDE {cid} 720p masks        : {ms:6.1f} ms/frame wall, {cpu:5.1f} ms CPU "
               f"(medians); vectorised radii {ratio:.1f}x a per-height loop")  # fmt: skip

@@ -71,6 +71,7 @@ class PerceptionConfig:
     masks: str = "tracker"  # "tracker" | "gt" (oracle masks from the ground truth)
     hands: str = "auto"  # "auto" | "openpose" | "mediapipe" | "synthetic" | "none"
     hand_detector: HandDetectorConfig = dataclasses.field(default_factory=HandDetectorConfig)
+    hands_in_parallel: bool = True  # real detector in a worker thread beside the segmenter
     seed: int = 0
     lode_runs: int = 5  # LoDE estimates fused (median by width), hands clear of the container
     lode_max_runs: int = 12  # at most this many LoDE runs while looking for clear frames
@@ -299,8 +300,6 @@ def _perceive(
     on_frame: Callable[[FrameTrace, NDArray[np.uint8], NDArray[np.uint8]], None] | None,
     progress: bool,
 ) -> PerceptionResult:
-    from perception.filling.fusion import INITIAL, fuse
-
     n = rec.n_frames if c.max_frames is None else min(rec.n_frames, c.max_frames)
     kp2d, kp_source = keypoints_2d(rec, c, n)
     p1, p2 = (cal.projection for cal in rec.calibrations)
@@ -312,19 +311,50 @@ def _perceive(
                              c.hand_detector)  # fmt: skip
     classifier = _load_classifier(c.filling_weights) if c.filling else None
     masker = _Masker(rec, c)
-    traces: list[FrameTrace] = []
-    shape = (rec.height_px, rec.width_px)
-    lode_runs: list[tuple[int, lode_mod.LodeResult, FloatArray, bool]] = []
-    prev = INITIAL.copy()
     frames = iter_frames(rec, stop=n)
     if progress:
         from tqdm import tqdm
 
         frames = tqdm(frames, total=n, desc=f"perceive {rec.recording_id}", unit="frame")
+    pool = None
+    if stereo is not None and c.hands_in_parallel:
+        from concurrent.futures import ThreadPoolExecutor
+
+        pool = ThreadPoolExecutor(1, thread_name_prefix="hands")
+    try:
+        return _frame_loop(rec, c, kp2d, kp_source, stereo, pool, frames, (p1, p2),
+                           classifier, masker, on_frame)  # fmt: skip
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _frame_loop(
+    rec: Recording, c: PerceptionConfig, kp2d: FloatArray, kp_source: str, stereo: Any,
+    pool: Any, frames: Any, projs: tuple[FloatArray, FloatArray], classifier: Any,
+    masker: _Masker,
+    on_frame: Callable[[FrameTrace, NDArray[np.uint8], NDArray[np.uint8]], None] | None,
+) -> PerceptionResult:  # fmt: skip
+    """The per-frame pass. With a real detector in ``pool`` (its models release the GIL),
+    frame f's hands are found while the segmenter works on frame f; the container
+    tracker, which uses hands only to score where a container may start, then gets
+    frame f − 1's hands (deterministic either way: each stage runs in frame order)."""
+    from perception.filling.fusion import INITIAL, fuse
+
+    p1, p2 = projs
+    traces: list[FrameTrace] = []
+    shape = (rec.height_px, rec.width_px)
+    lode_runs: list[tuple[int, lode_mod.LodeResult, FloatArray, bool]] = []
+    prev = INITIAL.copy()
     for f, img1, img2 in frames:
+        hands_kp = kp2d[f]
         if stereo is not None:
-            kp2d[f] = stereo.step(img1, img2)
-        boxes, masks, lost, reinit, scores, scale = masker.step(f, (img1, img2), kp2d[f])
+            if pool is not None:
+                job = pool.submit(stereo.step, img1, img2)
+                hands_kp = kp2d[f - 1] if f > 0 else kp2d[f]
+            else:
+                kp2d[f] = hands_kp = stereo.step(img1, img2)
+        boxes, masks, lost, reinit, scores, scale = masker.step(f, (img1, img2), hands_kp)
         views = np.full((2, N_CLASSES), np.nan)
         if f % c.filling_every == 0:
             have = [v for v in range(2) if not lost[v] and _box_area(boxes[v]) >= MIN_CROP_PX]
@@ -334,6 +364,8 @@ def _perceive(
                 imgs = (img1, img2)
                 views[have] = classifier.predict([square_crop(imgs[v], boxes[v]) for v in have])
             prev = fuse(prev, views[0], views[1])
+        if stereo is not None and pool is not None:
+            kp2d[f] = job.result()
         tr = FrameTrace(f, boxes, masks, scale, lost, reinit, scores, views, prev.copy())
         traces.append(tr)
         due = not lode_runs or f - lode_runs[-1][0] >= c.lode_every
