@@ -157,6 +157,7 @@ class StageTimer:
             "logging at the end (keypoints, tracks, ...)": (perceive_log._Logger, "finish"),
         }
         self.total: dict[str, float] = {k: 0.0 for k in self.targets}
+        self.cpu: dict[str, float] = {k: 0.0 for k in self.targets}  # thread CPU time
         self.calls: dict[str, int] = {k: 0 for k in self.targets}
         self._saved: dict[str, object] = {}
 
@@ -166,11 +167,12 @@ class StageTimer:
             self._saved[name] = fn
 
             def timed(*a, _fn=fn, _name=name, **k):  # type: ignore[no-untyped-def]
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.thread_time()
                 try:
                     return _fn(*a, **k)
                 finally:
                     self.total[_name] += time.perf_counter() - t
+                    self.cpu[_name] += time.thread_time() - c
                     self.calls[_name] += 1
 
             setattr(owner, attr, timed)
@@ -227,11 +229,12 @@ def bench_perceive(
     perceive_to_dir(rec_arg, out / "warm", dataclasses.replace(cfg, max_frames=2),
                     formats=(), progress=False)  # fmt: skip
     with stages if stages is not None else contextlib.nullcontext():
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         fmts = ("rrd", "mcap") if log else ()
         res, _ = perceive_to_dir(rec_arg, out, cfg, formats=fmts, progress=False)
         wall = time.perf_counter() - t
-    return wall, res.estimates.n_frames, res.estimates.extra
+    extra = dict(res.estimates.extra, cpu_s=time.process_time() - cpu)
+    return wall, res.estimates.n_frames, extra
 
 
 def bench_lode(repeats: int) -> list[tuple[str, float, float, float]]:
@@ -308,15 +311,18 @@ def main() -> int:
                       f"pairs/s  ({t / n * 1000:.1f} ms/pair, {dec / t:.2f}x decode speed; "
                       f"lode runs {extra['lode_runs']}, "
                       f"filling clf {extra['filling_classifier']}, "
-                      f"hands {extra['hands_source']}{runs})")  # fmt: skip
+                      f"hands {extra['hands_source']}{runs}); CPU of all threads "
+                      f"{extra['cpu_s'] / n * 1000:.1f} ms/pair")  # fmt: skip
                 if timer is not None:
-                    inside = 0.0
+                    inside = cpu_in = 0.0
                     for name, tot in timer.total.items():
                         inside += tot
-                        print(f"    {name:50s}: {tot / n * 1000:6.1f} ms/pair "
+                        cpu_in += timer.cpu[name]
+                        print(f"    {name:50s}: {tot / n * 1000:6.1f} ms/pair wall, "
+                              f"{timer.cpu[name] / n * 1000:6.1f} ms/pair CPU "
                               f"({timer.calls[name]} calls)")  # fmt: skip
-                    print(f"    {'decode, triangulation, filters, the rest':50s}: "
-                          f"{(t - inside) / n * 1000:6.1f} ms/pair")  # fmt: skip
+                    print(f"    {'the rest (decode threads, filters, ...)':50s}: "
+                          f"{(extra['cpu_s'] - cpu_in) / n * 1000:6.1f} ms/pair CPU")  # fmt: skip
     for cid, ms, cpu, ratio in [] if args.skip_lode else bench_lode(args.lode_repeats):
         print(f"LoDE {cid} 720p masks        : {ms:6.1f} ms/frame wall, {cpu:5.1f} ms CPU "
               f"(medians); vectorised radii {ratio:.1f}x a per-height loop")  # fmt: skip

@@ -31,7 +31,12 @@ from replay.dataset import atomic_write_bytes  # noqa: E402
 
 def evaluate(path: Path) -> dict[str, object]:
     """Detection counts and 2D errors of one recording."""
-    from perception.hands import triangulate_hands
+    from perception.hands import (
+        filter_hands,
+        handover_start_frame,
+        holding_hand,
+        triangulate_hands,
+    )
     from perception.mediapipe_hands import HandModels, StereoHands
     from perception.recording import iter_frames, open_recording
 
@@ -53,6 +58,16 @@ def evaluate(path: Path) -> dict[str, object]:
     ok = found & vis
     med = float(np.nanmedian(err[ok])) if ok.any() else float("nan")
     h3 = triangulate_hands(kp[:, 0], kp[:, 1], *p)
+    # the handover start frame and the holding hand, from the true centroid with the true
+    # hands (the rule itself) and with the detector's hands (triangulated, filtered)
+    cen = gt.container_pose[:n, :3]
+    starts = {}
+    for key, hands in (("gt_hands", gt.hands_m[:n]), ("detector", filter_hands(h3))):
+        holder = holding_hand(cen, hands)
+        f0 = handover_start_frame(cen, holder)
+        starts[f"start_{key}"] = f0
+        starts[f"hand_{key}"] = ("left", "right")[holder[f0]] if f0 >= 0 else "-"
+    row = rec.annotation or {}
     return {
         "recording": rec.recording_id, "frames": n,
         "gt_hand_frames_v1": int(vis[:, 0].any(-1).sum()),
@@ -62,6 +77,8 @@ def evaluate(path: Path) -> dict[str, object]:
         "side_hits": int(ok.sum()), "side_visible": int(vis.sum()),
         "median_err_px": round(med, 1),
         "frames_3d": int(np.isfinite(h3[..., 0]).any(axis=(1, 2)).sum()),
+        "start_annotated": row.get("handover_start_frame"),
+        "hand_annotated": row.get("handover_hand"), **starts,
         "ms_per_pair": round(wall / max(n, 1) * 1000, 1),
         **{f"{k}": v for k, v in stereo.counts().items()},
     }  # fmt: skip
