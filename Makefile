@@ -20,7 +20,7 @@ demo: $(BIN)/.installed
 	$(BIN)/handover demo
 
 lint: $(BIN)/.installed
-	$(BIN)/ruff check replay
+	$(BIN)/ruff check replay pipeline perception sim tests benchmarks
 	$(BIN)/mypy replay
 	$(BIN)/lint-imports
 

@@ -132,8 +132,8 @@ def untrained_segmenter(path: Path) -> Path:
 def bench_perceive(
     rec_arg: Path, masks: str, log: bool, out: Path, weights: str | None = None
 ) -> tuple[float, int, dict]:  # type: ignore[type-arg]
+    from perception.perceive import PerceptionConfig
     from perception.perceive_log import perceive_to_dir
-    from perception.pipeline import PerceptionConfig
 
     cfg = PerceptionConfig(masks=masks, segmentation_weights=weights)
     # warm up (imports, weights) on two frames, then time the whole recording

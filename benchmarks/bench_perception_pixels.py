@@ -42,7 +42,7 @@ def _frames(n: int) -> list[tuple[np.ndarray, np.ndarray]]:
         return [(cv2.resize(a, size), cv2.resize(b, size)) for _, a, b in iter_frames(rec, 0, n)]
     import cv2
 
-    from perception.filling.synth_source import synth_frames
+    from pipeline.training.synth_source import synth_frames
 
     x, _ = synth_frames(max(1, n // 4), seed=7, frames_per_scene=2, progress=False)
     big = [cv2.resize(f, (1280, 720)) for f in x]

@@ -38,7 +38,7 @@ def bench_scene(cid: str, filling: str, level: float, size: tuple[int, int], fra
     """Seconds per view-frame for rendering and for encoding one scene at one size."""
     import pybullet as p
 
-    from sim.container_shape import container_shape, surface_points
+    from replay.container_shape import container_shape, surface_points
     from sim.synth.cameras import ccm_views
     from sim.synth.motion import build_motion, sample_params
     from sim.synth.render import _render, render_background, render_view

@@ -27,8 +27,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from perception.evaluate import evaluate_root  # noqa: E402
-from perception.pipeline import PerceptionConfig  # noqa: E402
+from perception.perceive import PerceptionConfig  # noqa: E402
+from pipeline.evaluate import evaluate_root  # noqa: E402
 from replay.dataset import atomic_write_bytes  # noqa: E402
 
 DEV_SETS = (

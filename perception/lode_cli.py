@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from perception.lode import estimate
-from perception.pipeline import box_centre_px, scaled_projection
+from perception.perceive import box_centre_px, scaled_projection
 from perception.triangulation import triangulate
 from replay.calibration import load_calibration
 from replay.errors import InputError

@@ -1,4 +1,4 @@
-"""The ``perceive`` runner: run :mod:`perception.pipeline` and log every stage.
+"""The ``perceive`` runner: run :mod:`perception.perceive` and log every stage.
 
 Writes ``<out>/estimates.npz`` and, unless logging is off, ``<out>/perception.rrd``
 and ``.mcap`` (stem ``perception``; :func:`perceive_to_dir` takes another) with
@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from perception.lode import profile_mesh
-from perception.pipeline import FrameTrace, PerceptionConfig, PerceptionResult, perceive
+from perception.perceive import FrameTrace, PerceptionConfig, PerceptionResult, perceive
 from perception.recording import Recording, codec_for_log, open_recording
 from replay import schema
 from replay.containers import CONTAINERS, parse_ccm_name

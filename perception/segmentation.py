@@ -4,7 +4,7 @@ A small fully-convolutional network (:class:`SegNet`, torch, CPU) labels every
 pixel of the frame, downscaled to about 320 px wide (:func:`scale_for`:
 1280×720 → 320×180, 640×360 → 320×180), as
 background, *container* or *jug*; it is trained by our own script
-(:mod:`perception.segmentation_train`) on synthetic renders and its weights
+(:mod:`pipeline.training.train_segmentation`) on synthetic renders and its weights
 are committed in ``perception/models/segmentation.pt``.
 
 Candidates are the connected components of the *object* map (container or
@@ -205,7 +205,7 @@ class ContainerSegmenter:
     def load(cls, path: Path | str) -> ContainerSegmenter:
         """Load weights written by :meth:`save_bytes`; :class:`InputError` when unreadable."""
         net, meta = load_weights(path, FORMAT, SegNet, "segmentation",
-                                 "python -m perception.segmentation_train")
+                                 "python -m pipeline.training.train_segmentation")
         assert isinstance(net, SegNet)
         return cls(net, meta)
 

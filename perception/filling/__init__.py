@@ -5,8 +5,8 @@
   no torch.
 - :mod:`perception.filling.model` — ``FillingClassifier`` (torch, CPU):
   ``FillingClassifier.load_default().predict(crops_bgr) -> (N, 8)``.
-- :mod:`perception.filling.dataset` — training crops from the synthetic renderer.
-- :mod:`perception.filling.train` — ``main(argv)``, the reproducible training
+- :mod:`pipeline.training.filling_dataset` — training crops from the synthetic renderer.
+- :mod:`pipeline.training.train_filling` — ``main(argv)``, the reproducible training
   script behind ``handover train-filling``.
 
 ``FillingClassifier`` is imported lazily so that importing this package does

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from replay.container_shape import container_shape, surface_points, width_profile_m
 from replay.containers import (
     CONTAINERS,
     DENSITY_G_PER_ML,
@@ -29,7 +30,6 @@ from replay.containers import (
     total_mass_kg,
 )
 from replay.dataset import GroundTruth, RecordingPaths, write_annotations
-from sim.container_shape import container_shape, surface_points, width_profile_m
 from sim.synth.motion import Motion, ScriptParams, build_motion, sample_params
 
 REGION_CASES = ("clear_region", "disjoint_regions", "no_region")

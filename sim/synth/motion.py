@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from scipy.interpolate import PchipInterpolator
 from scipy.spatial.transform import Rotation
 
-from sim.container_shape import container_shape
+from replay.container_shape import container_shape
 from sim.hand_pose import grip_pose, open_pose
 
 FloatArray = NDArray[np.float64]

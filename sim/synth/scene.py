@@ -2,7 +2,7 @@
 
 Bodies are visual-only (no physics is stepped): a textured table, floor and
 back wall, a seated person (torso, head, arms), the container (true shape
-from :mod:`sim.container_shape`), one filling body per displayed level
+from :mod:`replay.container_shape`), one filling body per displayed level
 (parked out of sight when not shown), the jug, the pour stream and the two
 hands (:class:`sim.hand_body.HandBody`, the simulator's hand model).
 
@@ -21,12 +21,8 @@ import pybullet as p
 import trimesh
 from numpy.typing import NDArray
 
-from sim.container_shape import (
-    ContainerShape,
-    container_mesh,
-    filling_profile,
-    revolve,
-)
+from replay.container_shape import ContainerShape, filling_profile
+from sim.container_mesh import container_mesh, revolve
 from sim.hand_body import HandBody
 from sim.synth import looks
 from sim.synth.motion import (

@@ -112,9 +112,9 @@ def test_lode_is_deterministic_and_fails_cleanly_without_masks() -> None:
 
 @pytest.mark.parametrize("cid", ["C1", "C2", "C3", "C4", "C5", "C6", "C7", "C8"])
 def test_lode_on_the_true_container_shapes(cid: str) -> None:
-    """The synthetic recordings' true shapes (sim.container_shape), projected into two
+    """The synthetic recordings' true shapes (replay.container_shape), projected into two
     CCM-like cameras 1 m away: widths, height and volume within 10 %."""
-    from sim.container_shape import container_shape, width_profile_m
+    from replay.container_shape import container_shape, width_profile_m
 
     shape = container_shape(cid)
     prof = width_profile_m(shape, 120)

@@ -20,7 +20,7 @@ def frames():  # type: ignore[no-untyped-def]
     upsampled to 1280x720 like the decoded frames the pipeline feeds in."""
     import cv2
 
-    from perception.filling.synth_source import synth_frames
+    from pipeline.training.synth_source import synth_frames
 
     x, y = synth_frames(3, seed=515151, frames_per_scene=2, progress=False)
     big = [cv2.resize(f, (1280, 720), interpolation=cv2.INTER_LINEAR) for f in x]

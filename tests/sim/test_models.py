@@ -9,6 +9,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from replay.container_shape import container_shape, surface_points
 from sim import kinematics as kin
 from sim.calibrate import calibrate, write_calibration
 from sim.container_body import (
@@ -17,7 +18,6 @@ from sim.container_body import (
     create_container_body,
     mesh_from_points,
 )
-from sim.container_shape import container_shape, surface_points
 from sim.scene import HOME_JOINTS_RAD, SceneConfig, build_scene
 
 

@@ -279,7 +279,7 @@ def test_one_pass_and_composited_renders_are_identical() -> None:
     masks and visibilities of rendering everything in one pass (any camera)."""
     import pybullet as pb
 
-    from sim.container_shape import container_shape, surface_points
+    from replay.container_shape import container_shape, surface_points
     from sim.synth.cameras import ccm_views
     from sim.synth.motion import build_motion, sample_params
     from sim.synth.render import render_background, render_view

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from perception.evaluate import evaluate_root, find_recordings
-from perception.pipeline import PerceptionConfig
+from perception.perceive import PerceptionConfig
+from pipeline.evaluate import evaluate_root, find_recordings
 from replay.dataset import RecordingPaths
 from replay.errors import InputError
 

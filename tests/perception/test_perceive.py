@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from perception.perceive import PerceptionConfig, container_orientation, scaled_projection
 from perception.perceive_log import perceive_to_dir
-from perception.pipeline import PerceptionConfig, container_orientation, scaled_projection
 from replay import schema
 from replay.dataset import RecordingPaths
 from replay.estimates import Estimates
@@ -112,25 +112,8 @@ def test_container_orientation_follows_the_holding_hand() -> None:
     np.testing.assert_allclose(abs(q[-1, 2]), np.sin(np.pi / 4), atol=1e-6)
 
 
-@pytest.mark.slow
-def test_run_command_perceives_and_simulates(
-    tiny_recording: RecordingPaths, tmp_path: Path
-) -> None:
-    out = subprocess.run([HANDOVER, "run", str(tiny_recording.root), "--out", str(tmp_path),
-                          "--masks", "gt", "--no-progress"],
-                         capture_output=True, text=True, timeout=600)  # fmt: skip
-    assert out.returncode == 0, out.stderr
-    import json
-
-    doc = json.loads((tmp_path / "scores.json").read_text())
-    assert doc["outcome"] in schema.OUTCOMES and set(doc["scores"]) >= {"human_safety_1"}
-    ep = read_episode(tmp_path / "run.mcap")
-    assert schema.CONTAINER_CENTROID.path in ep.channels  # perception ...
-    assert schema.OUTCOME.path in ep.channels  # ... and simulation in one log
-
-
 def test_hands_clear_of_box() -> None:
-    from perception.pipeline import hands_clear_of_box
+    from perception.perceive import hands_clear_of_box
 
     kp = np.full((2, 2, 21, 3), np.nan)
     boxes = np.array([[100.0, 100, 150, 200], [300, 100, 350, 200]])

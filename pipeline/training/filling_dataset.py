@@ -4,7 +4,7 @@ Two sources, both labelled with ``replay.schema.FILLING_CLASSES`` indices
 (opaque containers C1/C2 are *unknown* whatever they hold, since the content
 cannot be seen; transparent ones are labelled with their filling):
 
-- :func:`render_crops` — our small PyBullet scene (:mod:`perception.filling.render`),
+- :func:`render_crops` — our small PyBullet scene (:mod:`pipeline.training.render`),
   random container, filling, pose, camera and light, cropped around the
   container's rendered mask exactly like inference crops the tracked box
   (:func:`perception.filling.model.square_crop`);
@@ -94,7 +94,7 @@ def _plan(n: int, rng: np.random.Generator,
 def render_crops(n: int, seed: int, containers: tuple[str, ...] = tuple(CONTAINERS),
                  render_px: int = 112, progress: bool = True) -> CropSet:
     """``n`` crops from our PyBullet scene, deterministic for ``seed``."""
-    from perception.filling.render import SEG_CONTAINER, MiniScene, SceneParams
+    from pipeline.training.render import SEG_CONTAINER, MiniScene, SceneParams
 
     rng = np.random.default_rng(seed)
     crops = np.zeros((n, CROP_PX, CROP_PX, 3), np.uint8)

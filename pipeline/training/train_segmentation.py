@@ -1,7 +1,7 @@
 """Reproducible training of the container/jug segmentation network.
 
 Data: whole views rendered by the recording generator itself
-(:func:`perception.filling.synth_source.synth_frames`, ``--synth-scenes``, the
+(:func:`pipeline.training.synth_source.synth_frames`, ``--synth-scenes``, the
 held-out set from another seed), optionally wide views of our mini scene
 (``--n-mini``) and frames of synthetic CCM-style recordings on disk with their
 ground-truth container and jug masks (``--recordings DIR``, repeatable).
@@ -12,7 +12,7 @@ loss, held-out IoU of container and jug) and ``<weights>.curves.png``.
 
 Seeded, deterministic (torch deterministic algorithms, fixed threads)::
 
-    python -m perception.segmentation_train --cache /tmp/seg_cache     # the committed weights
+    python -m pipeline.training.train_segmentation --cache /tmp/seg_cache  # committed weights
 """
 
 from __future__ import annotations
@@ -27,11 +27,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from perception.data_cache import cached_arrays
+import perception
+from pipeline.training.data_cache import cached_arrays
 from replay.dataset import atomic_write_bytes
 from replay.errors import InputError
 
-DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "models" / "segmentation.pt"
+DEFAULT_WEIGHTS = Path(perception.__file__).resolve().parent / "models" / "segmentation.pt"
 """Where the committed weights live (no torch import needed to know it)."""
 
 
@@ -84,8 +85,8 @@ def recording_frames(roots: Sequence[Path], every: int, scale: int, progress: bo
     recording under ``roots``."""
     from tqdm import tqdm
 
-    from perception.filling.dataset import read_video_bgr
     from perception.segmentation import downscale, scale_for
+    from pipeline.training.filling_dataset import read_video_bgr
     from replay.dataset import GroundTruth, list_recordings
 
     xs, ys = [], []
@@ -114,8 +115,8 @@ def mini_frames(n: int, seed: int, size: tuple[int, int], progress: bool
     """``n`` wide renders (h, w) of our mini scene with labels."""
     from tqdm import tqdm
 
-    from perception.filling.dataset import _plan
-    from perception.filling.render import MiniScene, SceneParams
+    from pipeline.training.filling_dataset import _plan
+    from pipeline.training.render import MiniScene, SceneParams
     from replay.containers import CONTAINERS
 
     rng = np.random.default_rng(seed)
@@ -169,8 +170,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     from torch import nn
     from tqdm import tqdm
 
-    from perception.filling.synth_source import synth_frames
     from perception.segmentation import SCALE, ContainerSegmenter, SegNet
+    from pipeline.training.synth_source import synth_frames
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(max(1, args.threads))
@@ -315,7 +316,7 @@ def _curves_png(history: list[dict[str, Any]]) -> bytes:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m perception.segmentation_train [ARGS]``."""
+    """``python -m pipeline.training.train_segmentation [ARGS]``."""
     parser = argparse.ArgumentParser(prog="segmentation_train",
                                      description=__doc__.split("\n")[0])
     add_arguments(parser)

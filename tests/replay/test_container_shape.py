@@ -1,4 +1,4 @@
-"""True container shapes: dimensions, capacities, meshes, filling heights, frames."""
+"""True container shapes: dimensions, capacities, filling heights, frames (no trimesh)."""
 
 from __future__ import annotations
 
@@ -7,17 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from replay.containers import CONTAINERS, volume_from_profile_ml
-from sim.container_shape import (
-    container_mesh,
+from replay.container_shape import (
     container_shape,
     filling_height_m,
-    filling_mesh,
     filling_volume_ml,
-    outer_solid_mesh,
     surface_points,
     width_profile_m,
 )
+from replay.containers import CONTAINERS, volume_from_profile_ml
 
 CORSMAL = Path(__file__).resolve().parents[2].parent / "shared" / "corsmal"
 IDS = sorted(CONTAINERS)
@@ -49,21 +46,6 @@ def test_capacity_consistent(cid: str) -> None:
 
 
 @pytest.mark.parametrize("cid", IDS)
-def test_meshes_watertight_with_expected_volume(cid: str) -> None:
-    shape = container_shape(cid)
-    solid = outer_solid_mesh(shape, sections=96)
-    wall = container_mesh(shape, sections=96)
-    assert solid.is_watertight and wall.is_watertight
-    # the cavity is the difference (polygonal sections under-estimate a little)
-    cavity_ml = (solid.volume - wall.volume) * 1e6
-    assert cavity_ml == pytest.approx(shape.capacity_ml, rel=0.01)
-    lo, hi = solid.bounds
-    assert lo[2] == pytest.approx(-shape.height_m / 2) and hi[2] == pytest.approx(
-        shape.height_m / 2
-    )
-
-
-@pytest.mark.parametrize("cid", IDS)
 def test_filling_height_inverts_volume(cid: str) -> None:
     shape = container_shape(cid)
     h50, h90 = filling_height_m(shape, 0.5), filling_height_m(shape, 0.9)
@@ -71,10 +53,6 @@ def test_filling_height_inverts_volume(cid: str) -> None:
     assert filling_volume_ml(shape, h50) == pytest.approx(0.5 * shape.capacity_ml, rel=0.01)
     assert filling_volume_ml(shape, h90) == pytest.approx(0.9 * shape.capacity_ml, rel=0.01)
     assert filling_height_m(shape, 0.0) == pytest.approx(shape.cavity_bottom_z_m)
-    assert filling_mesh(shape, 0.0) is None
-    body = filling_mesh(shape, 0.9)
-    assert body is not None and body.is_watertight
-    assert body.volume * 1e6 < 0.9 * shape.capacity_ml
 
 
 def test_filling_level_out_of_range() -> None:

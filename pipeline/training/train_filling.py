@@ -1,8 +1,8 @@
 """Reproducible training of the filling classifier (``handover train-filling``).
 
 Generates crops with the recording generator's own renderer
-(:func:`perception.filling.synth_source.synth_crops`), with our mini scene
-(:func:`perception.filling.dataset.render_crops`) and, with ``--recordings DIR``,
+(:func:`pipeline.training.synth_source.synth_crops`), with our mini scene
+(:func:`pipeline.training.filling_dataset.render_crops`) and, with ``--recordings DIR``,
 from synthetic CCM-style recordings on disk; the held-out set is rendered by
 the generator with another seed (other scenes, motions, cameras). It
 trains :class:`perception.filling.model.FillingNet` on CPU and writes, atomically:
@@ -18,7 +18,7 @@ the same arguments give the same weights.
 Example::
 
     handover train-filling --cache /tmp/fcache     # the committed weights (defaults)
-    python -m perception.filling.train --out /tmp/f.pt --n-train 800 --synth-scenes 20 \
+    python -m pipeline.training.train_filling --out /tmp/f.pt --n-train 800 --synth-scenes 20 \
         --val-synth-scenes 8 --epochs 2                        # a quick smoke run
 """
 
@@ -33,12 +33,13 @@ from typing import Any
 
 import numpy as np
 
-from perception.data_cache import cached_arrays
+import perception
+from pipeline.training.data_cache import cached_arrays
 from replay.dataset import atomic_write_bytes
 from replay.errors import InputError
 from replay.schema import FILLING_CLASSES
 
-DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "models" / "filling.pt"
+DEFAULT_WEIGHTS = Path(perception.__file__).resolve().parent / "models" / "filling.pt"
 """Where the committed weights live (no torch import needed to know it)."""
 
 
@@ -46,7 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``handover train-filling``."""
     p.add_argument("--out", type=Path, default=DEFAULT_WEIGHTS, help="weights file (.pt)")
     p.add_argument("--n-train", type=int, default=4000,
-                   help="training crops from our mini scene (perception.filling.render)")
+                   help="training crops from our mini scene (pipeline.training.render)")
     p.add_argument("--synth-scenes", type=int, default=150,
                    help="training scenes rendered with the recording generator (sim.synth)")
     p.add_argument("--frames-per-scene", type=int, default=10)
@@ -120,7 +121,7 @@ def confusion_png(cm: np.ndarray, title: str) -> bytes:
 def evaluate(clf: Any, crops: np.ndarray, labels: np.ndarray,
              container_ids: np.ndarray) -> dict[str, Any]:
     """Accuracy overall and on transparent containers, and the confusion matrix."""
-    from perception.filling.dataset import TRANSPARENT_IDS
+    from pipeline.training.filling_dataset import TRANSPARENT_IDS
 
     probs = np.concatenate([clf.predict(list(crops[i:i + 256]))
                             for i in range(0, len(crops), 256)]) if len(crops) else np.zeros((0, 8))
@@ -138,7 +139,7 @@ def evaluate(clf: Any, crops: np.ndarray, labels: np.ndarray,
 
 def _cached(folder: Path | None, key: str, make: Any) -> Any:
     """``make()`` a CropSet, kept as ``folder/key.npz`` when ``folder`` is given."""
-    from perception.filling.dataset import CropSet
+    from pipeline.training.filling_dataset import CropSet
 
     def arrays() -> dict[str, Any]:
         cs = make()
@@ -153,9 +154,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     import torch
     from tqdm import tqdm
 
-    from perception.filling.dataset import CropSet, recording_crops, render_crops
     from perception.filling.model import FillingClassifier, FillingNet
-    from perception.filling.synth_source import synth_crops
+    from pipeline.training.filling_dataset import CropSet, recording_crops, render_crops
+    from pipeline.training.synth_source import synth_crops
 
     if args.n_train < 8 or args.epochs < 1:
         raise InputError("--n-train/--epochs: need at least 8 crops and 1 epoch")
@@ -258,7 +259,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m perception.filling.train [ARGS]`` (same as ``handover train-filling``)."""
+    """``python -m pipeline.training.train_filling [ARGS]`` (same as ``handover train-filling``)."""
     parser = argparse.ArgumentParser(prog="train-filling", description=__doc__.split("\n")[0])
     add_arguments(parser)
     args = parser.parse_args(argv)

@@ -3,7 +3,7 @@
 Our own quick renderer of training crops and test clips, independent of the
 full recording generator in ``sim/synth``: a table, one container of
 ``replay.containers.CONTAINERS`` as a shape of revolution (the true
-profiles of :mod:`sim.container_shape`), its
+profiles of :mod:`replay.container_shape`), its
 filling (pasta, rice or water up to 50 % / 90 % of the height, each with its
 own texture from :mod:`sim.synth.looks`), a jug, a torso and fingers as
 distractors, seen from the synthetic recordings' two CCM-like cameras.
@@ -29,8 +29,9 @@ import numpy as np
 import pybullet as pb
 from numpy.typing import NDArray
 
+from replay.container_shape import container_shape, filling_profile
 from replay.containers import CONTAINERS
-from sim.container_shape import container_shape, filling_profile, revolve
+from sim.container_mesh import revolve
 from sim.synth import cameras, looks
 
 FILLINGS: tuple[str, ...] = ("pasta", "rice", "water")
@@ -49,7 +50,7 @@ class SceneParams:
 
 def profile_m(container_id: str) -> NDArray[np.float64]:
     """Outer profile (n, 2) rows (radius_m, z_m) from the base (z = 0) to the rim,
-    from the true shapes of :mod:`sim.container_shape`."""
+    from the true shapes of :mod:`replay.container_shape`."""
     shape = container_shape(container_id)
     return np.stack([shape.outer_r_m, shape.outer_z_m], axis=1)
 

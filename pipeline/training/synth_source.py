@@ -28,8 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from perception.filling.dataset import CropSet, _plan, box_of, jitter_box
 from perception.filling.model import CROP_PX, square_crop
+from pipeline.training.filling_dataset import CropSet, _plan, box_of, jitter_box
 from replay.containers import CONTAINERS, filling_class
 from replay.schema import FILLING_CLASSES
 
@@ -79,7 +79,7 @@ def _render_scenes(n_scenes: int, seed: int, frames_per_scene: int, containers: 
     """Yield (cid, filling, level_now, view, bodies, motion, frame, rng) posed scenes."""
     import pybullet as pb
 
-    from sim.container_shape import container_shape, surface_points
+    from replay.container_shape import container_shape, surface_points
     from sim.synth.motion import build_motion, sample_params
     from sim.synth.scene import build_scene, pose_scene
 

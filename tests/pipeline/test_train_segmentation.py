@@ -7,7 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.segmentation_train import add_arguments, downscale_labels, soft_dice_loss, train
+from pipeline.training.train_segmentation import (
+    add_arguments,
+    downscale_labels,
+    soft_dice_loss,
+    train,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -36,7 +36,7 @@ masses always use the catalogue value ``ContainerSpec.capacity_ml``)::
 catalogue capacity (a frustum 69/42/72 mm holds 178 mL outside), so their
 thinnest base still leaves them ~10 % and ~7 % short. See :func:`capacity_report`.
 
->>> from sim.container_shape import container_shape, filling_height_m
+>>> from replay.container_shape import container_shape, filling_height_m
 >>> s = container_shape("C1")
 >>> round(s.height_m, 3), round(s.width_max_m, 3)
 (0.119, 0.098)
@@ -52,7 +52,6 @@ import dataclasses
 from functools import cache
 
 import numpy as np
-import trimesh
 from numpy.typing import NDArray
 
 from replay.containers import CONTAINERS, ContainerSpec, volume_from_profile_ml
@@ -99,11 +98,13 @@ class ContainerShape:
 
     def outer_radius_at(self, z_m: FloatArray | float) -> FloatArray:
         """Outer radius at heights ``z_m`` (profile frame), m; 0 outside [0, height]."""
-        return np.interp(np.asarray(z_m, float), self.outer_z_m, self.outer_r_m, 0.0, 0.0)
+        r = np.interp(np.asarray(z_m, float), self.outer_z_m, self.outer_r_m, 0.0, 0.0)
+        return np.asarray(r, dtype=np.float64)
 
     def inner_radius_at(self, z_m: FloatArray | float) -> FloatArray:
         """Cavity radius at heights ``z_m`` (profile frame), m; 0 below the cavity."""
-        return np.interp(np.asarray(z_m, float), self.inner_z_m, self.inner_r_m, 0.0, 0.0)
+        r = np.interp(np.asarray(z_m, float), self.inner_z_m, self.inner_r_m, 0.0, 0.0)
+        return np.asarray(r, dtype=np.float64)
 
 
 # ------------------------------------------------------------------ parameters
@@ -290,86 +291,12 @@ def filling_profile(shape: ContainerShape, level: float) -> tuple[FloatArray, Fl
     return z, shape.inner_radius_at(z)
 
 
-# ------------------------------------------------------------------ meshes and points
-def revolve(z_m: FloatArray, r_m: FloatArray, sections: int = 48) -> trimesh.Trimesh:
-    """Mesh of revolution about the z axis of a closed (r, z) polyline.
-
-    The polyline must start and end on the axis (r = 0) so the surface is
-    closed; consecutive points form rings of ``sections`` vertices.
-    """
-    z = np.asarray(z_m, float)
-    r = np.asarray(r_m, float)
-    theta = np.linspace(0.0, 2 * np.pi, sections, endpoint=False)
-    cos, sin = np.cos(theta), np.sin(theta)
-    vertices: list[FloatArray] = []
-    ring_index: list[NDArray[np.int64]] = []
-    count = 0
-    for zi, ri in zip(z, r, strict=True):
-        if ri <= 1e-9:
-            vertices.append(np.array([[0.0, 0.0, zi]]))
-            ring_index.append(np.full(sections, count, np.int64))
-            count += 1
-        else:
-            vertices.append(np.stack([ri * cos, ri * sin, np.full(sections, zi)], axis=1))
-            ring_index.append(count + np.arange(sections, dtype=np.int64))
-            count += sections
-    faces: list[list[int]] = []
-    for a, b in zip(ring_index[:-1], ring_index[1:], strict=True):
-        for j in range(sections):
-            j2 = (j + 1) % sections
-            if a[j] != a[j2]:
-                faces.append([int(a[j]), int(a[j2]), int(b[j2])])
-            if b[j] != b[j2]:
-                faces.append([int(a[j]), int(b[j2]), int(b[j])])
-    mesh = trimesh.Trimesh(np.concatenate(vertices), np.array(faces, np.int64), process=True)
-    trimesh.repair.fix_normals(mesh)
-    return mesh
-
-
+# ------------------------------------------------------------------ profiles and points
 def shell_profile(shape: ContainerShape) -> tuple[FloatArray, FloatArray]:
     """Closed (z, r) cross-section of the container wall: outer up, rim, inner down."""
     z = np.concatenate([[0.0], shape.outer_z_m, shape.inner_z_m[::-1], [shape.cavity_bottom_z_m]])
     r = np.concatenate([[0.0], shape.outer_r_m, shape.inner_r_m[::-1], [0.0]])
     return z, r
-
-
-def container_mesh(
-    shape: ContainerShape, sections: int = 48, centred: bool = True
-) -> trimesh.Trimesh:
-    """Watertight mesh of the container wall (hollow), container frame when ``centred``."""
-    z, r = shell_profile(shape)
-    mesh = revolve(z, r, sections)
-    if centred:
-        mesh.apply_translation([0.0, 0.0, -shape.centroid_z_m])
-    return mesh
-
-
-def outer_solid_mesh(
-    shape: ContainerShape, sections: int = 48, centred: bool = True
-) -> trimesh.Trimesh:
-    """Watertight mesh of the outer envelope closed at the rim (no cavity)."""
-    z = np.concatenate([[0.0], shape.outer_z_m, [shape.height_m]])
-    r = np.concatenate([[0.0], shape.outer_r_m, [0.0]])
-    mesh = revolve(z, r, sections)
-    if centred:
-        mesh.apply_translation([0.0, 0.0, -shape.centroid_z_m])
-    return mesh
-
-
-def filling_mesh(
-    shape: ContainerShape, level: float, sections: int = 48, centred: bool = True
-) -> trimesh.Trimesh | None:
-    """Watertight mesh of the filling at level λ (slightly inside the cavity); None if empty."""
-    z, r = filling_profile(shape, level)
-    if z.size == 0:
-        return None
-    r = np.maximum(r * 0.985 - 0.0003, 0.0)
-    z = np.concatenate([[z[0]], z, [z[-1]]])
-    r = np.concatenate([[0.0], r, [0.0]])
-    mesh = revolve(z, r, sections)
-    if centred:
-        mesh.apply_translation([0.0, 0.0, -shape.centroid_z_m])
-    return mesh
 
 
 def surface_points(shape: ContainerShape, n_heights: int = 40, n_angles: int = 36) -> FloatArray:

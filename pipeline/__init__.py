@@ -1,0 +1,4 @@
+"""Orchestration at the top of the layers: perception + simulation in one run
+(``run``, ``demo``), perception accuracy over a dataset (``evaluate``), and under
+:mod:`pipeline.training` the training-data rendering (with :mod:`sim.synth`) and
+training scripts. Nothing below (``sim``, ``perception``, ``replay``) imports it."""

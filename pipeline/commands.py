@@ -1,0 +1,109 @@
+"""Subcommands that orchestrate perception and simulation (light module: heavy
+imports happen inside ``run``).
+
+Examples::
+
+    handover run recordings/demo --out out/demo [--no-safe-grasp] [--seed 0]
+    handover demo [--out out/demo]
+    handover evaluate ROOT [--out out/eval] [--masks gt]
+    handover train-filling [--out perception/models/filling.pt]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from perception.commands import perception_args, perception_config
+from replay.cli import Command
+from replay.errors import InputError
+
+
+# -- run / demo -----------------------------------------------------------------
+def _run_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("recording", help="dataset folder, a video of the recording, or ROOT/C1/<stem>")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--no-safe-grasp", action="store_true", help="grasp at the centroid instead")
+    perception_args(p)
+
+
+def _run_run(args: argparse.Namespace) -> int:
+    from pipeline.run import run_recording
+
+    doc = run_recording(args.recording, args.out, perception_config(args),
+                        not args.no_safe_grasp, progress=not args.no_progress,
+                        formats=() if args.no_log else ("rrd", "mcap"))  # fmt: skip
+    scores = ", ".join(f"{k} {v:.3f}" if v is not None else f"{k} n/a"
+                       for k, v in doc["scores"].items())  # fmt: skip
+    print(f"{doc['recording_id']}: {doc['outcome']}; {scores}")
+    print(f"wrote {args.out}/scores.json " + " ".join(doc["logs"]))
+    return 0
+
+
+RUN = Command("run", "perceive a recording, then simulate the handover from the estimates",
+              _run_args, _run_run)  # fmt: skip
+
+
+def _demo_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, default=Path("out/demo"))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-progress", action="store_true")
+
+
+def _demo_run(args: argparse.Namespace) -> int:
+    from perception.perceive import PerceptionConfig
+    from pipeline.run import DEMO_RECORDING, run_recording
+
+    if not DEMO_RECORDING.exists():
+        raise InputError(f"{DEMO_RECORDING}: the demo recording is missing; "
+                         "generate it with 'handover synth'")  # fmt: skip
+    doc = run_recording(DEMO_RECORDING, args.out, PerceptionConfig(seed=args.seed),
+                        progress=not args.no_progress)  # fmt: skip
+    print(f"demo {doc['recording_id']}: {doc['outcome']}")
+    print(f"logs:   {args.out}/run.rrd  {args.out}/run.mcap")
+    print(f"scores: {args.out}/scores.json   estimates: {args.out}/estimates.npz")
+    print(f"open:   handover view {args.out}/run.rrd    (or: rerun {args.out}/run.rrd;")
+    print(f"        Foxglove: open {args.out}/run.mcap)")
+    return 0
+
+
+DEMO = Command("demo", "run the shipped demo recording and say where the logs are",
+               _demo_args, _demo_run)  # fmt: skip
+
+
+# -- evaluate ----------------------------------------------------------------------
+def _evaluate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("root", type=Path, help="dataset root of synthetic recordings (with gt/)")
+    p.add_argument("--out", type=Path, default=Path("out/evaluate"))
+    p.add_argument("--limit", type=int, default=None, help="first N recordings only")
+    p.add_argument("--log", action="store_true", help="also write each recording's .rrd/.mcap")
+    perception_args(p)
+
+
+def _evaluate_run(args: argparse.Namespace) -> int:
+    from pipeline.evaluate import evaluate_root
+
+    evaluate_root(args.root, args.out, perception_config(args), limit=args.limit,
+                  progress=not args.no_progress, log=args.log and not args.no_log)  # fmt: skip
+    return 0
+
+
+EVALUATE = Command("evaluate", "perception accuracy over a dataset against ground truth",
+                   _evaluate_args, _evaluate_run)  # fmt: skip
+
+
+# -- train-filling ---------------------------------------------------------------------
+def _train_args(p: argparse.ArgumentParser) -> None:
+    from pipeline.training.train_filling import add_arguments
+
+    add_arguments(p)
+
+
+def _train_run(args: argparse.Namespace) -> int:
+    from pipeline.training.train_filling import run
+
+    return int(run(args))
+
+
+TRAIN_FILLING = Command("train-filling", "train the filling classifier on synthetic crops",
+                        _train_args, _train_run)  # fmt: skip

@@ -1,0 +1,64 @@
+"""One recording through perception then simulation, into one log (the ``run`` verb)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+DEMO_RECORDING = REPO / "recordings" / "demo"
+"""The shipped demo recording (``handover demo``)."""
+
+
+def true_mass_kg(rec: Any) -> float:
+    """The recording's true total mass (annotation, else catalog + CCM name), kg; NaN if unknown."""
+    from replay.containers import CONTAINERS, parse_ccm_name, total_mass_kg
+
+    row = rec.annotation or {}
+    if isinstance(row.get("mass_kg"), int | float):
+        return float(row["mass_kg"])
+    spec = CONTAINERS.get(rec.container_id or "")
+    try:
+        name = parse_ccm_name(rec.recording_id.split("/")[-1])
+    except ValueError:
+        return math.nan
+    return total_mass_kg(spec, name.filling_type, name.filling_level) if spec else math.nan
+
+
+def run_recording(
+    recording: str | Path, out: Path, config: Any, safe_grasp: bool = True,
+    progress: bool = True, formats: tuple[str, ...] = ("rrd", "mcap"),
+) -> dict[str, Any]:  # fmt: skip
+    """Perceive + simulate one recording into ``out`` (run.rrd, run.mcap, estimates.npz,
+    scores.json); returns the scores document."""
+    from perception.perceive_log import perceive_to_dir
+    from perception.recording import open_recording
+    from replay.dataset import atomic_write_bytes
+    from replay.log import RunLog
+    from sim.episode import EpisodeConfig, run_episode
+
+    rec = open_recording(recording)
+    row = rec.annotation or {}
+    start = (
+        int(row["handover_start_frame"]) if isinstance(row.get("handover_start_frame"), int) else 0
+    )
+    cfg = EpisodeConfig(safe_grasp=safe_grasp, seed=config.seed, start_frame=start)
+    mass = true_mass_kg(rec)
+    meta = {"source": "vision", "stage": "run", "safe_grasp": safe_grasp,
+            "perception": {"masks": config.masks, "hands": config.hands}}  # fmt: skip
+    with RunLog(out, stem="run", recording_id=rec.recording_id, metadata=meta,
+                seed=config.seed, formats=formats) as log:  # fmt: skip
+        res, est_path = perceive_to_dir(recording, out, config, formats=formats,
+                                        progress=progress, log=log)  # fmt: skip
+        result = run_episode(res.estimates, mass if math.isfinite(mass) else 0.0, cfg, log)
+    doc = {
+        "recording_id": rec.recording_id,
+        "outcome": result.outcome,
+        "scores": {k: (v if math.isfinite(v) else None) for k, v in result.scores.items()},
+        "estimates": str(est_path),
+        "logs": [str(p) for p in log.paths.values()],
+    }
+    atomic_write_bytes(out / "scores.json", (json.dumps(doc, indent=1) + "\n").encode())
+    return doc
