@@ -25,7 +25,7 @@ demo: $(BIN)/.installed models
 	$(BIN)/handover demo
 
 lint: $(BIN)/.installed
-	$(BIN)/ruff check replay
+	$(BIN)/ruff check replay pipeline perception sim tests benchmarks
 	$(BIN)/mypy replay
 	$(BIN)/lint-imports
 

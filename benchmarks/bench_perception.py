@@ -143,14 +143,14 @@ class StageTimer:
 
     def __init__(self) -> None:
         from perception import lode as lode_mod
-        from perception import perceive_log, pipeline
+        from perception import perceive, perceive_log
         from perception.filling.model import FillingClassifier
         from perception.mediapipe_hands import HandModels
 
         self.targets = {
             "hands: palm model (incl. letterbox)": (HandModels, "palms"),
             "hands: landmark model (incl. crop)": (HandModels, "landmarks"),
-            "container masks (segmenter, tracker, fine boxes)": (pipeline._Masker, "step"),
+            "container masks (segmenter, tracker, fine boxes)": (perceive._Masker, "step"),
             "filling CNN": (FillingClassifier, "predict"),
             "LoDE": (lode_mod, "estimate"),
             "logging per frame (video packets, masks, boxes)": (perceive_log._Logger, "frame"),
@@ -220,8 +220,8 @@ def bench_perceive(
 ) -> tuple[float, int, dict]:  # type: ignore[type-arg]
     import contextlib
 
+    from perception.perceive import PerceptionConfig
     from perception.perceive_log import perceive_to_dir
-    from perception.pipeline import PerceptionConfig
 
     cfg = PerceptionConfig(masks=masks, segmentation_weights=weights, hands=hands,
                            hands_in_parallel=hands_parallel)  # fmt: skip
