@@ -217,14 +217,17 @@ def untrained_segmenter(path: Path) -> Path:
 def bench_perceive(
     rec_arg: Path, masks: str, log: bool, out: Path, weights: str | None = None,
     hands: str = "auto", stages: StageTimer | None = None, hands_parallel: bool = True,
+    landmark_model: str = "full",
 ) -> tuple[float, int, dict]:  # type: ignore[type-arg]
     import contextlib
 
+    from perception.mediapipe_hands import HandDetectorConfig
     from perception.perceive import PerceptionConfig
     from perception.perceive_log import perceive_to_dir
 
+    det = HandDetectorConfig(landmark_model=landmark_model)
     cfg = PerceptionConfig(masks=masks, segmentation_weights=weights, hands=hands,
-                           hands_in_parallel=hands_parallel)  # fmt: skip
+                           hands_in_parallel=hands_parallel, hand_detector=det)  # fmt: skip
     # warm up (imports, weights) on two frames, then time the whole recording
     perceive_to_dir(rec_arg, out / "warm", dataclasses.replace(cfg, max_frames=2),
                     formats=(), progress=False)  # fmt: skip
@@ -279,6 +282,7 @@ def main() -> int:
     ap.add_argument("--hands", default="auto", help="--hands of perceive (default auto)")
     ap.add_argument("--stages", action="store_true", help="time per stage (tracker, log on)")
     ap.add_argument("--skip-gt", action="store_true", help="only the tracker runs")
+    ap.add_argument("--landmark-model", choices=("full", "lite"), default="full")
     ap.add_argument("--hands-serial", action="store_true",
                     help="the real hand detector in the main thread (default: a worker)")
     ap.add_argument("--lode-repeats", type=int, default=20)
@@ -303,7 +307,8 @@ def main() -> int:
                 timer = StageTimer() if args.stages and log and masks == "tracker" else None
                 t, n, extra = bench_perceive(rec, masks, log, Path(tmp) / f"out_{masks}_{log}",
                                              weights if masks == "tracker" else None,
-                                             args.hands, timer, not args.hands_serial)  # fmt: skip
+                                             args.hands, timer, not args.hands_serial,
+                                             args.landmark_model)  # fmt: skip
                 det = extra.get("hand_detector")
                 runs = (f", hand model runs palm {det['palm_runs']} landmark "
                         f"{det['landmark_runs']}" if det else "")  # fmt: skip

@@ -96,6 +96,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "eval_real_hands")
     ap.add_argument("--labels", type=Path, default=LABELS)
+    ap.add_argument("--landmark-model", choices=("full", "lite"), default="full")
     ap.add_argument("--grid", nargs=7, metavar=("IMAGE", "X0", "Y0", "X1", "Y1", "ZOOM", "OUT"))
     args = ap.parse_args()
     if args.grid:
@@ -111,7 +112,7 @@ def main() -> int:
 
     try:
         labels = load_labels(args.labels)
-        models = HandModels()
+        models = HandModels(landmark_model=args.landmark_model)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

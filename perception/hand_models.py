@@ -11,7 +11,7 @@ checks the cached file and, when it is missing or its checksum is wrong, raises 
 :class:`replay.errors.InputError` naming the file and ``make install``.
 
 >>> sorted(MODEL_FILES)
-['hand_landmark_full.tflite', 'palm_detection_full.tflite']
+['hand_landmark_full.tflite', 'hand_landmark_lite.tflite', 'palm_detection_full.tflite']
 """
 
 from __future__ import annotations
@@ -40,6 +40,10 @@ MODEL_FILES: dict[str, tuple[str, str]] = {
     "hand_landmark_full.tflite": (
         "mediapipe/modules/hand_landmark/hand_landmark_full.tflite",
         "11c272b891e1a99ab034208e23937a8008388cf11ed2a9d776ed3d01d0ba00e3",
+    ),
+    "hand_landmark_lite.tflite": (  # the smaller landmark model (an option, not the default)
+        "mediapipe/modules/hand_landmark/hand_landmark_lite.tflite",
+        "048edd3645c9bf7397d19a9f6e3a42957d6e414c9bea6598030a2e9b624156e6",
     ),
 }
 """File name → (path inside the wheel, sha256 of its bytes)."""

@@ -65,6 +65,7 @@ class HandDetectorConfig:
     redetect_every: int = 10  # frames between palm searches while < max_hands are tracked
     duplicate_iou: float = 0.3  # two hands whose landmark boxes overlap this much are one
     threads: int = 1
+    landmark_model: str = "full"  # "full" | "lite" (MediaPipe's smaller landmark model)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,9 +82,15 @@ class Hand2D:
 class HandModels:
     """The two models, loaded once (checksums verified by :func:`model_path`)."""
 
-    def __init__(self, folder: Path | None = None, threads: int = 1) -> None:
+    def __init__(self, folder: Path | None = None, threads: int = 1,
+                 landmark_model: str = "full") -> None:  # fmt: skip
+        if landmark_model not in ("full", "lite"):
+            from replay.errors import InputError
+
+            raise InputError(f"hand landmark model {landmark_model!r}: not full or lite")
         self.palm = TfliteModel(model_path("palm_detection_full.tflite", folder), threads)
-        self.landmark = TfliteModel(model_path("hand_landmark_full.tflite", folder), threads)
+        self.landmark = TfliteModel(
+            model_path(f"hand_landmark_{landmark_model}.tflite", folder), threads)
         self.anchors = hg.ssd_anchors()
         names = sorted(self.landmark.outputs)  # Identity..Identity_3
         self._lm_names = names

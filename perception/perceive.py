@@ -307,8 +307,9 @@ def _perceive(
     if kp_source == "mediapipe":
         from perception.mediapipe_hands import HandModels, StereoHands
 
-        stereo = StereoHands(HandModels(threads=c.hand_detector.threads), (p1, p2),
-                             c.hand_detector)  # fmt: skip
+        models = HandModels(threads=c.hand_detector.threads,
+                            landmark_model=c.hand_detector.landmark_model)  # fmt: skip
+        stereo = StereoHands(models, (p1, p2), c.hand_detector)
     classifier = _load_classifier(c.filling_weights) if c.filling else None
     masker = _Masker(rec, c)
     frames = iter_frames(rec, stop=n)
