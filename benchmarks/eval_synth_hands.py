@@ -57,6 +57,11 @@ def evaluate(path: Path) -> dict[str, object]:
     err = np.linalg.norm(kp[..., :2] - gt.hands_px[:n], axis=-1)  # (T, V, 2, 21)
     ok = found & vis
     med = float(np.nanmedian(err[ok])) if ok.any() else float("nan")
+    # the same, against the nearer of the two true hands (is a miss a side swap?)
+    swapped = np.linalg.norm(kp[..., :2] - gt.hands_px[:n][:, :, ::-1], axis=-1)
+    near = np.minimum(np.nanmedian(err, axis=-1), np.nanmedian(swapped, axis=-1))
+    found_any = found & vis.any(-1, keepdims=True)
+    med_any = float(np.nanmedian(near[found_any])) if found_any.any() else float("nan")
     h3 = triangulate_hands(kp[:, 0], kp[:, 1], *p)
     # the handover start frame and the holding hand, from the true centroid with the true
     # hands (the rule itself) and with the detector's hands (triangulated, filtered)
@@ -75,7 +80,7 @@ def evaluate(path: Path) -> dict[str, object]:
         "found_frames_v1": int(found[:, 0].any(-1).sum()),
         "found_frames_v2": int(found[:, 1].any(-1).sum()),
         "side_hits": int(ok.sum()), "side_visible": int(vis.sum()),
-        "median_err_px": round(med, 1),
+        "median_err_px": round(med, 1), "median_err_nearer_hand_px": round(med_any, 1),
         "frames_3d": int(np.isfinite(h3[..., 0]).any(axis=(1, 2)).sum()),
         "start_annotated": row.get("handover_start_frame"),
         "hand_annotated": row.get("handover_hand"), **starts,
