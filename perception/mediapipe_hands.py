@@ -66,6 +66,7 @@ class HandDetectorConfig:
     duplicate_iou: float = 0.3  # two hands whose landmark boxes overlap this much are one
     threads: int = 1
     landmark_model: str = "full"  # "full" | "lite" (MediaPipe's smaller landmark model)
+    side_memory: float = 0.8  # weight of a track's past handedness log-odds per frame
 
 
 @dataclasses.dataclass(frozen=True)
@@ -159,7 +160,10 @@ class HandTracker:
             kp, pres, pr = self.models.landmarks(bgr, roi)
             self.landmark_runs += 1
             if pres >= c.min_presence and not _duplicate(kp, found, c.duplicate_iou):
-                found.append(Hand2D(kp, pres, pr, roi, False))
+                # handedness is a property of the track: its log-odds are smoothed
+                # along it, so a hand's side does not flip on one unsure frame
+                lo = c.side_memory * _logit(h.p_right) + (1 - c.side_memory) * _logit(pr)
+                found.append(Hand2D(kp, pres, _sigmoid(lo), roi, False))
         self.since_search += 1
         if len(found) < c.max_hands and (not found or self.since_search >= c.redetect_every):
             self.since_search = 0
@@ -188,6 +192,10 @@ def _duplicate(kp: FloatArray, others: list[Hand2D], iou: float) -> bool:
     """True when landmarks ``kp`` overlap one of ``others`` by box IoU > ``iou``."""
     box = hg.landmark_box(kp)
     return any(hg.box_iou(box, hg.landmark_box(h.keypoints_px))[0] > iou for h in others)
+
+
+def _sigmoid(x: float) -> float:
+    return 1.0 / (1.0 + math.exp(-x))
 
 
 def _logit(p: float) -> float:
