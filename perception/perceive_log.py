@@ -188,15 +188,28 @@ def perceive_to_dir(
         log = RunLog(out, stem=stem, recording_id=rec.recording_id, metadata=meta,
                      seed=c.seed, formats=formats)  # fmt: skip
     try:
-        logger = _Logger(log, rec) if formats or not own else None
-        res = perceive(rec, c, on_frame=logger.frame if logger else None, progress=progress)
-        if logger is not None:
-            logger.finish(res)
+        res = perceive_logged(rec, c, log if formats or not own else None, progress)
     finally:
         if own:
             log.close()
     path = res.estimates.save(out / "estimates.npz")
     return res, path
+
+
+def perceive_logged(
+    recording: str | Path | Recording,
+    config: PerceptionConfig | None = None,
+    log: RunLog | None = None,
+    progress: bool = True,
+) -> PerceptionResult:
+    """Perceive one recording, logging every stage into ``log`` when given (left open)."""
+    c = config or PerceptionConfig()
+    rec = recording if isinstance(recording, Recording) else open_recording(recording)
+    logger = _Logger(log, rec) if log is not None else None
+    res = perceive(rec, c, on_frame=logger.frame if logger else None, progress=progress)
+    if logger is not None:
+        logger.finish(res)
+    return res
 
 
 def _config_dict(c: PerceptionConfig) -> dict[str, Any]:

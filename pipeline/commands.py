@@ -4,6 +4,7 @@ imports happen inside ``run``).
 Examples::
 
     handover run recordings/demo --out out/demo [--no-safe-grasp] [--seed 0]
+    handover run recordings/demo --out out/csv --estimator csv:team.csv
     handover demo [--out out/demo]
     handover evaluate ROOT [--out out/eval] [--masks gt]
     handover train-filling [--out perception/models/filling.pt]
@@ -24,6 +25,9 @@ def _run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("recording", help="dataset folder, a video of the recording, or ROOT/C1/<stem>")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--no-safe-grasp", action="store_true", help="grasp at the centroid instead")
+    p.add_argument("--estimator", default="vision", metavar="NAME",
+                   help="registered estimator (handover.estimators): vision (default), oracle, "
+                        "csv:FILE, npz:FILE, or yours")  # fmt: skip
     perception_args(p)
 
 
@@ -32,7 +36,8 @@ def _run_run(args: argparse.Namespace) -> int:
 
     doc = run_recording(args.recording, args.out, perception_config(args),
                         not args.no_safe_grasp, progress=not args.no_progress,
-                        formats=() if args.no_log else ("rrd", "mcap"))  # fmt: skip
+                        formats=() if args.no_log else ("rrd", "mcap"),
+                        estimator=args.estimator)  # fmt: skip
     scores = ", ".join(f"{k} {v:.3f}" if v is not None else f"{k} n/a"
                        for k, v in doc["scores"].items())  # fmt: skip
     print(f"{doc['recording_id']}: {doc['outcome']}; {scores}")

@@ -29,16 +29,21 @@ def true_mass_kg(rec: Any) -> float:
 
 def run_recording(
     recording: str | Path, out: Path, config: Any, safe_grasp: bool = True,
-    progress: bool = True, formats: tuple[str, ...] = ("rrd", "mcap"),
+    progress: bool = True, formats: tuple[str, ...] = ("rrd", "mcap"), estimator: str = "vision",
 ) -> dict[str, Any]:  # fmt: skip
-    """Perceive + simulate one recording into ``out`` (run.rrd, run.mcap, estimates.npz,
-    scores.json); returns the scores document."""
-    from perception.perceive_log import perceive_to_dir
+    """Estimate (``estimator``, a registered name; ``config`` the PerceptionConfig of the
+    vision baseline) + simulate one recording into ``out`` (run.rrd, run.mcap with the
+    estimator's stages and the simulation, estimates.npz, scores.json); returns the scores
+    document."""
     from perception.recording import open_recording
     from replay.dataset import atomic_write_bytes
+    from replay.errors import InputError
+    from replay.estimator import EstimatorOptions, load_estimator
     from replay.log import RunLog
     from sim.episode import EpisodeConfig, run_episode
 
+    impl = load_estimator(estimator, EstimatorOptions(seed=config.seed, progress=progress,
+                                                      settings={"perception": config}))
     rec = open_recording(recording)
     row = rec.annotation or {}
     start = (
@@ -46,15 +51,19 @@ def run_recording(
     )
     cfg = EpisodeConfig(safe_grasp=safe_grasp, seed=config.seed, start_frame=start)
     mass = true_mass_kg(rec)
-    meta = {"source": "vision", "stage": "run", "safe_grasp": safe_grasp,
+    meta = {"source": impl.source, "stage": "run", "safe_grasp": safe_grasp,
             "perception": {"masks": config.masks, "hands": config.hands}}  # fmt: skip
     with RunLog(out, stem="run", recording_id=rec.recording_id, metadata=meta,
                 seed=config.seed, formats=formats) as log:  # fmt: skip
-        res, est_path = perceive_to_dir(recording, out, config, formats=formats,
-                                        progress=progress, log=log)  # fmt: skip
-        result = run_episode(res.estimates, mass if math.isfinite(mass) else 0.0, cfg, log)
+        est = impl.estimate(recording, log)
+        if est.recording_id and est.recording_id != rec.recording_id:
+            raise InputError(f"--estimator {estimator}: estimates of {est.recording_id}, "
+                             f"not of {rec.recording_id}")  # fmt: skip
+        est_path = est.save(out / "estimates.npz")
+        result = run_episode(est, mass if math.isfinite(mass) else 0.0, cfg, log)
     doc = {
         "recording_id": rec.recording_id,
+        "source": est.source,
         "outcome": result.outcome,
         "scores": {k: (v if math.isfinite(v) else None) for k, v in result.scores.items()},
         "estimates": str(est_path),
