@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -46,9 +47,8 @@ def run_recording(
                                                       settings={"perception": config}))
     rec = open_recording(recording)
     row = rec.annotation or {}
-    start = (
-        int(row["handover_start_frame"]) if isinstance(row.get("handover_start_frame"), int) else 0
-    )
+    annotated = isinstance(row.get("handover_start_frame"), int)
+    start = int(row["handover_start_frame"]) if annotated else 0
     cfg = EpisodeConfig(safe_grasp=safe_grasp, seed=config.seed, start_frame=start)
     mass = true_mass_kg(rec)
     meta = {"source": impl.source, "stage": "run", "safe_grasp": safe_grasp,
@@ -60,11 +60,19 @@ def run_recording(
             raise InputError(f"--estimator {estimator}: estimates of {est.recording_id}, "
                              f"not of {rec.recording_id}")  # fmt: skip
         est_path = est.save(out / "estimates.npz")
+        start_source = "annotation" if annotated else "none"
+        guess = est.extra.get("handover_start_frame")
+        if not annotated and isinstance(guess, int) and guess >= 0:
+            # no annotation (a real recording as it comes): the estimator's own start frame
+            cfg = dataclasses.replace(cfg, start_frame=guess)
+            start_source = "estimated"
         result = run_episode(est, mass if math.isfinite(mass) else 0.0, cfg, log)
     doc = {
         "recording_id": rec.recording_id,
         "source": est.source,
         "outcome": result.outcome,
+        "handover_start_frame": cfg.start_frame,
+        "handover_start_source": start_source,
         "scores": {k: (v if math.isfinite(v) else None) for k, v in result.scores.items()},
         "estimates": str(est_path),
         "logs": [str(p) for p in log.paths.values()],
