@@ -162,14 +162,20 @@ def test_tracking_follows_a_moving_hand_without_new_palm_searches() -> None:
     from perception.mediapipe_hands import HandModels, HandTracker
 
     img = cv2.imread(str(FRAMES / "ccm_s2.png"))
-    tr = HandTracker(HandModels())
+    models = HandModels()
+    tr, twin = HandTracker(models), HandTracker(models)
     first = tr.step(img)
+    twin.step(img)
     assert len(first) == 2 and tr.palm_runs == 1
     for k in range(1, 4):  # the image slides 6 px right per frame
         m = np.float32([[1, 0, 6 * k], [0, 1, 0]])
         moved = cv2.warpAffine(img, m, (img.shape[1], img.shape[0]))
         hands = tr.step(moved)
+        again = twin.step(moved)  # deterministic: a second tracker gives the same bits
         assert len(hands) == 2
+        for a, b in zip(hands, again, strict=True):
+            np.testing.assert_array_equal(a.keypoints_px, b.keypoints_px)
+            assert (a.presence, a.p_right) == (b.presence, b.p_right)
     assert tr.palm_runs == 1  # both hands tracked: the palm model never ran again
     shift = np.mean([h.keypoints_px[0, 0] for h in hands]) - np.mean(
         [h.keypoints_px[0, 0] for h in first])  # fmt: skip
