@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -42,21 +40,23 @@ def test_model_file_missing_or_corrupt_is_one_line(tmp_path: Path) -> None:
         model_path("palm_detection_full.tflite", tmp_path)
 
 
-def test_perceive_without_models_exits_2_with_one_line(tmp_path: Path) -> None:
+def test_perceive_without_models_exits_2_with_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     """A recording with no keypoint files and no ground truth needs the real detector."""
+    from replay.cli import main
     from tests.perception.conftest import make_recording
 
     rec = make_recording(tmp_path / "ds")
     rec.ground_truth.unlink()
-    env = {"HANDOVER_MODEL_DIR": str(tmp_path / "nomodels"), "PATH": "/usr/bin:/bin"}
-    done = subprocess.run(
-        [str(Path(sys.executable).parent / "handover"), "perceive", str(tmp_path / "ds"),
-         "--out", str(tmp_path / "out"), "--no-log", "--no-progress", "--masks", "tracker"],
-        capture_output=True, text=True, env=env)  # fmt: skip
-    assert done.returncode == 2, done.stderr
-    lines = done.stderr.strip().splitlines()
+    monkeypatch.setenv("HANDOVER_MODEL_DIR", str(tmp_path / "nomodels"))
+    code = main(["perceive", str(tmp_path / "ds"), "--out", str(tmp_path / "out"),
+                 "--no-log", "--no-progress"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2, err
+    lines = err.strip().splitlines()
     assert len(lines) == 1 and "palm_detection_full.tflite: hand model file missing" in lines[0]
-    assert "make install" in lines[0] and "Traceback" not in done.stderr
+    assert "make install" in lines[0] and "Traceback" not in err
     assert not (tmp_path / "out" / "estimates.npz").exists()
 
 
@@ -183,18 +183,20 @@ def test_tracking_follows_a_moving_hand_without_new_palm_searches() -> None:
 
 
 @needs_models
-def test_hands_never_found_is_a_warning_and_an_event(tmp_path: Path) -> None:
+def test_hands_never_found_is_a_warning_and_an_event(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     """A recording without hands (the tiny one: a cup on a plain background) runs to the
     end with the real detector, warns on the terminal and logs ``hands_not_found``."""
+    from replay.cli import main
     from tests.perception.conftest import make_recording
 
     make_recording(tmp_path / "ds")
-    done = subprocess.run(
-        [str(Path(sys.executable).parent / "handover"), "perceive", str(tmp_path / "ds"),
-         "--out", str(tmp_path / "out"), "--no-progress", "--hands", "mediapipe"],
-        capture_output=True, text=True)  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    assert "warning: C1/s0_fi3_fu2_b0_l0: no hand found in 3D in any of 12 frames" in done.stderr
+    code = main(["perceive", str(tmp_path / "ds"), "--out", str(tmp_path / "out"),
+                 "--no-progress", "--hands", "mediapipe"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "warning: C1/s0_fi3_fu2_b0_l0: no hand found in 3D in any of 12 frames" in err
     from replay import schema
     from replay.episode import read_episode
 
