@@ -67,8 +67,17 @@ def _load(target: str) -> Command:
     return command
 
 
+def _describe(target: str) -> str:
+    """The one-line help of a command (its light module is imported; no heavy import)."""
+    try:
+        return _load(target).help.splitlines()[0]
+    except Exception:  # noqa: BLE001 - a broken plug-in must not break --help
+        return "(unavailable: its package does not import)"
+
+
 def _usage(commands: dict[str, str]) -> str:
-    names = "\n".join(f"  {name}" for name in commands)
+    width = max([len(n) for n in commands] + [8])
+    names = "\n".join(f"  {name:<{width}}  {_describe(t)}" for name, t in commands.items())
     return (
         "usage: handover COMMAND [ARGS...]\n\n"
         "Replay, re-score and debug human-to-robot handovers.\n\n"

@@ -25,7 +25,6 @@ import dataclasses
 import io
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +33,7 @@ from numpy.typing import NDArray
 
 from replay.containers import parse_ccm_name
 from replay.errors import InputError
+from replay.files import atomic_write_bytes as atomic_write_bytes  # re-exported (old home)
 
 CAMERAS: tuple[int, int] = (1, 2)  # the stereo pair: CCM view 1 and view 2
 
@@ -163,19 +163,6 @@ def _number(text: str) -> Any:
         except ValueError:
             pass
     return text
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temp file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 @dataclasses.dataclass(frozen=True)

@@ -54,23 +54,26 @@ def _open(out_dir: Path, stem: str, source_meta: dict[str, Any], meta: dict[str,
 def write_rescore_log(
     result: RescoreResult, params: ScoreParameters, out_dir: Path,
     source_meta: dict[str, Any] | None = None, formats: Sequence[str] = ("rrd", "mcap"),
+    stem: str | None = None,
 ) -> list[Path]:
-    """Write the new scores of one log as a derived log; returns the files written."""
+    """Write the new scores of one log as a derived log ``<stem>-rescored`` (stem: the
+    source's file stem unless given); returns the files written."""
     src = dict(source_meta or {"recording_id": result.recording_id, "run_id": result.run_id})
     meta = _metadata(src, result.path, "rescore",
                      {"rescore_parameters": dataclasses.asdict(params)})
-    with _open(out_dir, result.path.stem, src, meta, "rescored", formats) as log:
+    with _open(out_dir, stem or result.path.stem, src, meta, "rescored", formats) as log:
         log.log(schema.SCORES, result.scores.as_array(), step=ns_to_step(result.t_ns))
         return list(log.paths.values())
 
 
 def write_findings_log(
     source: Path, findings: Sequence[Finding], out_dir: Path, source_meta: dict[str, Any],
-    formats: Sequence[str] = ("rrd", "mcap"),
+    formats: Sequence[str] = ("rrd", "mcap"), stem: str | None = None,
 ) -> list[Path]:
-    """Write diagnosis findings as ``finding`` events on the source's timelines."""
+    """Write diagnosis findings as ``finding`` events on the source's timelines, to
+    ``<stem>-diagnosis`` (stem: the source's file stem unless given)."""
     meta = _metadata(source_meta, source, "diagnose", {"n_findings": len(findings)})
-    with _open(out_dir, source.stem, source_meta, meta, "diagnosis", formats) as log:
+    with _open(out_dir, stem or source.stem, source_meta, meta, "diagnosis", formats) as log:
         for f in sorted(findings, key=lambda x: (x.frame_start, x.kind)):
             d = f.as_dict()
             log.event("finding", frame=f.frame_start, level=f.severity, kind=f.kind,

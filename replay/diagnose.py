@@ -74,10 +74,11 @@ def detect_target_switching(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) ->
     """The grasp target jumping between disjoint parts of the safe region.
 
     A switch is a frame whose chosen interval ``[z_min_m, z_max_m]`` does not
-    overlap the previous frame's, or (without intervals) a grasp-target jump
-    above ``th.target_jump_m`` while the region has several parts. Switches
-    within ``th.merge_gap_frames`` are one finding; it is an error when a
-    robot–hand contact follows.
+    overlap the previous frame's while the region has two or more disjoint parts
+    in one of the two frames (``n_parts_1``: one region sliding as the hand moves
+    is not a switch), or (without intervals) a grasp-target jump above
+    ``th.target_jump_m``. Switches within ``th.merge_gap_frames`` are one
+    finding; it is an error when a robot–hand contact follows.
     """
     interval = channel(ep, schema.SAFE_REGION_INTERVAL)
     target = channel(ep, schema.GRASP_TARGET)
@@ -88,10 +89,12 @@ def detect_target_switching(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) ->
         valid = np.flatnonzero(~np.isnan(v[:, 0]))
         for a, b in zip(valid[:-1], valid[1:], strict=True):
             lo_a, hi_a, lo_b, hi_b = v[a, 0], v[a, 1], v[b, 0], v[b, 1]
-            if lo_b > hi_a + th.region_gap_m or hi_b < lo_a - th.region_gap_m:
+            disjoint = lo_b > hi_a + th.region_gap_m or hi_b < lo_a - th.region_gap_m
+            several = max(v[a, 2], v[b, 2]) >= 2 or np.isnan(v[b, 2])
+            if disjoint and several:
                 switches.append((int(frames[b]), {
                     "from_interval_m": [lo_a, hi_a], "to_interval_m": [lo_b, hi_b],
-                    "n_parts": v[b, 2]}))
+                    "n_parts": v[b, 2], "n_parts_before": v[a, 2]}))
     elif target is not None and len(target.frames) > 1:
         g = np.asarray(target.values, dtype=np.float64).reshape(-1, 3)
         jump = np.abs(np.diff(g[:, 2]))
@@ -197,13 +200,17 @@ def detect_slip_or_drop(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> lis
     the container contact force falling below ``th.lost_contact_n`` while the
     robot should hold it (between the release of the person's constraint and
     the robot's own release) — a short loss is a slip, a loss that lasts to
-    the release is a drop.
+    the release is a drop. A drop is an error; a slip is an error unless the container was
+    delivered all the same (then a warning).
     """
     found: dict[str, Finding] = {}
+    # a slip the container survived (delivered all the same) is for a person to look at
+    slip_severity = "warn" if outcome(ep) == "delivered" else "error"
     for kind in ("slip", "drop"):
         hits = events(ep, kind)
         if hits:
-            found[kind] = Finding(kind, hits[0][0], hits[-1][0], "error",
+            found[kind] = Finding(kind, hits[0][0], hits[-1][0],
+                                  slip_severity if kind == "slip" else "error",
                                   f"{kind} reported by the simulator", {"n_events": len(hits),
                                   "detail": hits[0][2].detail})
     start_ev = events(ep, "release_constraint")
@@ -227,13 +234,15 @@ def detect_slip_or_drop(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> lis
             kind = "drop" if to_end else "slip"
             ev = {"from_measurements": schema.CONTACT_FORCES.path,
                   "lost_s": span_ns / schema.NS_PER_S}
+            severity = slip_severity if kind == "slip" else "error"
             if kind in found:
                 found[kind] = Finding(kind, min(found[kind].frame_start, int(forces.frames[a])),
-                                      max(found[kind].frame_end, int(forces.frames[b])), "error",
-                                      found[kind].summary, {**found[kind].evidence, **ev})
+                                      max(found[kind].frame_end, int(forces.frames[b])),
+                                      severity, found[kind].summary,
+                                      {**found[kind].evidence, **ev})
             else:
                 found[kind] = Finding(
-                    kind, int(forces.frames[a]), int(forces.frames[b]), "error",
+                    kind, int(forces.frames[a]), int(forces.frames[b]), severity,
                     f"container contact lost for {span_ns / 1e9:.2f} s while held", ev)
     if outcome(ep) == "dropped" and "drop" not in found:
         f = last_frame(ep)
@@ -269,6 +278,75 @@ def detect_delivery_failure(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) ->
     return findings
 
 
+def _link_names(ep: Episode) -> list[str]:
+    geo = channel(ep, schema.ROBOT_LINK_GEOMETRY)
+    if geo is None or not len(geo.values):
+        return []
+    links = geo.values[-1].get("links", []) if isinstance(geo.values[-1], dict) else []
+    return [str(b.get("name", f"link{i}")) for i, b in enumerate(links)]
+
+
+def _links_involved(ep: Episode, first: int, last: int, column: int) -> dict[str, float]:
+    """Peak force (N) per robot link between frames ``first``..``last``: ``column`` 0 tables,
+    1 hands (from ROBOT_LINK_CONTACT_FORCES; {} when the log lacks it)."""
+    per_link = channel(ep, schema.ROBOT_LINK_CONTACT_FORCES)
+    names = _link_names(ep)
+    if per_link is None or not len(per_link.frames) or not names:
+        return {}
+    frames = np.asarray(per_link.frames)
+    rows = [np.asarray(v, np.float64) for v, f in zip(per_link.values, frames, strict=True)
+            if first <= f <= last]
+    n = len(names)
+    rows = [r for r in rows if r.size == 2 * n]
+    if not rows:
+        return {}
+    peak = np.max(np.stack(rows)[:, column * n:(column + 1) * n], axis=0)
+    return {names[i]: float(peak[i]) for i in np.argsort(-peak) if peak[i] > 0}
+
+
+def detect_robot_collision(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> list[Finding]:
+    """Robot links pressing on the tables or the person's hands (CONTACT_FORCES ``table_n``,
+    ``left_hand_n``, ``right_hand_n``; the links from ROBOT_LINK_CONTACT_FORCES).
+
+    A run of frames with a table force above ``th.robot_contact_n`` is a collision, an error
+    when it reaches ``th.robot_press_n`` (a real arm would stop or break something), else a
+    warning; a hand force above ``th.hand_collision_n`` is always an error (the robot hit
+    the person). Runs closer than ``th.merge_gap_frames`` are one finding.
+    """
+    forces = channel(ep, schema.CONTACT_FORCES)
+    if forces is None or not len(forces.frames):
+        return []
+    v = np.asarray(forces.values, dtype=np.float64)
+    frames = np.asarray(forces.frames)
+    findings: list[Finding] = []
+    for what, force, limit, column in (
+            ("table", v[:, 3], th.robot_contact_n, 0),
+            ("hand", np.fmax(v[:, 1], v[:, 2]), th.hand_collision_n, 1)):
+        hit = np.nan_to_num(force) > limit
+        if not hit.any():
+            continue
+        idx = np.flatnonzero(hit)
+        groups = merge_close([(int(frames[i]), int(frames[i])) for i in idx], th.merge_gap_frames)
+        for start, end in groups:
+            inside = (frames >= start) & (frames <= end)
+            peak = float(np.nanmax(force[inside]))
+            peak_frame = int(frames[inside][int(np.nanargmax(force[inside]))])
+            links = _links_involved(ep, start, end, column)
+            severity = "error" if what == "hand" or peak >= th.robot_press_n else "warn"
+            named = ", ".join(list(links)[:3]) or "links not logged"
+            target = "a table" if what == "table" else "the person's hand"
+            findings.append(Finding(
+                "robot_collision", start, end, severity,
+                f"robot pressed on {target} with up to {peak:.1f} N at frame {peak_frame} "
+                f"({named})",
+                {"with": "table" if what == "table" else "hands", "peak_force_n": peak,
+                 "peak_frame": peak_frame, "limit_n": limit, "links": links,
+                 "n_frames": int(np.unique(frames[inside & hit]).size),
+                 "source": schema.CONTACT_FORCES.path},
+            ))
+    return findings
+
+
 Detector = Callable[[Episode, Thresholds], list[Finding]]
 
 DETECTORS: dict[str, Detector] = {
@@ -278,6 +356,7 @@ DETECTORS: dict[str, Detector] = {
     "no_safe_region": detect_no_safe_region,
     "not_executed": detect_not_executed,
     "arm_cannot_follow": detect_arm_cannot_follow,
+    "robot_collision": detect_robot_collision,
     "slip_or_drop": detect_slip_or_drop,
     "delivery": detect_delivery_failure,
     "perception_sim_mismatch": detect_perception_sim_mismatch,

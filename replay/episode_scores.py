@@ -40,6 +40,21 @@ HumanDistance = Literal["min", "at-grasp"]
 HUMAN_DISTANCE_MODES: tuple[str, ...] = ("min", "at-grasp")
 
 
+PARAMETER_RANGES: tuple[tuple[str, float, float, bool], ...] = (
+    ("c", 0.5, 0.999999, True),
+    ("margin_m", 0.0, 1.0, True),
+    ("eta_m", 0.0, 10.0, True),
+    ("phi_rad", 0.0, math.pi, True),
+    ("a_max", 0.0, 1000.0, False),
+    ("mu", 0.0, 10.0, True),
+    ("g", 0.0, 100.0, True),
+)
+"""``(field, low, high, low excluded)`` of every :class:`ScoreParameters` number: values
+outside make no physical sense (a non-positive gravity, a tilt limit beyond upside down)."""
+PARAMETER_UNITS = {"c": "1", "margin_m": "m", "eta_m": "m", "phi_rad": "rad",
+                   "a_max": "m/s^2", "mu": "1", "g": "m/s^2"}
+
+
 @dataclasses.dataclass(frozen=True)
 class ScoreParameters:
     """Scoring parameters (DESIGN §4); units in the names, ``c`` and ``mu`` dimensionless."""
@@ -54,13 +69,12 @@ class ScoreParameters:
     human_distance: HumanDistance = "min"
 
     def __post_init__(self) -> None:
-        if not 0.5 < self.c < 1.0:
-            raise ValueError(f"c must be in (0.5, 1), got {self.c}")
-        for name in ("margin_m", "eta_m", "phi_rad", "mu"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not self.g + self.a_max > 0:
-            raise ValueError(f"g + a_max must be > 0, got {self.g + self.a_max}")
+        for name, lo, hi, lo_open in PARAMETER_RANGES:
+            v = getattr(self, name)
+            ok = (lo < v if lo_open else lo <= v) and v <= hi
+            if not (isinstance(v, int | float) and math.isfinite(v) and ok):
+                raise ValueError(f"{name} must be in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+                                 f" ({PARAMETER_UNITS[name]}), got {v}")
         if self.human_distance not in HUMAN_DISTANCE_MODES:
             raise ValueError(f"human_distance must be one of {HUMAN_DISTANCE_MODES}")
 

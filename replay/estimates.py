@@ -27,7 +27,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from replay.errors import InputError
+from replay.files import default_file_mode
 from replay.schema import FILLING_CLASSES, N_HAND_KEYPOINTS
+
+WHAT_ESTIMATES_ARE = ("give the estimates.npz that `handover perceive`/`run` writes (or "
+                      "`import-estimates` makes from a challenge CSV), or `oracle`")
 
 FloatArray = NDArray[np.float64]
 
@@ -150,6 +154,7 @@ class Estimates:
         try:
             with os.fdopen(fd, "wb") as f:
                 np.savez_compressed(f, meta=np.array(json.dumps(meta)), **arrays)
+            os.chmod(tmp, default_file_mode())
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -166,10 +171,11 @@ class Estimates:
             with np.load(path, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"]))
                 arrays: dict[str, Any] = {name: np.array(data[name]) for name in _ARRAYS}
-        except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
-            raise InputError(f"{path}: not a readable estimates file ({exc})") from None
+        except (OSError, ValueError, KeyError, json.JSONDecodeError):
+            raise InputError(f"{path}: not an estimates file; {WHAT_ESTIMATES_ARE}") from None
         if meta.get("format") != "handover.estimates/1":
-            raise InputError(f"{path}: not an estimates file (format {meta.get('format')!r})")
+            raise InputError(f"{path}: not an estimates file (format {meta.get('format')!r}); "
+                             f"{WHAT_ESTIMATES_ARE}")
         try:
             fields: dict[str, Any] = {name: float(meta[name]) for name in _SCALARS}
             fields.update(arrays)

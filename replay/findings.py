@@ -33,6 +33,7 @@ KINDS: tuple[str, ...] = (
     "no_safe_region",
     "not_executed",
     "arm_cannot_follow",
+    "robot_collision",
     "slip",
     "drop",
     "tip_over",

@@ -154,9 +154,11 @@ def rescore_episode(ep: Episode, params: ScoreParameters | None = None) -> Resco
     )
 
 
-def read_for_rescore(path: str | Path) -> Episode:
-    """Read only the entities rescore needs (never images)."""
-    return read_episode(path, entities=list(NEEDED), include_heavy=False)
+def read_for_rescore(path: str | Path, allow_truncated: bool = False) -> Episode:
+    """Read only the entities rescore needs (never images); ``allow_truncated`` reads the
+    complete prefix of a log whose writer was killed."""
+    return read_episode(path, entities=list(NEEDED), include_heavy=False,
+                        allow_truncated=allow_truncated)
 
 
 def rescore_file(path: str | Path, params: ScoreParameters | None = None) -> RescoreResult:
@@ -178,21 +180,21 @@ SCORE_COLUMNS: tuple[tuple[str, str], ...] = (
 
 def format_table(results: list[RescoreResult], failures: list[tuple[str, str]]) -> str:
     """Terminal table: one row per log (new scores, and whether they equal the live ones)."""
-    head = ["log", "outcome", *[short for _, short in SCORE_COLUMNS], "live"]
+    head = ["log", "recording", "outcome", *[short for _, short in SCORE_COLUMNS], "live"]
     rows = []
     for r in results:
         vals = [getattr(r.scores, name) for name, _ in SCORE_COLUMNS]
         live = "none" if r.live is None else ("same" if r.matches_live else "differs")
-        rows.append([r.path.name, r.outcome or "-",
+        rows.append([r.path.name, r.recording_id or "-", r.outcome or "-",
                      *("NE" if math.isnan(v) else f"{v:.4f}" for v in vals), live])
     for path, message in failures:
-        rows.append([Path(path).name, "ERROR", message] + [""] * (len(head) - 3))
-    widths = [max([len(h), *(len(row[i]) for row in rows if row[1] != "ERROR")])
+        rows.append([Path(path).name, "", "ERROR", message] + [""] * (len(head) - 4))
+    widths = [max([len(h), *(len(row[i]) for row in rows if row[2] != "ERROR")])
               for i, h in enumerate(head)]
     lines = ["  ".join(h.ljust(w) for h, w in zip(head, widths, strict=True))]
     for row in rows:
-        if row[1] == "ERROR":
-            lines.append(f"{row[0].ljust(widths[0])}  ERROR  {row[2]}")
+        if row[2] == "ERROR":
+            lines.append(f"{row[0].ljust(widths[0])}  ERROR  {row[3]}")
         else:
             lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)))
     return "\n".join(lines)

@@ -343,6 +343,12 @@ CONTACT_FORCES = Entity(
     "sim/contact_forces", Kind.VECTOR, T, "Sum of contact normal forces on the robot.",
     fields=("container_n", "left_hand_n", "right_hand_n", "table_n"),
 )  # fmt: skip
+ROBOT_LINK_CONTACT_FORCES = Entity(
+    "sim/robot_contact_forces", Kind.VECTOR, T,
+    "Per robot link, in the order of ROBOT_LINK_GEOMETRY's links (L of them): Σ contact normal "
+    "force against the tables (first L values), then against the person's hands (next L), N.",
+    unit="_n",
+)  # fmt: skip
 HAND_DISTANCE = Entity(
     "sim/robot_hand_distance", Kind.VECTOR, T,
     "Closest robot-hand distance, clamped at 0.", fields=("left_m", "right_m", "min_m"),

@@ -41,6 +41,10 @@ class Thresholds:
     keypoint_jump_m: float = 0.08  # median keypoint displacement per frame
     missing_fraction_1: float = 0.5  # a hand with more keypoints missing counts as missing
     swap_ratio_1: float = 0.5  # cross-assignment this much cheaper than keeping sides = swap
+    # robot collisions (robot links against the tables or the person's hands)
+    robot_contact_n: float = 5.0  # a robot–environment contact above this is a collision
+    robot_press_n: float = 50.0  # ...and an error when it presses this hard (protective stop)
+    hand_collision_n: float = 1.0  # a robot–hand contact above this is a collision (error)
     # perception–simulation mismatch
     hand_container_far_m: float = 0.20  # container centroid to the closest hand keypoint
     handover_window_frames: int = 30  # frames before the grasp (or the end) examined

@@ -92,14 +92,15 @@ def relog(ep: Episode, sink: object, prefix: str = "") -> None:
     sink.flush()
 
 
-def to_rrd(sources: Sequence[str | Path], out: Path) -> Path:
+def to_rrd(sources: Sequence[str | Path], out: Path, allow_truncated: bool = False) -> Path:
     """Write ``sources`` (``.rrd``/``.mcap``, images included) into one ``.rrd`` at ``out``.
 
     One source: its entities as they are. Two: under the prefixes ``a``/``b``.
     """
     from replay.log.rerun_sink import RerunSink
 
-    episodes = [read_episode(s, include_heavy=True) for s in sources]
+    episodes = [read_episode(s, include_heavy=True, allow_truncated=allow_truncated)
+                for s in sources]
     ids = [str(ep.metadata.get("run_id") or Path(ep.path).stem) for ep in episodes]
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".partial")
@@ -124,17 +125,24 @@ def to_rrd(sources: Sequence[str | Path], out: Path) -> Path:
     return out
 
 
-def prepare(logs: Sequence[str | Path], work_dir: Path) -> list[Path]:
+def needs_conversion(logs: Sequence[str | Path]) -> bool:
+    """True unless ``logs`` is one ``.rrd`` the viewer can open as it is."""
+    return not (len(logs) == 1 and Path(logs[0]).suffix == ".rrd")
+
+
+def prepare(logs: Sequence[str | Path], work_dir: Path | None,
+            allow_truncated: bool = False) -> list[Path]:
     """The files to hand to the viewer: the ``.rrd`` itself, or a converted/combined
-    ``.rrd`` in ``work_dir``."""
+    ``.rrd`` in ``work_dir`` (``None``: only check the inputs, convert nothing)."""
     paths = [Path(p) for p in logs]
     for p in paths:  # fail early, one line, on unreadable input
-        read_episode(p, entities=[schema.META_RUN.path])
-    if len(paths) == 1 and paths[0].suffix == ".rrd":
+        read_episode(p, entities=[schema.META_RUN.path], allow_truncated=allow_truncated)
+    if not needs_conversion(paths) or work_dir is None:
         return paths
     if len(paths) == 1:
-        return [to_rrd(paths, work_dir / f"{paths[0].stem}.rrd")]
-    return [to_rrd(paths, work_dir / f"{paths[0].stem}-vs-{paths[1].stem}.rrd")]
+        return [to_rrd(paths, work_dir / f"{paths[0].stem}.rrd", allow_truncated)]
+    return [to_rrd(paths, work_dir / f"{paths[0].stem}-vs-{paths[1].stem}.rrd",
+                   allow_truncated)]
 
 
 def viewer_command(files: Sequence[Path]) -> list[str]:
@@ -142,9 +150,21 @@ def viewer_command(files: Sequence[Path]) -> list[str]:
     return [rerun_binary() or "rerun", *(str(f) for f in files)]
 
 
-def no_display_message(files: Sequence[Path]) -> str:
-    """What to do without a display."""
+def no_display_message(files: Sequence[Path], frame: int | None = None,
+                       converted: bool = True) -> str:
+    """What to do without a display (``converted=False``: ``files`` are the inputs, which
+    still need ``--work-dir`` to become one ``.rrd``; ``frame``: the frame asked for)."""
+    head = "no display ($DISPLAY and $WAYLAND_DISPLAY are unset), so no viewer was started."
+    if not converted:
+        names = " ".join(str(f) for f in files)
+        return (f"{head}\nThese logs need converting to one .rrd first: "
+                f"handover view {names} --work-dir DIR (keeps DIR/*.rrd to open elsewhere)"
+                + (f"\n--frame {frame}: go to frame {frame} on the timeline once it is open"
+                   if frame is not None else ""))
     cmd = " ".join(viewer_command(files))
-    return (f"no display ($DISPLAY and $WAYLAND_DISPLAY are unset), so no viewer was started.\n"
+    return (f"{head}\n"
             f"Open it on a machine with a display:   {cmd}\n"
-            f"or serve it to a browser from here:    {cmd} --web-viewer")
+            f"or serve it to a browser from here:    {cmd} --web-viewer"
+            + (f"\n--frame {frame}: no viewer to move here; once it is open, go to frame "
+               f"{frame} on the `frame` timeline (or run `handover view ... --frame {frame}` "
+               "where there is a display)" if frame is not None else ""))

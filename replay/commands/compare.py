@@ -19,6 +19,7 @@ import json
 import sys
 
 from replay.cli import Command
+from replay.commands._batch import add_reading_arguments
 
 HELP = "compare a run log with a golden log, entity by entity, within tolerances"
 
@@ -30,6 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tolerances", metavar="FILE", default=None,
                         help="TOML or JSON tolerance file (defaults per unit suffix otherwise)")
     parser.add_argument("--json", action="store_true", help="JSON on stdout instead of text")
+    add_reading_arguments(parser, progress=False)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,8 +41,8 @@ def run(args: argparse.Namespace) -> int:
     from replay.tolerances import load_tolerances
 
     tolerances = load_tolerances(args.tolerances)
-    golden = read_episode(args.golden)
-    candidate = read_episode(args.candidate)
+    golden = read_episode(args.golden, allow_truncated=args.allow_truncated)
+    candidate = read_episode(args.candidate, allow_truncated=args.allow_truncated)
     result = compare_episodes(golden, candidate, tolerances)
     if args.json:
         json.dump({"golden": args.golden, "candidate": args.candidate, **result.as_dict()},

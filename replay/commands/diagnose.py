@@ -1,4 +1,5 @@
-"""``handover diagnose LOG... [--json] [--out-log DIR]``: automatic failure analysis.
+"""``handover diagnose LOG... [--json] [--out-log DIR] [--fail-on warn|error]``: automatic
+failure analysis.
 
 Examples::
 
@@ -7,8 +8,13 @@ Examples::
     handover diagnose out/run.rrd --out-log dx/     # + dx/run-diagnosis.{rrd,mcap}: findings
                                                     #   as "finding" events on the timelines
 
-Exit status: 0 when every log was diagnosed (findings or not), 2 when any
-could not be read (the others are still reported).
+    handover diagnose out/run.mcap --fail-on error  # exit 1 when the handover failed (CI gate)
+
+Severity: ``error`` = the handover failed (NE, drop, tip-over, robot pressing on
+the person, ...), ``warn`` = a person should look at it, ``info`` = for the record.
+
+Exit status: 2 when any log could not be read (the others are still reported);
+else 1 with ``--fail-on S`` when any finding has severity S or worse; else 0.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import sys
 from typing import TYPE_CHECKING
 
 from replay.cli import Command
+from replay.commands._batch import add_reading_arguments
 
 if TYPE_CHECKING:
     from replay.findings import Finding
@@ -31,14 +38,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("logs", nargs="+", metavar="LOG", help=".rrd or .mcap run logs")
     parser.add_argument("--json", action="store_true", help="JSON on stdout instead of text")
     parser.add_argument("--out-log", metavar="DIR", default=None,
-                        help="also write a derived log with the findings as events per input")
+                        help="also write a derived log with the findings as events per input "
+                             "(DIR/<name>-diagnosis.{rrd,mcap}; same-named inputs are kept apart)")
+    parser.add_argument("--fail-on", choices=("warn", "error"), default=None,
+                        help="exit 1 when a finding of this severity or worse exists "
+                             "(default: findings never change the exit status)")
+    add_reading_arguments(parser)
 
 
-def format_findings(path: str, findings: list[Finding]) -> str:
-    """Terminal text for one log."""
+def format_findings(path: str, findings: list[Finding], recording_id: str = "") -> str:
+    """Terminal text for one log (its recording id in brackets when known)."""
+    name = f"{path} [{recording_id}]" if recording_id else path
     if not findings:
-        return f"{path}: no findings"
-    lines = [f"{path}: {len(findings)} finding(s)"]
+        return f"{name}: no findings"
+    lines = [f"{name}: {len(findings)} finding(s)"]
     for f in findings:
         lines.append(f"  {f.severity:<5}  {f.kind:<24} frames {f.frames:<9}  {f.summary}")
     return "\n".join(lines)
@@ -46,17 +59,18 @@ def format_findings(path: str, findings: list[Finding]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Diagnose every log; per-file results, exit 2 at the end if any failed."""
-    from pathlib import Path
-
     from replay.commands._batch import run_batch
     from replay.diagnose import diagnose
     from replay.errors import InputError
+    from replay.files import output_dir, unique_stems
+    from replay.findings import SEVERITIES
     from replay.log import read_episode
 
-    out_dir = Path(args.out_log) if args.out_log else None
+    out_dir = output_dir(args.out_log, "--out-log") if args.out_log else None
+    stems = dict(zip(args.logs, unique_stems(args.logs), strict=True))
 
-    def work(path: str) -> tuple[str, list[Finding], list[str]]:
-        ep = read_episode(path)
+    def work(path: str) -> tuple[str, list[Finding], list[str], str]:
+        ep = read_episode(path, allow_truncated=args.allow_truncated)
         if len(ep.channels) <= 1:
             raise InputError(f"{path}: no handover entities in this log; "
                              "is it a handover run log?")
@@ -66,26 +80,33 @@ def run(args: argparse.Namespace) -> int:
             from replay.derived_log import write_findings_log
 
             written = [str(p) for p in write_findings_log(ep.path, findings, out_dir,
-                                                          ep.metadata)]
-        return path, findings, written
+                                                          ep.metadata, stem=stems[path])]
+        return path, findings, written, str(ep.metadata.get("recording_id", ""))
 
-    done, failures = run_batch(args.logs, work, progress="diagnose")
+    done, failures = run_batch(args.logs, work,
+                               progress=None if args.no_progress else "diagnose")
     if args.json:
         doc = {
-            "results": [{"path": p, "findings": [f.as_dict() for f in fs], "derived_logs": w}
-                        for p, fs, w in done],
+            "results": [{"path": p, "recording_id": rid, "findings": [f.as_dict() for f in fs],
+                         "derived_logs": w} for p, fs, w, rid in done],
             "failures": [{"path": p, "error": m} for p, m in failures],
         }
         json.dump(doc, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
-        for p, fs, written in done:
-            print(format_findings(p, fs))
+        for p, fs, written, rid in done:
+            print(format_findings(p, fs, rid))
             for w in written:
                 print(f"  wrote {w}")
         for p, m in failures:
             print(f"{p}: ERROR {m}")
-    return 2 if failures else 0
+    if failures:
+        return 2
+    if args.fail_on:
+        level = SEVERITIES.index(args.fail_on)
+        if any(SEVERITIES.index(f.severity) >= level for _, fs, _, _ in done for f in fs):
+            return 1
+    return 0
 
 
 COMMAND = Command("diagnose", HELP, add_arguments, run)

@@ -18,6 +18,7 @@ import sys
 from typing import TYPE_CHECKING
 
 from replay.cli import Command
+from replay.commands._batch import add_reading_arguments
 
 if TYPE_CHECKING:
     from replay.rescore import RescoreResult
@@ -38,24 +39,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"delivery distance limit eta, m ({d.eta_m})")
     parser.add_argument("--phi-rad", type=float, default=d.phi_rad,
                         help=f"delivery tilt limit phi, rad ({d.phi_rad:.4f})")
-    parser.add_argument("--a-max", type=float, default=d.a_max,
-                        help=f"maximum acceleration, m/s^2 ({d.a_max})")
+    parser.add_argument("--a-max-m-s2", "--a-max", dest="a_max", type=float, default=d.a_max,
+                        help=f"maximum acceleration a_max, m/s^2 ({d.a_max}; "
+                             "--a-max is the old spelling)")
     parser.add_argument("--mu", type=float, default=d.mu, help=f"friction coefficient ({d.mu})")
-    parser.add_argument("--g", type=float, default=d.g, help=f"gravity, m/s^2 ({d.g})")
+    parser.add_argument("--g-m-s2", "--g", dest="g", type=float, default=d.g,
+                        help=f"gravity g, m/s^2 ({d.g}; --g is the old spelling)")
     parser.add_argument("--human-distance", choices=HUMAN_DISTANCE_MODES, default="min",
                         help="robot-hand distance for psi_h: minimum over the run or at the grasp")
     parser.add_argument("--json", action="store_true", help="JSON on stdout instead of a table")
     parser.add_argument("--out-log", metavar="DIR", default=None,
-                        help="also write a derived log with the new scores per input")
+                        help="also write a derived log with the new scores per input "
+                             "(DIR/<name>-rescored.{rrd,mcap}; same-named inputs are kept apart)")
+    add_reading_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Re-score every log; per-file results, exit 2 at the end if any failed."""
-    from pathlib import Path
-
     from replay.commands._batch import run_batch
     from replay.episode_scores import ScoreParameters
     from replay.errors import InputError
+    from replay.files import output_dir, unique_stems
     from replay.rescore import format_table, read_for_rescore, rescore_episode
 
     try:
@@ -64,10 +68,11 @@ def run(args: argparse.Namespace) -> int:
                                  human_distance=args.human_distance)
     except ValueError as exc:
         raise InputError(f"bad parameter: {exc}") from None
-    out_dir = Path(args.out_log) if args.out_log else None
+    out_dir = output_dir(args.out_log, "--out-log") if args.out_log else None
+    stems = dict(zip(args.logs, unique_stems(args.logs), strict=True))
 
     def work(path: str) -> tuple[RescoreResult, list[str]]:
-        ep = read_for_rescore(path)
+        ep = read_for_rescore(path, allow_truncated=args.allow_truncated)
         if not ep.channels:
             raise InputError(f"{path}: no handover entities in this log; "
                              "is it a handover run log?")
@@ -76,10 +81,12 @@ def run(args: argparse.Namespace) -> int:
         if out_dir is not None:
             from replay.derived_log import write_rescore_log
 
-            written = [str(p) for p in write_rescore_log(result, params, out_dir, ep.metadata)]
+            written = [str(p) for p in write_rescore_log(result, params, out_dir, ep.metadata,
+                                                         stem=stems[path])]
         return result, written
 
-    done, failures = run_batch(args.logs, work, progress="rescore")
+    done, failures = run_batch(args.logs, work,
+                               progress=None if args.no_progress else "rescore")
     if args.json:
         import dataclasses
 

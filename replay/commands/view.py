@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 
 from replay.cli import Command
+from replay.commands._batch import add_reading_arguments
 
 HELP = "open one log (or two, side by side) in the Rerun viewer"
 
@@ -28,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where converted/combined files go (default: a temp folder)")
     parser.add_argument("--wait", action="store_true",
                         help="wait for the viewer to close instead of returning at once")
+    add_reading_arguments(parser, progress=False)
 
 
 def _at_frame(files: list[str], frame: int, binary: str) -> int:
@@ -65,8 +67,10 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from replay.errors import InputError
+    from replay.files import output_dir
     from replay.view import (
         has_display,
+        needs_conversion,
         no_display_message,
         prepare,
         rerun_binary,
@@ -76,11 +80,18 @@ def run(args: argparse.Namespace) -> int:
     if len(args.logs) > 2:
         raise InputError(f"view takes one or two logs, got {len(args.logs)}; "
                          "compare more with `handover compare`")
-    work = Path(args.work_dir) if args.work_dir else Path(tempfile.mkdtemp(prefix="handover-view-"))
-    files = prepare(args.logs, work)
+    if args.frame is not None and args.frame < 0:
+        raise InputError(f"--frame {args.frame}: a frame index is >= 0")
+    work = output_dir(args.work_dir, "--work-dir") if args.work_dir else None
     if not has_display():
-        print(no_display_message(files))
+        # nothing to open here: convert only into a folder the user named (no temp left)
+        files = prepare(args.logs, work, args.allow_truncated)
+        converted = work is not None or not needs_conversion(args.logs)
+        print(no_display_message(files, args.frame, converted))
         return 0
+    if work is None and needs_conversion(args.logs):
+        work = Path(tempfile.mkdtemp(prefix="handover-view-"))
+    files = prepare(args.logs, work, args.allow_truncated)
     binary = rerun_binary()
     if binary is None:
         raise InputError("no `rerun` viewer binary beside this Python or on PATH; install the "

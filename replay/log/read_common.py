@@ -13,8 +13,8 @@ from replay.schema import HEAVY_KINDS, Entity
 
 def read_hint() -> str:
     """What to do with a truncated file."""
-    return ("read_episode(..., allow_truncated=True) or `handover inspect --allow-truncated` "
-            "reads its complete prefix")  # fmt: skip
+    return ("--allow-truncated (every command that reads logs) or "
+            "read_episode(..., allow_truncated=True) reads its complete prefix")  # fmt: skip
 
 
 def check_header(path: Path, header: Mapping[str, Any]) -> None:

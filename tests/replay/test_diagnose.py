@@ -62,7 +62,7 @@ POSITIVE = [
     (dx.detect_no_safe_region, "no_region", "no_safe_region", (20, 70), "error"),
     (dx.detect_not_executed, "no_region", "not_executed", None, "error"),
     (dx.detect_arm_cannot_follow, "arm_stuck", "arm_cannot_follow", (30, 30), "error"),
-    (dx.detect_slip_or_drop, "slip", "slip", (100, 105), "error"),
+    (dx.detect_slip_or_drop, "slip", "slip", (100, 105), "warn"),  # delivered all the same
     (dx.detect_slip_or_drop, "drop", "drop", (100, 137), "error"),
     (dx.detect_delivery_failure, "tip_over", "tip_over", (138, 138), "error"),
     (dx.detect_delivery_failure, "miss", "missed_delivery", (138, 138), "error"),
