@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -136,6 +137,7 @@ def _finish(
     n2, w2, h2, _, _ = probe_video(videos[1])
     if (w, h) != (w2, h2):
         raise InputError(f"{videos[1]}: size {w2}x{h2} differs from view 1's {w}x{h}")
+    check_view_lengths(videos, n1, n2)
     cals = tuple(dataclasses.replace(_calibration(c), width_px=w, height_px=h) for c in calibs)
     return Recording(
         recording_id=rid,
@@ -151,6 +153,26 @@ def _finish(
         codec=codec,
         keypoint_dirs=keypoint_dirs,
     )
+
+
+MAX_VIEW_LENGTH_DIFF_FRAMES = 2
+"""Views this many frames apart or less (a real camera dropping a frame at the end) are
+used up to the shorter with a warning; more is an error (a cut or broken video)."""
+
+
+def check_view_lengths(videos: tuple[Path, Path], n1: int, n2: int) -> None:
+    """Never drop frames silently: views of different lengths give a one-line warning on
+    stderr (≤ :data:`MAX_VIEW_LENGTH_DIFF_FRAMES` apart) or an :class:`InputError`."""
+    if n1 == n2:
+        return
+    longer, n_long, n_short = (videos[0], n1, n2) if n1 > n2 else (videos[1], n2, n1)
+    msg = (f"{longer}: {n_long} frames, but the other view has {n_short}; "
+           f"view 1 has {n1}, view 2 has {n2}")
+    if n_long - n_short > MAX_VIEW_LENGTH_DIFF_FRAMES:
+        raise InputError(f"{msg}: the two views must cover the same frames (a cut or broken "
+                         "video?); re-export or trim both to the same length")
+    print(f"warning: {msg}: using the first {n_short} frames of both "
+          f"({n_long - n_short} dropped)", file=sys.stderr)
 
 
 def open_recording(arg: str | os.PathLike[str]) -> Recording:

@@ -204,9 +204,19 @@ def _from_ccm(obj: Any, path: Path, stream: str) -> CameraCalibration:
             f"{path}: not a CCM calibration (expected [intrinsics, extrinsics] with "
             f"'{stream}' K, rvec, tvec: {exc})"
         ) from None
+    check_finite(path, stream, k, r, t)
     if not np.allclose(r @ r.T, np.eye(3), atol=1e-4):
         raise InputError(f"{path}: extrinsic rotation of '{stream}' is not orthonormal")
     return from_extrinsics(k, r, t)
+
+
+def check_finite(path: Path, stream: str, k: FloatArray, r: FloatArray, t: FloatArray) -> None:
+    """:class:`InputError` (one line) when an intrinsic or extrinsic number is NaN/inf."""
+    for name, arr in (("intrinsics K", k), ("extrinsic rotation", r),
+                      ("extrinsic translation", t)):
+        if not np.isfinite(arr).all():
+            raise InputError(f"{path}: non-finite {name} of '{stream}' (NaN or inf); "
+                             "the calibration is broken: use the recording's original file")
 
 
 def _from_json(path: Path) -> CameraCalibration:
@@ -214,9 +224,13 @@ def _from_json(path: Path) -> CameraCalibration:
         doc = json.loads(path.read_text())
         k = np.asarray(doc["k"], dtype=np.float64)
         if "rotation" in doc:
-            cal = from_extrinsics(k, np.asarray(doc["rotation"]), np.asarray(doc["translation_m"]))
+            r = np.asarray(doc["rotation"], dtype=np.float64)
+            t = np.asarray(doc["translation_m"], dtype=np.float64)
+            check_finite(path, "json", k, r, t)
+            cal = from_extrinsics(k, r, t)
         else:
             w = np.asarray(doc["world_from_camera"], dtype=np.float64)
+            check_finite(path, "json", k, w[:3, :3], w[:3, 3])
             cfw = invert_rigid(w)
             cal = from_extrinsics(k, cfw[:3, :3], cfw[:3, 3])
         width = int(doc.get("width_px", CCM_WIDTH_PX))

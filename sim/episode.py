@@ -214,6 +214,9 @@ def _simulate(
         q_cmd = q_next
         frame += 1
         _after_frame(st, scene, cfg, body, flog, frame, q_min_bottom)
+        if st.contact_stop:  # pressing on the table: command where the arm is, not deeper
+            q_cmd, st.contact_stop = scene.joint_angles(), False
+            st.velocity = np.zeros(3)
     if st.phase not in ("approach", "done") and math.isnan(st.alpha):
         # ran out of time after the grasp: measure where the container is now
         _measure_delivery(st, scene, cfg, body, flog, q_min_bottom)
@@ -225,6 +228,13 @@ def _simulate(
     st.min_dist = min(st.min_dist, flog.min_distance)
     return _finish(log, st, est, true_mass, cfg)
 
+
+PLACE_CLEARANCE_M = 0.005
+"""Height of the container's bottom above the delivery target when it is let go, m."""
+GRIPPER_CLEARANCE_M = 0.01
+"""Least height of the gripper's lowest point above the table top at the delivery, m."""
+TABLE_STOP_N = 5.0
+"""A robot–table contact force that ends the descent at once (release where it is), N."""
 
 IK_RESIDUAL_WARN_M = 0.01
 """An IK solution leaving the TCP this far from the commanded point: the arm cannot follow."""
@@ -280,7 +290,11 @@ def _physics_step(
                 centroid, quat = body.centroid_pose()
                 bottom = centroid + _rot_z(quat) * q_bottom
                 offset = tcp_now - bottom
-                tgt = np.asarray(scene.config.delivery_target_m) + offset + [0, 0, 0.005]
+                # the container's bottom 5 mm above the target and the tool's links 1 cm above
+                # the table top (a wrist or pad reaching below the bottom: let go from higher)
+                below = float(bottom[2]) - flog.tool_lowest_z()
+                lift = max(PLACE_CLEARANCE_M, below + GRIPPER_CLEARANCE_M)
+                tgt = np.asarray(scene.config.delivery_target_m) + offset + [0, 0, lift]
                 # out of the person's hand along the tool axis first, then up and over
                 back = tcp_now + np.array([0.0, 0.12, 0.0])
                 st.waypoints = [back, back + [0, 0, 0.08], tgt + [0, 0, 0.10], tgt]
@@ -348,7 +362,9 @@ def _after_frame(
         tcp, _ = scene.tcp_pose()
         near = len(st.waypoints) == 1 and np.linalg.norm(tcp - st.waypoints[0]) < 0.015
         still = float(np.linalg.norm(tcp - prev)) < 0.0005
-        done_moving = near and still
+        touching = len(st.waypoints) == 1 and flog.table_force_now > TABLE_STOP_N
+        st.contact_stop = touching  # stop descending on contact (the loop holds the arm here)
+        done_moving = (near and still) or touching
         timeout = (st.step - flog.phase_step) > cfg.deliver_timeout_s * 240
         if st.phase == "deliver" and (done_moving or timeout):
             scene.command_gripper(rm.GRIPPER_STROKE_M, 20.0)

@@ -49,6 +49,8 @@ class FrameLogger:
         self.min_distance = math.inf
         self.min_distance_now = math.inf
         self.hand_force_now = 0.0
+        self.link_forces_now = np.zeros(2 * len(_BOXES))
+        self.table_force_now = 0.0
         self.phase_step = 0
         self.commanded_width = rm.GRIPPER_STROKE_M
         self.effort = 0.0
@@ -86,20 +88,35 @@ class FrameLogger:
         self.log.log(schema.GRASP_TARGET, region.target_m.reshape(1, 3), frame=frame)
 
     def _forces(self) -> list[float]:
+        """CONTACT_FORCES row; also keeps the per-link table/hand forces of the same query."""
         sc = self.scene
-        by_body = sc.contact_forces_by_body()
+        contacts = sc.robot_contacts()
+        by_body: dict[int, float] = {}
+        per_link = np.zeros((2, len(_BOXES)))  # tables, hands × links (base = row index 0)
+        hand_bodies = {b for h in self.hands if h is not None for b in h.body_ids}
+        tables = set(sc.tables)
+        for link, other, force in contacts:
+            by_body[other] = by_body.get(other, 0.0) + force
+            if other in tables or other in hand_bodies:
+                per_link[0 if other in tables else 1, min(link + 1, len(_BOXES) - 1)] += force
+        self.link_forces_now = per_link.reshape(-1)
         hands = [
             sum(by_body.get(b, 0.0) for b in h.body_ids) if h is not None else 0.0
             for h in self.hands
         ]
         self.hand_force_now = hands[0] + hands[1]
         table = sum(by_body.get(t, 0.0) for t in sc.tables)
+        self.table_force_now = table
         return [by_body.get(sc.container, 0.0), hands[0], hands[1], table]
+
+    def _log_forces(self, step: int) -> None:
+        self.log.log(schema.CONTACT_FORCES, self._forces(), step=step)
+        self.log.log(schema.ROBOT_LINK_CONTACT_FORCES, self.link_forces_now, step=step)
 
     def step_forces(self, step: int, commanded_width_m: float, effort: float) -> None:
         """Per-step log of contact forces and the gripper (grasp and hold phases)."""
         self.commanded_width, self.effort = commanded_width_m, effort
-        self.log.log(schema.CONTACT_FORCES, self._forces(), step=step)
+        self._log_forces(step)
         self.log.log(
             schema.GRIPPER, [self.scene.gripper_width(), commanded_width_m, effort], step=step
         )
@@ -121,7 +138,7 @@ class FrameLogger:
         self.log.log(schema.ROBOT_JOINTS, sc.joint_angles(), step=step)
         self.log.log(schema.ROBOT_LINKS, sc.link_poses(), step=step)  # link frames
         if step != self._last_force_step:
-            self.log.log(schema.CONTACT_FORCES, self._forces(), step=step)
+            self._log_forces(step)
             self.log.log(
                 schema.GRIPPER, [sc.gripper_width(), self.commanded_width, self.effort], step=step
             )
@@ -131,6 +148,21 @@ class FrameLogger:
         self.log.log(schema.HAND_DISTANCE, dist, step=step)
         centroid, quat = self.body.centroid_pose()
         self.log.log(schema.SIM_CONTAINER_POSE, np.concatenate([centroid, quat]), step=step)
+
+    def tool_lowest_z(self) -> float:
+        """Lowest world z of the links that move with the tool (the wrist's last two links,
+        the gripper and its fingers; their boxes enclose the collision shapes), m."""
+        poses = self.link_box_poses()
+        low = math.inf
+        for i, box in enumerate(_BOXES):
+            if box.name not in ("wrist_2", "wrist_3", "gripper", "finger_left", "finger_right"):
+                continue
+            x, y, z, w = poses[i, 3:]
+            rot_row_z = np.array([2 * (x * z - y * w), 2 * (y * z + x * w),
+                                  1 - 2 * (x * x + y * y)])  # z row of the rotation
+            reach = float(np.abs(rot_row_z) @ np.asarray(box.half_size_m, dtype=np.float64))
+            low = min(low, float(poses[i, 2]) - reach)
+        return low
 
     def link_box_poses(self) -> FloatArray:
         """World poses (L, 7) of the box centres of the robot's links (link pose ∘ offset)."""

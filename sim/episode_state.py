@@ -87,6 +87,7 @@ class State:
     beta: float = math.nan
     outcome: str = ""
     hand_touched: bool = False
+    contact_stop: bool = False  # the delivery descent touched a table: hold the arm there
     too_wide: bool = False
     velocity: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(3))
     prev_tcp: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(3))

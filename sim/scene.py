@@ -194,9 +194,16 @@ class Scene:
     def contact_forces_by_body(self) -> dict[int, float]:
         """Σ |normal force| of the robot's contacts, per other body id, N (one query)."""
         out: dict[int, float] = {}
+        for _, other, force in self.robot_contacts():
+            out[other] = out.get(other, 0.0) + force
+        return out
+
+    def robot_contacts(self) -> list[tuple[int, int, float]]:
+        """``(robot link index (-1 base), other body id, |normal force| N)`` per contact point."""
+        out = []
         for c in p.getContactPoints(self.robot, physicsClientId=self.client):
-            other = c[2] if c[1] == self.robot else c[1]
-            out[other] = out.get(other, 0.0) + abs(c[9])
+            mine = c[1] == self.robot
+            out.append((c[3] if mine else c[4], c[2] if mine else c[1], abs(c[9])))
         return out
 
     def finger_contacts(self) -> int:

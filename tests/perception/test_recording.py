@@ -72,3 +72,25 @@ def test_bad_arguments_are_one_line_errors(tmp_path: Path) -> None:
         open_recording(tmp_path / "nothing" / "here")
     with pytest.raises(InputError, match="not a recording"):
         open_recording(tmp_path)
+
+
+def test_views_of_different_lengths_are_said_never_dropped_silently(
+    tiny_recording: RecordingPaths, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A view cut short is an error (one line naming both lengths); a frame or two less, as a
+    real camera may drop at the end, is a warning saying how many frames are dropped."""
+    from tests.perception.conftest import write_video
+
+    for cut, ok in ((N_FRAMES - 1, True), (N_FRAMES // 3, False)):
+        root = tmp_path / f"cut{cut}"
+        shutil.copytree(tiny_recording.root, root)
+        rec = RecordingPaths(root, tiny_recording.container_id, tiny_recording.stem)
+        frames = [np.full((H, W, 3), 40, np.uint8) for _ in range(cut)]
+        write_video(rec.video(2), frames, "libx264")
+        if ok:
+            assert open_recording(rec.video(1)).n_frames == cut
+            err = capsys.readouterr().err
+            assert "warning" in err and f"view 2 has {cut}" in err and "1 dropped" in err
+        else:
+            with pytest.raises(InputError, match=f"view 1 has {N_FRAMES}, view 2 has {cut}"):
+                open_recording(rec.video(1))

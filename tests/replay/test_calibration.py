@@ -117,3 +117,20 @@ def test_bad_files_raise_input_error(tmp_path: Path) -> None:
     wrong.write_bytes(pickle.dumps({"a": 1}))
     with pytest.raises(InputError, match="not a CCM calibration"):
         load_calibration(wrong)
+
+
+def test_nan_intrinsics_are_refused_when_read(tmp_path: Path) -> None:
+    """A calibration with a NaN is one line at read time, not a traceback later."""
+    bad_k = K.copy()
+    bad_k[0, 0] = np.nan
+    path = tmp_path / "nan_calib.pickle"
+    obj = [{"rgb": bad_k}, {"rgb": {"rvec": _rot(0.3, 0.2), "tvec": np.zeros((3, 1)) + 0.5}}]
+    path.write_bytes(pickle.dumps(obj, protocol=4))
+    with pytest.raises(InputError, match="non-finite intrinsics K of 'rgb'") as err:
+        load_calibration(path)
+    assert "\n" not in str(err.value) and str(path) in str(err.value)
+    twin = tmp_path / "nan.json"
+    twin.write_text(json.dumps({"k": K.tolist(), "rotation": _rot(0.1, 0.1).tolist(),
+                                "translation_m": [0.1, float("inf"), 0.2]}))
+    with pytest.raises(InputError, match="non-finite extrinsic translation"):
+        load_calibration(twin)

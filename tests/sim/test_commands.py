@@ -75,3 +75,13 @@ def test_simulate_bad_arguments_exit_2_with_one_line(tmp_path: Path, capsys: obj
     assert code == 2
     err = capsys.readouterr().err  # type: ignore[attr-defined]
     assert err.count("\n") == 2 and "missing.npz" in err
+
+
+def test_importing_the_simulator_prints_no_pybullet_banner() -> None:
+    """``pybullet build time: ...`` is not printed on every run."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", "import sim.scene; print('ok')"],
+                          capture_output=True, text=True, timeout=300, check=True)
+    assert done.stdout == "ok\n" and "pybullet" not in done.stderr, done.stderr
