@@ -85,3 +85,39 @@ def test_golden_rescores_to_its_live_scores_and_diagnoses_its_outcome(name):
         assert expected in kinds, (result.outcome, kinds)
     if result.outcome == "delivered":
         assert not kinds & {"not_executed", "tip_over", "drop", "missed_delivery"}, kinds
+
+
+# Physically plausible contact forces (N): a held container of at most ~0.5 kg needs tens of
+# newtons of grip; nothing of the robot may press on a table; touching a hand at all is a
+# failure the run must not contain; the per-link forces add up to the totals.
+MAX_CONTAINER_N = 100.0
+MAX_TABLE_N = 5.0  # replay.thresholds: robot_contact_n
+MAX_HAND_N = 1.0  # replay.thresholds: hand_collision_n
+
+
+@pytest.mark.parametrize("name", sorted(MANIFEST))
+def test_golden_contact_forces_are_physically_plausible(name):
+    """No robot link presses on a table or a hand in any golden (the demo used to press on
+    the delivery table with 1.27 kN), no robot_collision finding, and the per-link forces
+    of ``sim/robot_contact_forces`` add up to ``sim/contact_forces``."""
+    import numpy as np
+
+    from replay import schema
+    from replay.diagnose import detect_robot_collision
+
+    ep = read_episode(GOLDEN / f"{name}.mcap")
+    forces = ep.channels.get(schema.CONTACT_FORCES.path)
+    if forces is None:  # not executed before any contact was measured
+        return
+    v = np.asarray(forces.values, dtype=np.float64)
+    assert np.isfinite(v).all() and (v >= 0).all()
+    assert v[:, 0].max() <= MAX_CONTAINER_N, v[:, 0].max()
+    assert v[:, 3].max() <= MAX_TABLE_N, (v[:, 3].max(), int(forces.frames[v[:, 3].argmax()]))
+    assert v[:, 1:3].max() <= MAX_HAND_N, v[:, 1:3].max()
+    assert detect_robot_collision(ep) == []
+    links = ep.require(schema.ROBOT_LINK_CONTACT_FORCES, "per-link contact forces")
+    per_link = np.stack([np.asarray(r, np.float64) for r in links.values])
+    n = per_link.shape[1] // 2
+    assert links.times_ns.tolist() == forces.times_ns.tolist()
+    np.testing.assert_allclose(per_link[:, :n].sum(axis=1), v[:, 3], atol=1e-6)
+    np.testing.assert_allclose(per_link[:, n:].sum(axis=1), v[:, 1] + v[:, 2], atol=1e-6)
