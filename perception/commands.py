@@ -31,14 +31,17 @@ DEMO_RECORDING = REPO / "recordings" / "demo"
 def _perception_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--masks", choices=("tracker", "gt"), default="tracker",
                    help="container masks: the tracker (default) or ground truth")  # fmt: skip
-    p.add_argument("--hands", choices=("auto", "openpose", "synthetic", "none"), default="auto")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-frames", type=int, default=None)
+    p.add_argument("--hands", choices=("auto", "openpose", "synthetic", "none"), default="auto",
+                   help="hand keypoints: OpenPose JSON beside the recording, the synthetic "
+                        "ground truth, none; auto = OpenPose when present, else synthetic")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run's random numbers")
+    p.add_argument("--max-frames", type=int, default=None,
+                   help="perceive only the first N frames (default: all)")
     p.add_argument("--segmentation-weights", default=None, help="segmenter .pt (default: ours)")
     p.add_argument("--filling-weights", default=None, help="filling classifier .pt")
     p.add_argument("--filling-every", type=int, default=1, help="classify every N-th frame")
     p.add_argument("--no-log", action="store_true", help="write estimates only, no .rrd/.mcap")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _config(args: argparse.Namespace) -> Any:
@@ -72,6 +75,9 @@ def _perceive_args(p: argparse.ArgumentParser) -> None:
 
 def _perceive_run(args: argparse.Namespace) -> int:
     from perception.perceive_log import perceive_to_dir
+    from replay.files import output_dir
+
+    output_dir(args.out, "--out")
 
     formats = () if args.no_log else ("rrd", "mcap")
     res, path = perceive_to_dir(args.recording, args.out, _config(args), formats=formats,
@@ -88,7 +94,8 @@ PERCEIVE = Command("perceive", "estimate container, hands and filling from a ste
 # -- run / demo -----------------------------------------------------------------
 def _run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("recording", help="dataset folder, a video of the recording, or ROOT/C1/<stem>")
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True,
+                   help="output folder (created): estimates.npz, run.rrd/.mcap, scores.json")
     p.add_argument("--no-safe-grasp", action="store_true", help="grasp at the centroid instead")
     _perception_args(p)
 
@@ -146,6 +153,9 @@ def run_recording(
 
 
 def _run_run(args: argparse.Namespace) -> int:
+    from replay.files import output_dir
+
+    output_dir(args.out, "--out")
     doc = run_recording(args.recording, args.out, _config(args), not args.no_safe_grasp,
                         progress=not args.no_progress,
                         formats=() if args.no_log else ("rrd", "mcap"))  # fmt: skip
@@ -161,12 +171,16 @@ RUN = Command("run", "perceive a recording, then simulate the handover from the 
 
 
 def _demo_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", type=Path, default=Path("out/demo"))
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--out", type=Path, default=Path("out/demo"),
+                   help="output folder (created) for the logs, scores and estimates")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run's random numbers")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _demo_run(args: argparse.Namespace) -> int:
+    from replay.files import output_dir
+
+    output_dir(args.out, "--out")  # before loading anything heavy
     from perception.pipeline import PerceptionConfig
 
     if not DEMO_RECORDING.exists():
@@ -188,16 +202,16 @@ DEMO = Command("demo", "run the shipped demo recording and say where the logs ar
 
 # -- lode -------------------------------------------------------------------------
 def _lode_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("image1", type=Path)
-    p.add_argument("image2", type=Path)
+    p.add_argument("image1", type=Path, help="image of view 1 (PNG/JPEG) holding the container")
+    p.add_argument("image2", type=Path, help="image of view 2 at the same instant")
     p.add_argument("--calib1", type=Path, required=True, help="CCM pickle or JSON of view 1")
-    p.add_argument("--calib2", type=Path, required=True)
+    p.add_argument("--calib2", type=Path, required=True, help="CCM pickle or JSON of view 2")
     p.add_argument("--mask1", type=Path, help="binary PNG mask of the container in view 1")
-    p.add_argument("--mask2", type=Path)
+    p.add_argument("--mask2", type=Path, help="binary PNG mask of the container in view 2")
     p.add_argument("--occluder1", type=Path,
                    help="binary PNG of what hides the container in view 1 (a hand): unknown, "
                         "not background, for LoDE")
-    p.add_argument("--occluder2", type=Path)
+    p.add_argument("--occluder2", type=Path, help="the same for view 2")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
 

@@ -48,6 +48,19 @@ class Command:
     run: Callable[[argparse.Namespace], int]
 
 
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Every option's help ends with its default, unless the help already says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if text == argparse.SUPPRESS:
+            return text
+        if ("default" in text or action.default in (None, False, argparse.SUPPRESS)
+                or not action.option_strings):
+            return text
+        return f"{text} (default: %(default)s)".lstrip()
+
+
 def _available() -> dict[str, str]:
     found = {}
     for ep in entry_points(group=ENTRY_POINT_GROUP):
@@ -99,7 +112,8 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     command = _load(commands[name])
-    parser = argparse.ArgumentParser(prog=f"handover {name}", description=command.help)
+    parser = argparse.ArgumentParser(prog=f"handover {name}", description=command.help,
+                                     formatter_class=DefaultsHelpFormatter)
     command.add_arguments(parser)
     namespace = parser.parse_args(rest)
     try:

@@ -5,7 +5,8 @@ Examples::
     handover simulate recordings/sample/C1/s0_fi3_fu2_b0_l0 --estimates oracle --out out/c1
     handover simulate scripted:low --out out/low            # a scripted case, exact estimates
     handover simulate REC --estimates est.npz --out out/ns --no-safe-grasp
-    handover calibrate-gripper                              # writes sim/data/gripper_effort.json
+    handover calibrate-gripper                   # writes out/gripper_effort.json (+ PNG)
+    handover calibrate-gripper --update-committed   # rewrites sim/data/gripper_effort.json
 """
 
 from __future__ import annotations
@@ -28,17 +29,20 @@ def _simulate_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--estimates", default="oracle",
                         help="estimates .npz (replay.estimates), 'oracle' (from the recording's "
                              "ground truth) or 'scripted' (default: oracle)")  # fmt: skip
-    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    parser.add_argument("--out", required=True, type=Path,
+                        help="output folder (created): run.rrd, run.mcap, scores.json")
     parser.add_argument("--no-safe-grasp", action="store_true",
                         help="baseline: grasp at the centroid (the paper's 'No SG')")  # fmt: skip
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the run's random numbers, logged with it (default 0)")
     parser.add_argument("--solver-iterations", type=int, default=None,
                         help="PyBullet solver iterations (default 150, the reference)")  # fmt: skip
     parser.add_argument("--effort-model", type=Path, default=None,
                         help="effort model JSON (default sim/data/gripper_effort.json)")
     parser.add_argument("--cache-dir", type=Path, default=None,
                         help="convex decomposition cache (default ~/.cache/handover)")
-    parser.add_argument("--no-log", action="store_true", help="write only scores.json")
+    parser.add_argument("--no-log", action="store_true",
+                        help="write only scores.json (no .rrd/.mcap)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,9 +99,11 @@ def resolve_inputs(recording: str, estimates: str) -> SimulateInputs:
 
 def _simulate(args: argparse.Namespace) -> int:
     from replay.dataset import atomic_write_bytes
+    from replay.files import output_dir
     from replay.log import RunLog
     from sim.episode import EpisodeConfig, run_episode
 
+    output_dir(args.out, "--out")  # a file or an unwritable place: say so before simulating
     inputs = resolve_inputs(str(args.recording), str(args.estimates))
     cfg = EpisodeConfig(
         safe_grasp=not args.no_safe_grasp,
@@ -146,10 +152,15 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _calibrate_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=None,
-                        help="JSON to write (default sim/data/gripper_effort.json; PNG beside)")
-    parser.add_argument("--n", type=int, default=25, help="number of efforts in [0.01, 1.25]")
-    parser.add_argument("--solver-iterations", type=int, default=150)
+    parser.add_argument("--out", type=Path, default=Path("out/gripper_effort.json"),
+                        help="JSON to write, PNG beside")
+    parser.add_argument("--update-committed", action="store_true",
+                        help="write the committed model sim/data/gripper_effort.json instead "
+                             "(what every simulation uses)")
+    parser.add_argument("--n", type=int, default=25,
+                        help="number of efforts in [0.01, 1.25]")
+    parser.add_argument("--solver-iterations", type=int, default=150,
+                        help="PyBullet solver iterations")
 
 
 def _calibrate(args: argparse.Namespace) -> int:
@@ -158,8 +169,15 @@ def _calibrate(args: argparse.Namespace) -> int:
 
     if args.n < 3:
         raise InputError(f"--n {args.n}: need at least 3 efforts to fit a line")
+    if args.solver_iterations < 1:
+        raise InputError(f"--solver-iterations {args.solver_iterations}: must be >= 1")
+    path = DEFAULT_MODEL_PATH if args.update_committed else Path(args.out)
+    from replay.files import output_dir
+
+    output_dir(path.parent, "--out")
+    if path.is_dir():
+        raise InputError(f"--out {path}: is a folder; give the JSON file to write")
     cal = calibrate(int(args.n), int(args.solver_iterations), progress=sys.stderr.isatty())
-    path = Path(args.out) if args.out is not None else DEFAULT_MODEL_PATH
     png = write_calibration(cal, path)
     print(f"ours : a = {cal.a:.3f}  b = {cal.b:.4f} N  R^2 = {cal.r2:.5f}")
     print(f"paper: a = {PAPER_A:.3f}  b = {PAPER_B:.4f} N")

@@ -44,28 +44,33 @@ DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "models" / "filling.pt"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``handover train-filling``."""
-    p.add_argument("--out", type=Path, default=DEFAULT_WEIGHTS, help="weights file (.pt)")
+    p.add_argument("--out", type=Path, default=Path("out/filling.pt"),
+                   help="weights file (.pt) to write; metrics JSON and PNG beside")
+    p.add_argument("--update-committed", action="store_true",
+                   help=f"write the committed weights {DEFAULT_WEIGHTS.name} in "
+                        "perception/models/ instead (what every run uses)")
     p.add_argument("--n-train", type=int, default=4000,
                    help="training crops from our mini scene (perception.filling.render)")
     p.add_argument("--synth-scenes", type=int, default=150,
                    help="training scenes rendered with the recording generator (sim.synth)")
-    p.add_argument("--frames-per-scene", type=int, default=10)
+    p.add_argument("--frames-per-scene", type=int, default=10,
+                   help="crops rendered per mini scene")
     p.add_argument("--n-val", type=int, default=0, help="held-out mini-scene crops")
     p.add_argument("--val-synth-scenes", type=int, default=30,
                    help="held-out scenes rendered with the recording generator (other seed)")
     p.add_argument("--cache", type=Path, default=None,
                    help="folder to keep generated crop sets in (reused when present)")
-    p.add_argument("--epochs", type=int, default=10)
-    p.add_argument("--batch", type=int, default=64)
-    p.add_argument("--lr", type=float, default=3e-3)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--epochs", type=int, default=10, help="passes over the training crops")
+    p.add_argument("--batch", type=int, default=64, help="crops per optimiser step")
+    p.add_argument("--lr", type=float, default=3e-3, help="Adam learning rate")
+    p.add_argument("--seed", type=int, default=0, help="seed of data order and init")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (fixed)")
     p.add_argument("--recordings", type=Path, action="append", default=[],
                    help="dataset root of synthetic recordings to add crops from (repeatable)")
     p.add_argument("--val-recordings", type=Path, action="append", default=[],
                    help="dataset root of synthetic recordings for the held-out set (repeatable)")
     p.add_argument("--every", type=int, default=3, help="use every N-th recording frame")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _augment(x: Any, gen: Any) -> Any:
@@ -236,7 +241,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     clf.meta = {"classes": list(FILLING_CLASSES), "seed": args.seed,
                 "val_accuracy": val["accuracy"],
                 "val_accuracy_transparent": val["accuracy_transparent"]}
-    out = Path(args.out)
+    out = DEFAULT_WEIGHTS if getattr(args, "update_committed", False) else Path(args.out)
     metrics = {**meta, "history": history}
     atomic_write_bytes(out, clf.save_bytes())
     atomic_write_bytes(out.with_suffix(".metrics.json"),
@@ -252,7 +257,8 @@ def run(args: argparse.Namespace) -> int:
     """Command runner: train and print a one-line summary."""
     metrics = train(args)
     val = metrics["val"]
-    print(f"wrote {args.out}: held-out accuracy {val['accuracy']:.3f} "
+    out = DEFAULT_WEIGHTS if getattr(args, "update_committed", False) else Path(args.out)
+    print(f"wrote {out}: held-out accuracy {val['accuracy']:.3f} "
           f"(transparent {val['accuracy_transparent']}, n={val['n']})")
     return 0
 

@@ -39,24 +39,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--containers",
         nargs="+",
-        default=list(CONTAINERS),
+        default=None,
         metavar="C",
-        help="container ids (default: C1..C8)",
+        help="container ids (default with another filter: C1..C8)",
     )
     parser.add_argument(
         "--fillings",
         nargs="+",
-        default=list(FILLING_CHOICES),
+        default=None,
         metavar="F",
-        help=f"filling classes among {', '.join(FILLING_CHOICES)}",
+        help=f"filling classes among {', '.join(FILLING_CHOICES)} (default with another "
+             "filter: all 7)",
     )
     parser.add_argument(
         "--scenarios",
         nargs="+",
         type=int,
-        default=[1, 2],
+        default=None,
         choices=[1, 2],
-        help="1 = container on the table (s0), 2 = held while pouring (s1)",
+        help="1 = container on the table (s0), 2 = held while pouring (s1) (default with "
+             "another filter: both)",
     )
     parser.add_argument(
         "--size",
@@ -116,6 +118,16 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.out is None:
         raise InputError("--out: required (the dataset root to write), or use --samples DIR")
+    if not args.paper and args.containers is None and args.fillings is None and (
+            args.scenarios is None):
+        raise InputError("--out alone would render all 112 recordings (about an hour): say "
+                         "--paper for that, or choose --containers/--fillings/--scenarios")
+    args.containers = args.containers or list(CONTAINERS)
+    args.fillings = args.fillings or list(FILLING_CHOICES)
+    args.scenarios = args.scenarios or [1, 2]
+    from replay.files import output_dir
+
+    output_dir(args.out, "--out")
     unknown = [c for c in args.containers if c not in CONTAINERS]
     if unknown:
         raise InputError(f"--containers {' '.join(unknown)}: unknown (use {', '.join(CONTAINERS)})")

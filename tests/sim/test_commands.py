@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from replay.cli import main
 from replay.dataset import GroundTruth, write_annotations
@@ -85,3 +86,51 @@ def test_importing_the_simulator_prints_no_pybullet_banner() -> None:
     done = subprocess.run([sys.executable, "-c", "import sim.scene; print('ok')"],
                           capture_output=True, text=True, timeout=300, check=True)
     assert done.stdout == "ok\n" and "pybullet" not in done.stderr, done.stderr
+
+
+def _help(capsys, verb: str) -> str:
+    from replay.cli import main
+
+    with pytest.raises(SystemExit):
+        main([verb, "--help"])
+    return " ".join(capsys.readouterr().out.split())
+
+
+def test_output_path_that_is_a_file_is_one_line_exit_2(tmp_path, capsys):
+    """`simulate --no-log --out FILE` and `demo --out FILE`: one line, exit 2, no traceback."""
+    from replay.cli import main
+
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for argv in (["simulate", "scripted:low", "--estimates", "scripted", "--no-log", "--out",
+                  str(afile)], ["demo", "--out", str(afile)]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "is a file" in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_synth_out_alone_does_not_render_the_whole_set(tmp_path, capsys):
+    from replay.cli import main
+
+    assert main(["synth", "--out", str(tmp_path / "all")]) == 2
+    err = capsys.readouterr().err
+    assert "--paper" in err and "112" in err and not (tmp_path / "all").exists()
+
+
+def test_committed_files_are_overwritten_only_when_asked(capsys):
+    """calibrate-gripper and train-filling write under out/ unless --update-committed."""
+    for verb, default in (("calibrate-gripper", "out/gripper_effort.json"),
+                          ("train-filling", "out/filling.pt")):
+        text = _help(capsys, verb)
+        assert "--update-committed" in text and f"(default: {default})" in text, text
+
+
+def test_help_has_descriptions_and_defaults(capsys):
+    demo = _help(capsys, "demo")
+    assert "output folder" in demo and "(default: out/demo)" in demo and "seed of" in demo
+    run = _help(capsys, "run")
+    assert "--hands" in run and "OpenPose" in run and "(default: auto)" in run
+    lode = _help(capsys, "lode")
+    assert "image of view 1" in lode and "image of view 2" in lode
+    train = _help(capsys, "train-filling")
+    assert "passes over the training crops (default: 10)" in train
