@@ -211,3 +211,64 @@ def test_wrong_object_methods_agree_on_a_real_perception_run(tmp_path):
         assert near(f, with_gt), (f.frames, [g.frames for g in with_gt])
     if not with_gt:
         assert not errors, [f.frames for f in errors]
+
+
+def _with_channel(ep, path, values):
+    import dataclasses
+
+    ch = ep.channels[path]
+    return dataclasses.replace(ep, channels={**ep.channels,
+                                             path: dataclasses.replace(ch, values=values)})
+
+
+def test_one_region_sliding_is_not_a_target_switch(episodes):
+    """The demo's old false alarm: consecutive intervals that do not overlap while the region
+    has one part (it slides as the hand moves) are no switch; with two parts they are."""
+    import numpy as np
+
+    ep = episodes["target_switch"]
+    iv = np.array(ep.channels[schema.SAFE_REGION_INTERVAL.path].values, dtype=np.float64)
+    one_part = iv.copy()
+    one_part[:, 2] = 1.0
+    assert dx.detect_target_switching(_with_channel(ep, schema.SAFE_REGION_INTERVAL.path,
+                                                    one_part)) == []
+    (f,) = dx.detect_target_switching(ep)
+    assert f.evidence["switches"][0]["n_parts"] == 2.0
+
+
+def test_robot_collision_names_frames_force_and_links(episodes):
+    """Table force above the threshold → a robot_collision with its frames and the links
+    (from the per-link forces); ≥ 50 N is an error, a light touch a warning; a hand hit is
+    always an error."""
+    import numpy as np
+
+    ep = episodes["clean"]
+    names = [f"link{i}" for i in range(10)]
+    geo = {"links": [{"name": n} for n in names]}
+    forces = ep.channels[schema.CONTACT_FORCES.path]
+    v = np.array(forces.values, dtype=np.float64)
+    sel = (forces.frames >= 120) & (forces.frames <= 125)
+    per_link = np.zeros((len(v), 20))
+    v[sel, 3], per_link[sel, 8] = 300.0, 300.0
+    import dataclasses
+
+    from replay.log import Channel
+
+    chans = {**ep.channels,
+             schema.CONTACT_FORCES.path: dataclasses.replace(forces, values=v),
+             schema.ROBOT_LINK_CONTACT_FORCES.path: Channel(
+                 schema.ROBOT_LINK_CONTACT_FORCES, forces.frames, forces.times_ns, per_link),
+             schema.ROBOT_LINK_GEOMETRY.path: Channel(
+                 schema.ROBOT_LINK_GEOMETRY, np.zeros(1, np.int64), np.zeros(1, np.int64),
+                 [geo])}
+    (f,) = dx.detect_robot_collision(dataclasses.replace(ep, channels=chans))
+    assert (f.frame_start, f.frame_end, f.severity) == (120, 125, "error")
+    assert f.evidence["links"] == {"link8": 300.0} and f.evidence["with"] == "table"
+    v[sel, 3] = 8.0
+    chans[schema.CONTACT_FORCES.path] = dataclasses.replace(forces, values=v)
+    (light,) = dx.detect_robot_collision(dataclasses.replace(ep, channels=chans))
+    assert light.severity == "warn"
+    v[sel, 3], v[sel, 2] = 0.0, 3.0
+    chans[schema.CONTACT_FORCES.path] = dataclasses.replace(forces, values=v)
+    (hand,) = dx.detect_robot_collision(dataclasses.replace(ep, channels=chans))
+    assert hand.severity == "error" and hand.evidence["with"] == "hands"
