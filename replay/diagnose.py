@@ -16,6 +16,7 @@ Example::
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any
@@ -247,17 +248,28 @@ def detect_slip_or_drop(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> lis
     if outcome(ep) == "dropped" and "drop" not in found:
         f = last_frame(ep)
         found["drop"] = Finding("drop", f, f, "error", "outcome: dropped", {"outcome": "dropped"})
+    slip, drop = found.get("slip"), found.get("drop")
+    if slip is not None and drop is not None and (
+            slip.frame_end >= drop.frame_start - th.merge_gap_frames):
+        # the container slipping on its way out of the gripper is the drop, not a second failure
+        del found["slip"]
+        found["drop"] = dataclasses.replace(drop, frame_start=min(drop.frame_start,
+                                                                  slip.frame_start),
+                                            evidence={**drop.evidence, "slip_before": True})
     return sorted(found.values(), key=lambda x: x.frame_start)
 
 
 def detect_delivery_failure(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> list[Finding]:
-    """Tip-over (tilt ≥ φ) or miss (distance ≥ η) at delivery, from DELIVERY and the outcome."""
+    """Tip-over (tilt ≥ φ) or miss (distance ≥ η) at delivery, from DELIVERY and the outcome
+    (nothing when the container was dropped: it was never delivered)."""
     params = ep.metadata.get("parameters", {}) if isinstance(ep.metadata, dict) else {}
     eta = float(params.get("eta_m", th.eta_m)) if isinstance(params, dict) else th.eta_m
     phi = float(params.get("phi_rad", th.phi_rad)) if isinstance(params, dict) else th.phi_rad
     findings: list[Finding] = []
     delivery = channel(ep, schema.DELIVERY)
     result = outcome(ep)
+    if result == "dropped" or events(ep, "drop"):
+        return []  # dropped, never delivered: where it lies is the drop's consequence
     if delivery is not None and len(delivery.frames):
         dist, tilt = (float(x) for x in np.asarray(delivery.values, np.float64)[-1])
         f = int(delivery.frames[-1])

@@ -56,18 +56,16 @@ def _rasterise(polys: list[F64]) -> list[NDArray[np.bool_]]:
     ys = lo[1] + (np.arange(ny) + 0.5) * step
     out = []
     for p in polys:
-        inside = np.zeros((ny, nx), dtype=bool)
         x0, y0 = p[:, 0], p[:, 1]
         x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-        for ax, ay, bx, by in zip(x0, y0, x1, y1, strict=True):
-            if ay == by:
-                continue
-            crosses = (ys >= min(ay, by)) & (ys < max(ay, by))
-            if not crosses.any():
-                continue
-            x_at = ax + (ys[crosses] - ay) * (bx - ax) / (by - ay)
-            inside[crosses] ^= xs[None, :] < x_at[:, None]
-        out.append(inside)
+        keep = y0 != y1  # horizontal edges cross no scanline
+        x0, y0, x1, y1 = x0[keep], y0[keep], x1[keep], y1[keep]
+        # per edge and scanline: does the edge cross it, and where (all edges at once)
+        crosses = (ys[None, :] >= np.minimum(y0, y1)[:, None]) & (
+            ys[None, :] < np.maximum(y0, y1)[:, None])
+        x_at = x0[:, None] + (ys[None, :] - y0[:, None]) * ((x1 - x0) / (y1 - y0))[:, None]
+        left_of = (xs[None, None, :] < x_at[:, :, None]) & crosses[:, :, None]
+        out.append(np.asarray(np.count_nonzero(left_of, axis=0) % 2 == 1))
     return out
 
 
@@ -98,7 +96,9 @@ def _wrong_object_gt(ep: Episode, th: Thresholds) -> list[Finding]:
             j = _valid_polygon(gt_j.get(int(f)))
             frames.append(int(f))
             on_c.append(overlap_fraction(t, c))
-            on_j.append(overlap_fraction(t, j) if j is not None else 0.0)
+            # the jug only matters where the container is not tracked (saves half the work)
+            on_j.append(overlap_fraction(t, j) if j is not None and (
+                on_c[-1] < th.min_container_overlap_1) else 0.0)
         if not frames:
             continue
         c_arr, j_arr = np.array(on_c), np.array(on_j)
