@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from replay.cli import Command
+from replay.commands._batch import progress_wanted
 
 
 def perception_args(p: argparse.ArgumentParser) -> None:
@@ -77,7 +78,7 @@ def _perceive_run(args: argparse.Namespace) -> int:
 
     formats = () if args.no_log else ("rrd", "mcap")
     res, path = perceive_to_dir(args.recording, args.out, perception_config(args), formats=formats,
-                                progress=not args.no_progress)  # fmt: skip
+                                progress=progress_wanted(args.no_progress))  # fmt: skip
     print(f"{res.estimates.recording_id}: {summary(res.estimates)}")
     print(f"wrote {path}" + ("" if args.no_log else f" and {args.out}/perception.rrd/.mcap"))
     return 0

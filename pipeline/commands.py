@@ -16,6 +16,7 @@ from pathlib import Path
 
 from perception.commands import perception_args, perception_config
 from replay.cli import Command
+from replay.commands._batch import progress_wanted
 from replay.errors import InputError
 
 
@@ -35,7 +36,7 @@ def _run_run(args: argparse.Namespace) -> int:
     from pipeline.run import run_recording
 
     doc = run_recording(args.recording, args.out, perception_config(args),
-                        not args.no_safe_grasp, progress=not args.no_progress,
+                        not args.no_safe_grasp, progress=progress_wanted(args.no_progress),
                         formats=() if args.no_log else ("rrd", "mcap"))  # fmt: skip
     scores = ", ".join(f"{k} {v:.3f}" if v is not None else f"{k} n/a"
                        for k, v in doc["scores"].items())  # fmt: skip
@@ -66,7 +67,7 @@ def _demo_run(args: argparse.Namespace) -> int:
         raise InputError(f"{DEMO_RECORDING}: the demo recording is missing; "
                          "generate it with 'handover synth'")  # fmt: skip
     doc = run_recording(DEMO_RECORDING, args.out, PerceptionConfig(seed=args.seed),
-                        progress=not args.no_progress)  # fmt: skip
+                        progress=progress_wanted(args.no_progress))  # fmt: skip
     print(f"demo {doc['recording_id']}: {doc['outcome']}")
     print(f"logs:   {args.out}/run.rrd  {args.out}/run.mcap")
     print(f"scores: {args.out}/scores.json   estimates: {args.out}/estimates.npz")
@@ -92,7 +93,8 @@ def _evaluate_run(args: argparse.Namespace) -> int:
     from pipeline.evaluate import evaluate_root
 
     evaluate_root(args.root, args.out, perception_config(args), limit=args.limit,
-                  progress=not args.no_progress, log=args.log and not args.no_log)  # fmt: skip
+                  progress=progress_wanted(args.no_progress),
+                  log=args.log and not args.no_log)  # fmt: skip
     return 0
 
 

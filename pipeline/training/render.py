@@ -26,7 +26,11 @@ from types import TracebackType
 
 import cv2
 import numpy as np
+
+# isort: off
+import sim  # noqa: F401 - imported first: its hook silences pybullet's build-time banner
 import pybullet as pb
+# isort: on
 from numpy.typing import NDArray
 
 from replay.container_shape import container_shape, filling_profile

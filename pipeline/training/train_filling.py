@@ -35,6 +35,7 @@ import numpy as np
 
 import perception
 from pipeline.training.data_cache import cached_arrays
+from replay.commands._batch import progress_wanted
 from replay.dataset import atomic_write_bytes
 from replay.errors import InputError
 from replay.schema import FILLING_CLASSES
@@ -168,7 +169,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     torch.manual_seed(args.seed)
     torch.set_num_threads(max(1, args.threads))
     torch.use_deterministic_algorithms(True)
-    progress = not args.no_progress
+    progress = progress_wanted(args.no_progress)
     parts = [_cached(args.cache, f"mini_{args.n_train}_{args.seed}", lambda: render_crops(
         args.n_train, seed=args.seed * 1000 + 1, progress=progress))]
     if args.synth_scenes:

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 import perception
 from pipeline.training.data_cache import cached_arrays
+from replay.commands._batch import progress_wanted
 from replay.dataset import atomic_write_bytes
 from replay.errors import InputError
 
@@ -176,7 +177,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     torch.manual_seed(args.seed)
     torch.set_num_threads(max(1, args.threads))
     torch.use_deterministic_algorithms(True)
-    progress = not args.no_progress
+    progress = progress_wanted(args.no_progress)
     for root in [*args.recordings, *args.val_recordings]:
         if not Path(root).is_dir():
             raise InputError(f"{root}: recordings folder not found")

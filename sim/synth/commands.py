@@ -15,6 +15,7 @@ import argparse
 from pathlib import Path
 
 from replay.cli import Command
+from replay.commands._batch import progress_wanted
 from replay.containers import CONTAINERS, FEASIBLE_FILLINGS, filling_class
 from replay.errors import InputError
 
@@ -110,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         write_samples(
             args.samples,
             gt_logs=args.gt_logs,
-            progress=not args.no_progress,
+            progress=progress_wanted(args.no_progress),
             size=args.size,
             n_frames=args.frames,
             workers=args.workers,
@@ -150,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
         args.seed,
         args.workers,
         gt_logs=args.gt_logs,
-        progress=not args.no_progress,
+        progress=progress_wanted(args.no_progress),
     )
     print(f"synth: {len(rows)} recordings in {args.out} (annotations.csv)")
     return 0
