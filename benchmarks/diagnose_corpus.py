@@ -246,10 +246,9 @@ def _set_forces(ep: Episode, column: int, lo_ns: int, hi_ns: int, value: float) 
 def _set_link_forces(ep: Episode, link: str, column: int, lo_ns: int, hi_ns: int,
                      value: float) -> Episode:
     ch = ep.channels.get(schema.ROBOT_LINK_CONTACT_FORCES.path)
-    geo = ep.channels.get(schema.ROBOT_LINK_GEOMETRY.path)
-    if ch is None or geo is None:
+    if ch is None:
         return ep
-    names = [b["name"] for b in geo.values[-1]["links"]]
+    names = list(schema.ROBOT_LINK_NAMES)
     v = [np.array(r, dtype=np.float64) for r in ch.values]
     for r, t in zip(v, ch.times_ns, strict=True):
         if lo_ns <= t < hi_ns:

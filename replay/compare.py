@@ -102,8 +102,6 @@ def _element_units(entity: schema.Entity, shape: tuple[int, ...]) -> NDArray[np.
     kind = entity.kind
     if kind is schema.Kind.VECTOR and entity.fields and shape == (len(entity.fields),):
         return np.array([unit_of_field(f) for f in entity.fields])
-    if kind is schema.Kind.VECTOR and not entity.fields and entity.unit:
-        return np.full(shape, entity.unit, dtype=object).astype(str)  # one unit for all values
     units = np.full(shape, "_m" if kind in (schema.Kind.POINTS3D, schema.Kind.KEYPOINTS3D,
                                             schema.Kind.MESH) else "_1", dtype=object)
     if kind in (schema.Kind.POINTS2D, schema.Kind.BOX2D, schema.Kind.POLYGON2D):

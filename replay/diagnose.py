@@ -290,20 +290,12 @@ def detect_delivery_failure(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) ->
     return findings
 
 
-def _link_names(ep: Episode) -> list[str]:
-    geo = channel(ep, schema.ROBOT_LINK_GEOMETRY)
-    if geo is None or not len(geo.values):
-        return []
-    links = geo.values[-1].get("links", []) if isinstance(geo.values[-1], dict) else []
-    return [str(b.get("name", f"link{i}")) for i, b in enumerate(links)]
-
-
 def _links_involved(ep: Episode, first: int, last: int, column: int) -> dict[str, float]:
     """Peak force (N) per robot link between frames ``first``..``last``: ``column`` 0 tables,
     1 hands (from ROBOT_LINK_CONTACT_FORCES; {} when the log lacks it)."""
     per_link = channel(ep, schema.ROBOT_LINK_CONTACT_FORCES)
-    names = _link_names(ep)
-    if per_link is None or not len(per_link.frames) or not names:
+    names = list(schema.ROBOT_LINK_NAMES)
+    if per_link is None or not len(per_link.frames):
         return {}
     frames = np.asarray(per_link.frames)
     rows = [np.asarray(v, np.float64) for v, f in zip(per_link.values, frames, strict=True)

@@ -343,11 +343,17 @@ CONTACT_FORCES = Entity(
     "sim/contact_forces", Kind.VECTOR, T, "Sum of contact normal forces on the robot.",
     fields=("container_n", "left_hand_n", "right_hand_n", "table_n"),
 )  # fmt: skip
+ROBOT_LINK_NAMES: tuple[str, ...] = (
+    "base", "shoulder", "upper_arm", "forearm", "wrist_1", "wrist_2", "wrist_3",
+    "gripper", "finger_left", "finger_right",
+)  # fmt: skip
+"""The simulated robot's links, in the order of ROBOT_LINKS rows and ROBOT_LINK_GEOMETRY."""
 ROBOT_LINK_CONTACT_FORCES = Entity(
     "sim/robot_contact_forces", Kind.VECTOR, T,
-    "Per robot link, in the order of ROBOT_LINK_GEOMETRY's links (L of them): Σ contact normal "
-    "force against the tables (first L values), then against the person's hands (next L), N.",
-    unit="_n",
+    "Per robot link: Σ contact normal force against the tables (<link>_table_n), then against "
+    "the person's hands (<link>_hands_n), N.",
+    fields=tuple(f"{link}_table_n" for link in ROBOT_LINK_NAMES)
+    + tuple(f"{link}_hands_n" for link in ROBOT_LINK_NAMES),
 )  # fmt: skip
 HAND_DISTANCE = Entity(
     "sim/robot_hand_distance", Kind.VECTOR, T,

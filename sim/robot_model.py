@@ -24,6 +24,8 @@ import hashlib
 import math
 from pathlib import Path
 
+from replay import schema
+
 # Published UR5 DH parameters (Universal Robots): d (m), a (m), alpha (rad).
 UR5_DH: tuple[tuple[float, float, float], ...] = (
     (0.089159, 0.0, math.pi / 2),
@@ -53,10 +55,7 @@ GRIPPER_MASS_KG = 0.8
 FINGER_MASS_KG = 0.05
 TCP_OFFSET_M = PALM_LENGTH_M + PAD_LENGTH_M / 2
 FINGER_JOINTS: tuple[str, str] = ("finger_left", "finger_right")
-LINK_NAMES: tuple[str, ...] = (
-    "base", "shoulder", "upper_arm", "forearm", "wrist_1", "wrist_2", "wrist_3",
-    "gripper", "finger_left", "finger_right",
-)  # fmt: skip
+LINK_NAMES: tuple[str, ...] = schema.ROBOT_LINK_NAMES  # the log's names are the model's
 
 
 @dataclasses.dataclass(frozen=True)

@@ -243,8 +243,6 @@ def test_robot_collision_names_frames_force_and_links(episodes):
     import numpy as np
 
     ep = episodes["clean"]
-    names = [f"link{i}" for i in range(10)]
-    geo = {"links": [{"name": n} for n in names]}
     forces = ep.channels[schema.CONTACT_FORCES.path]
     v = np.array(forces.values, dtype=np.float64)
     sel = (forces.frames >= 120) & (forces.frames <= 125)
@@ -257,13 +255,10 @@ def test_robot_collision_names_frames_force_and_links(episodes):
     chans = {**ep.channels,
              schema.CONTACT_FORCES.path: dataclasses.replace(forces, values=v),
              schema.ROBOT_LINK_CONTACT_FORCES.path: Channel(
-                 schema.ROBOT_LINK_CONTACT_FORCES, forces.frames, forces.times_ns, per_link),
-             schema.ROBOT_LINK_GEOMETRY.path: Channel(
-                 schema.ROBOT_LINK_GEOMETRY, np.zeros(1, np.int64), np.zeros(1, np.int64),
-                 [geo])}
+                 schema.ROBOT_LINK_CONTACT_FORCES, forces.frames, forces.times_ns, per_link)}
     (f,) = dx.detect_robot_collision(dataclasses.replace(ep, channels=chans))
     assert (f.frame_start, f.frame_end, f.severity) == (120, 125, "error")
-    assert f.evidence["links"] == {"link8": 300.0} and f.evidence["with"] == "table"
+    assert f.evidence["links"] == {"finger_left": 300.0} and f.evidence["with"] == "table"
     v[sel, 3] = 8.0
     chans[schema.CONTACT_FORCES.path] = dataclasses.replace(forces, values=v)
     (light,) = dx.detect_robot_collision(dataclasses.replace(ep, channels=chans))
