@@ -8,14 +8,15 @@ prediction) are skipped; after ``reinit_after`` consecutive rejections the
 filter restarts on the new measurement (the target really moved). A filter
 that has had no accepted measurement for ``max_coast`` frames reports NaN.
 
-:class:`PointFilter` wraps :class:`filterpy.kalman.KalmanFilter` (one point,
-9 states); :class:`PointFilterBank` runs N independent filters at once in
-numpy with the same equations, exploiting that x, y and z share F, Q, R and
-hence the covariance (used for the 2 × 21 hand keypoints).
+:class:`PointFilterBank` runs N independent filters at once in numpy,
+exploiting that x, y and z share F, Q, R and hence the covariance (the container
+centroid, the 2 × 21 hand keypoints). The tests check it against filterpy's
+``KalmanFilter`` with the full 9-state equations (filterpy is only that reference,
+in the ``[dev]`` extra).
 
 >>> import numpy as np
->>> f = PointFilter()
->>> [float(f.update(np.array([0.01 * i, 0, 0]))[0][0].round(3)) for i in range(3)]
+>>> bank = PointFilterBank(1)
+>>> [float(bank.update(np.array([[0.01 * i, 0, 0]]))[0][0, 0].round(3)) for i in range(3)]
 [0.0, 0.005, 0.011]
 """
 
@@ -24,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
@@ -49,85 +49,22 @@ class FilterConfig:
     max_coast: int = 15
 
 
-def _axis_model(dt: float) -> FloatArray:
+def axis_model(dt: float) -> FloatArray:
+    """Constant-acceleration transition of one axis over ``dt`` s: (p, v, a) → (p, v, a)."""
     return np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-
-
-class PointFilter:
-    """One 3D point, constant acceleration, on :class:`filterpy.kalman.KalmanFilter`."""
-
-    def __init__(self, config: FilterConfig | None = None) -> None:
-        self.config = config or FilterConfig()
-        c = self.config
-        kf = KalmanFilter(dim_x=9, dim_z=3)
-        f = np.zeros((9, 9))
-        h = np.zeros((3, 9))
-        for axis in range(3):
-            s = slice(3 * axis, 3 * axis + 3)
-            f[s, s] = _axis_model(c.dt_s)
-            h[axis, 3 * axis] = 1.0
-        kf.F, kf.H = f, h
-        kf.Q = np.eye(9) * c.q_var
-        kf.R = np.eye(3) * c.r_var
-        self.kf = kf
-        self.initialised = False
-        self.rejected = 0
-        self.coasting = 0
-
-    def _init(self, z: FloatArray) -> None:
-        self.kf.x = np.zeros((9, 1))
-        self.kf.x[0::3, 0] = z
-        self.kf.P = np.eye(9) * self.config.init_var
-        self.initialised = True
-        self.rejected = 0
-        self.coasting = 0
-
-    def update(self, z_m: FloatArray | None) -> tuple[FloatArray, bool]:
-        """Advance one frame with measurement ``z_m`` (3,) m (None/NaN = missing).
-
-        Returns (filtered position (3,) m or NaN, whether the measurement was accepted).
-        """
-        z = None if z_m is None else np.asarray(z_m, dtype=np.float64).reshape(3)
-        valid = z is not None and bool(np.isfinite(z).all())
-        if not self.initialised:
-            if not valid:
-                return np.full(3, np.nan), False
-            assert z is not None
-            self._init(z)
-            return z.copy(), True
-        self.kf.predict()
-        accepted = False
-        if valid:
-            assert z is not None
-            y = z - (self.kf.H @ self.kf.x)[:, 0]
-            s = self.kf.H @ self.kf.P @ self.kf.H.T + self.kf.R
-            d2 = float(y @ np.linalg.solve(s, y))
-            if d2 <= self.config.gate_chi2 and np.linalg.norm(y) <= self.config.max_jump_m:
-                self.kf.update(z)
-                accepted = True
-                self.rejected = 0
-            else:
-                self.rejected += 1
-                if self.rejected >= self.config.reinit_after:
-                    self._init(z)
-                    return z.copy(), True
-        self.coasting = 0 if accepted else self.coasting + 1
-        if self.coasting > self.config.max_coast:
-            return np.full(3, np.nan), accepted
-        return self.kf.x[0::3, 0].copy(), accepted
 
 
 class PointFilterBank:
     """N independent constant-acceleration 3D point filters, vectorised.
 
-    Same equations as :class:`PointFilter`: each filter's state is (3 axes, 3)
+    The equations of a 9-state filter per point: each filter's state is (3 axes, 3)
     and its 3×3 per-axis covariance is shared by the axes.
     """
 
     def __init__(self, n: int, config: FilterConfig | None = None) -> None:
         self.config = config or FilterConfig()
         self.n = n
-        self.f = _axis_model(self.config.dt_s)
+        self.f = axis_model(self.config.dt_s)
         self.x = np.zeros((n, 3, 3))  # (filter, axis, [p, v, a])
         self.p = np.zeros((n, 3, 3))
         self.initialised = np.zeros(n, bool)

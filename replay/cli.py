@@ -23,6 +23,14 @@ from importlib.metadata import entry_points
 from replay.errors import InputError
 
 ENTRY_POINT_GROUP = "handover.commands"
+DISTRIBUTION = "handover-replay"
+
+# Top-level package of a command's module -> the extra that installs what it needs.
+EXTRA_OF_PACKAGE = {"sim": "sim", "perception": "perception", "pipeline": "all"}
+OUR_PACKAGES = ("replay", "sim", "perception", "pipeline")
+# Modules only one extra installs (others, e.g. cv2 or scipy, follow the command's package).
+EXTRA_OF_MODULE = {"torch": "perception", "pybullet": "sim", "pybullet_data": "sim",
+                   "trimesh": "sim", "coacd": "sim", "manifold3d": "sim", "filterpy": "dev"}
 
 # name -> "module:attribute" of the replay commands (no heavy imports at load).
 BUILTIN_COMMANDS: dict[str, str] = {
@@ -77,6 +85,20 @@ def _usage(commands: dict[str, str]) -> str:
     )
 
 
+def missing_extra(name: str, target: str, exc: ModuleNotFoundError) -> str | None:
+    """One line saying which extra the command ``name`` (at ``target``) needs, when ``exc``
+    is a third-party module missing from the install; None otherwise."""
+    missing = (exc.name or "").split(".")[0]
+    if not missing or missing in OUR_PACKAGES:
+        return None
+    package = target.split(".")[0]
+    extra = EXTRA_OF_PACKAGE.get(package, "all")
+    if extra != "all":  # a sim or perception verb may reach the other layer's module
+        extra = EXTRA_OF_MODULE.get(missing, extra)
+    return (f"handover {name} needs the [{extra}] extra ({missing} is not installed): "
+            f"pip install '{DISTRIBUTION}[{extra}]'")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``handover`` script; returns the exit status."""
     args = list(sys.argv[1:] if argv is None else argv)
@@ -89,12 +111,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"handover: error: unknown command {name!r} (try: {', '.join(commands)})",
               file=sys.stderr)
         return 2
-    command = _load(commands[name])
-    parser = argparse.ArgumentParser(prog=f"handover {name}", description=command.help)
-    command.add_arguments(parser)
-    namespace = parser.parse_args(rest)
     try:
+        command = _load(commands[name])
+        parser = argparse.ArgumentParser(prog=f"handover {name}", description=command.help)
+        command.add_arguments(parser)
+        namespace = parser.parse_args(rest)
         return int(command.run(namespace))
+    except ModuleNotFoundError as exc:
+        line = missing_extra(name, commands[name], exc)
+        if line is None:
+            raise
+        print(line, file=sys.stderr)
+        return 2
     except InputError as exc:
         print(f"handover {name}: error: {exc}", file=sys.stderr)
         return exc.exit_code

@@ -3,8 +3,77 @@
 from __future__ import annotations
 
 import numpy as np
+from filterpy.kalman import KalmanFilter
+from numpy.typing import NDArray
 
-from perception.kalman import FilterConfig, PointFilter, PointFilterBank, filter_track
+from perception.kalman import FilterConfig, PointFilterBank, axis_model, filter_track
+
+FloatArray = NDArray[np.float64]
+
+
+class PointFilter:
+    """The reference: one 3D point, constant acceleration, on filterpy's ``KalmanFilter``
+    (9 states), with the bank's gating and re-initialisation."""
+
+    def __init__(self, config: FilterConfig | None = None) -> None:
+        self.config = config or FilterConfig()
+        c = self.config
+        kf = KalmanFilter(dim_x=9, dim_z=3)
+        f = np.zeros((9, 9))
+        h = np.zeros((3, 9))
+        for axis in range(3):
+            s = slice(3 * axis, 3 * axis + 3)
+            f[s, s] = axis_model(c.dt_s)
+            h[axis, 3 * axis] = 1.0
+        kf.F, kf.H = f, h
+        kf.Q = np.eye(9) * c.q_var
+        kf.R = np.eye(3) * c.r_var
+        self.kf = kf
+        self.initialised = False
+        self.rejected = 0
+        self.coasting = 0
+
+    def _init(self, z: FloatArray) -> None:
+        self.kf.x = np.zeros((9, 1))
+        self.kf.x[0::3, 0] = z
+        self.kf.P = np.eye(9) * self.config.init_var
+        self.initialised = True
+        self.rejected = 0
+        self.coasting = 0
+
+    def update(self, z_m: FloatArray | None) -> tuple[FloatArray, bool]:
+        """Advance one frame with measurement ``z_m`` (3,) m (None/NaN = missing).
+
+        Returns (filtered position (3,) m or NaN, whether the measurement was accepted).
+        """
+        z = None if z_m is None else np.asarray(z_m, dtype=np.float64).reshape(3)
+        valid = z is not None and bool(np.isfinite(z).all())
+        if not self.initialised:
+            if not valid:
+                return np.full(3, np.nan), False
+            assert z is not None
+            self._init(z)
+            return z.copy(), True
+        self.kf.predict()
+        accepted = False
+        if valid:
+            assert z is not None
+            y = z - (self.kf.H @ self.kf.x)[:, 0]
+            s = self.kf.H @ self.kf.P @ self.kf.H.T + self.kf.R
+            d2 = float(y @ np.linalg.solve(s, y))
+            if d2 <= self.config.gate_chi2 and np.linalg.norm(y) <= self.config.max_jump_m:
+                self.kf.update(z)
+                accepted = True
+                self.rejected = 0
+            else:
+                self.rejected += 1
+                if self.rejected >= self.config.reinit_after:
+                    self._init(z)
+                    return z.copy(), True
+        self.coasting = 0 if accepted else self.coasting + 1
+        if self.coasting > self.config.max_coast:
+            return np.full(3, np.nan), accepted
+        return self.kf.x[0::3, 0].copy(), accepted
 
 
 def _track(rng: np.random.Generator, t: int = 90) -> np.ndarray:
