@@ -23,6 +23,14 @@ from importlib.metadata import entry_points
 from replay.errors import InputError
 
 ENTRY_POINT_GROUP = "handover.commands"
+DISTRIBUTION = "handover-replay"
+
+# Top-level package of a command's module -> the extra that installs what it needs.
+EXTRA_OF_PACKAGE = {"sim": "sim", "perception": "perception", "pipeline": "all"}
+OUR_PACKAGES = ("replay", "sim", "perception", "pipeline")
+# Modules only one extra installs (others, e.g. cv2 or scipy, follow the command's package).
+EXTRA_OF_MODULE = {"torch": "perception", "pybullet": "sim", "pybullet_data": "sim",
+                   "trimesh": "sim", "coacd": "sim", "manifold3d": "sim", "filterpy": "dev"}
 
 # name -> "module:attribute" of the replay commands (no heavy imports at load).
 BUILTIN_COMMANDS: dict[str, str] = {
@@ -48,6 +56,19 @@ class Command:
     run: Callable[[argparse.Namespace], int]
 
 
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Every option's help ends with its default, unless the help already says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if text == argparse.SUPPRESS:
+            return text
+        if ("default" in text or action.default in (None, False, argparse.SUPPRESS)
+                or not action.option_strings):
+            return text
+        return f"{text} (default: %(default)s)".lstrip()
+
+
 def _available() -> dict[str, str]:
     found = {}
     for ep in entry_points(group=ENTRY_POINT_GROUP):
@@ -67,14 +88,37 @@ def _load(target: str) -> Command:
     return command
 
 
+def _describe(target: str) -> str:
+    """The one-line help of a command (its light module is imported; no heavy import)."""
+    try:
+        return _load(target).help.splitlines()[0]
+    except Exception:  # noqa: BLE001 - a broken plug-in must not break --help
+        return "(unavailable: its package does not import)"
+
+
 def _usage(commands: dict[str, str]) -> str:
-    names = "\n".join(f"  {name}" for name in commands)
+    width = max([len(n) for n in commands] + [8])
+    names = "\n".join(f"  {name:<{width}}  {_describe(t)}" for name, t in commands.items())
     return (
         "usage: handover COMMAND [ARGS...]\n\n"
         "Replay, re-score and debug human-to-robot handovers.\n\n"
         f"commands:\n{names}\n\n"
         "Run 'handover COMMAND --help' for the arguments of one command."
     )
+
+
+def missing_extra(name: str, target: str, exc: ModuleNotFoundError) -> str | None:
+    """One line saying which extra the command ``name`` (at ``target``) needs, when ``exc``
+    is a third-party module missing from the install; None otherwise."""
+    missing = (exc.name or "").split(".")[0]
+    if not missing or missing in OUR_PACKAGES:
+        return None
+    package = target.split(".")[0]
+    extra = EXTRA_OF_PACKAGE.get(package, "all")
+    if extra != "all":  # a sim or perception verb may reach the other layer's module
+        extra = EXTRA_OF_MODULE.get(missing, extra)
+    return (f"handover {name} needs the [{extra}] extra ({missing} is not installed): "
+            f"pip install '{DISTRIBUTION}[{extra}]'")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -89,12 +133,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"handover: error: unknown command {name!r} (try: {', '.join(commands)})",
               file=sys.stderr)
         return 2
-    command = _load(commands[name])
-    parser = argparse.ArgumentParser(prog=f"handover {name}", description=command.help)
-    command.add_arguments(parser)
-    namespace = parser.parse_args(rest)
     try:
+        command = _load(commands[name])
+        parser = argparse.ArgumentParser(prog=f"handover {name}", description=command.help,
+                                         formatter_class=DefaultsHelpFormatter)
+        command.add_arguments(parser)
+        namespace = parser.parse_args(rest)
         return int(command.run(namespace))
+    except ModuleNotFoundError as exc:
+        line = missing_extra(name, commands[name], exc)
+        if line is None:
+            raise
+        print(line, file=sys.stderr)
+        return 2
     except InputError as exc:
         print(f"handover {name}: error: {exc}", file=sys.stderr)
         return exc.exit_code
