@@ -69,7 +69,7 @@ class Comparison:
 
     @property
     def first(self) -> Divergence | None:
-        """The earliest divergence (by sim time; presence problems first)."""
+        """The earliest divergence by sim time (static and whole-entity problems first)."""
         return self.divergences[0] if self.divergences else None
 
     def as_dict(self) -> dict[str, Any]:
@@ -309,9 +309,9 @@ def compare_episodes(
     ignored = tuple(sorted((set(golden.channels) | set(candidate.channels)) - paths_e - paths_g))
     found: list[Divergence] = []
     for p in sorted(paths_e - paths_g):
-        found.append(Divergence(p, "presence", "entity missing from the candidate"))
+        found.append(_absent(golden.channels[p], "entity missing from the candidate"))
     for p in sorted(paths_g - paths_e):
-        found.append(Divergence(p, "presence", "entity not in the golden log"))
+        found.append(_absent(candidate.channels[p], "entity not in the golden log"))
     rows = 0
     for p in sorted(paths_e & paths_g):
         rows += len(golden.channels[p].times_ns)
@@ -319,9 +319,18 @@ def compare_episodes(
         if d:
             found.append(d)
     order = {c: i for i, c in enumerate(CHECKS)}
-    found.sort(key=lambda d: (d.check != "presence", d.t_ns if d.t_ns is not None else -1,
-                              order[d.check], d.entity))
+    found.sort(key=lambda d: (d.t_ns if d.t_ns is not None else -1, order[d.check], d.entity))
     return Comparison(tuple(found), len(paths_e | paths_g), rows, ignored)
+
+
+def _absent(present: Channel, message: str) -> Divergence:
+    """A presence divergence, placed at the first row of the side that has the entity (so a
+    branch that never grasps diverges where the parent's grasp rows begin); static or empty
+    entities have no time and come first."""
+    timed = present.entity.timeline is not schema.Timeline.STATIC and len(present) > 0
+    return Divergence(present.path, "presence", message,
+                      frame=_frame(present, 0) if timed else None,
+                      t_ns=_t(present, 0) if timed else None)  # fmt: skip
 
 
 def format_comparison(result: Comparison, golden: str, candidate: str, limit: int = 20) -> str:

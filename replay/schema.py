@@ -394,10 +394,49 @@ SCORES = Entity(
             "mass_bias_1"),
     allow_nan=True,
 )  # fmt: skip
+# What the simulator reads (its inputs), logged by the simulator itself so a run can be
+# re-simulated or branched from its log alone (``handover resimulate`` / ``branch``).
+SIM_INPUT_CONTAINER_POSE = Entity(
+    "world/sim/inputs/container/pose", Kind.POSE, F,
+    "Estimated container pose the simulator replays (centroid + orientation), every frame "
+    "of the recording, NaN where lost.", allow_nan=True,
+)  # fmt: skip
+SIM_INPUT_HAND_KEYPOINTS = Entity(
+    "world/sim/inputs/hands/{side}/keypoints", Kind.KEYPOINTS3D, F,
+    "Estimated hand keypoints the simulator replays, every frame of the recording, m.",
+    rows=N_HAND_KEYPOINTS, allow_nan=True,
+)  # fmt: skip
+SIM_INPUT_SHAPE = Entity(
+    "world/sim/inputs/container/shape", Kind.POINTS3D, S,
+    "Estimated shape points (container frame, centroid-relative, z up), m.",
+)  # fmt: skip
+SIM_INPUT_PROFILE = Entity(
+    "world/sim/inputs/container/profile", Kind.POINTS3D, S,
+    "Estimated width profile as points (radius_m, 0, z_m) in the container frame.",
+)  # fmt: skip
+SIM_INPUT_PROPERTIES = Entity(
+    "sim/inputs/properties", Kind.VECTOR, S, "Estimated properties the simulator reads.",
+    fields=("width_top_m", "width_bottom_m", "width_max_m", "height_m", "volume_ml",
+            "container_mass_kg", "filling_mass_kg", "mass_kg", "frame_rate_hz", "n_frames_1"),
+    allow_nan=True,
+)  # fmt: skip
+SIM_INPUT_SOURCE = Entity(
+    "sim/inputs/source", Kind.RECORD, S,
+    "Where the estimates came from: source, recording_id, filling_class.",
+)  # fmt: skip
 OUTCOME = Entity("sim/outcome", Kind.TEXT, T, "Final outcome (one of OUTCOMES).")
 EVENTS = Entity("events", Kind.EVENT, T, "Named events: see EVENT_NAMES.")
 
 del S, F, T
+
+SIM_INPUTS: tuple[Entity, ...] = (
+    SIM_INPUT_CONTAINER_POSE, SIM_INPUT_HAND_KEYPOINTS, SIM_INPUT_SHAPE, SIM_INPUT_PROFILE,
+    SIM_INPUT_PROPERTIES, SIM_INPUT_SOURCE, MASSES, META_RUN,
+)  # fmt: skip
+"""Entities a simulator run reads from (with ``meta/run``'s config and seed): enough to run it
+again. Every other ``sim/``, ``robot/``, ``world/sim/`` entity, ``scores`` and ``events``
+are its outputs (:data:`SIM_OUTPUT_PREFIXES`)."""
+SIM_OUTPUT_PREFIXES: tuple[str, ...] = ("sim/", "robot/", "world/sim/", "scores", "events")
 
 
 @dataclasses.dataclass(frozen=True)

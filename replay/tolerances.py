@@ -66,9 +66,10 @@ float32 storage in ``.rrd`` against float64 in MCAP."""
 
 DEFAULT_IGNORE_KEYS: frozenset[str] = frozenset(
     {"git_commit", "package_version", "run_id", "created_utc", "wall_time_s", "host",
-     "derived_from", "source_path"}
+     "derived_from", "source_path", "command", "resimulated_from", "parent"}
 )  # fmt: skip
-"""RECORD/EVENT keys that legitimately differ between runs of the same code."""
+"""RECORD/EVENT keys that legitimately differ between runs of the same code (provenance:
+which command wrote the log, what it was re-simulated or branched from)."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -94,7 +94,6 @@ def resolve_inputs(recording: str, estimates: str) -> SimulateInputs:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from replay.dataset import atomic_write_bytes
     from replay.log import RunLog
     from sim.episode import EpisodeConfig, run_episode
 
@@ -125,9 +124,17 @@ def _simulate(args: argparse.Namespace) -> int:
     with RunLog(out, stem="run", recording_id=inputs.recording_id, metadata=metadata,
                 seed=int(args.seed), formats=formats) as log:  # fmt: skip
         result = run_episode(inputs.estimates, inputs.true_mass_kg, cfg, log)
+    write_scores(out, inputs.recording_id, inputs.estimates.source, cfg, result)
+    return 0
+
+
+def write_scores(out: Path, recording_id: str, source: str, cfg: Any, result: Any) -> None:
+    """Write ``out/scores.json`` of an episode result and print its one-line summary."""
+    from replay.dataset import atomic_write_bytes
+
     doc = {
-        "recording_id": inputs.recording_id,
-        "source": inputs.estimates.source,
+        "recording_id": recording_id,
+        "source": source,
         "safe_grasp": cfg.safe_grasp,
         "outcome": result.outcome,
         "scores": {k: (None if math.isnan(v) else v) for k, v in result.scores.items()},
@@ -139,10 +146,9 @@ def _simulate(args: argparse.Namespace) -> int:
     }  # fmt: skip
     atomic_write_bytes(out / "scores.json", (json.dumps(doc, indent=1) + "\n").encode())
     s = result.scores
-    print(f"{inputs.recording_id}: {result.outcome}  psi_h={s['human_safety_1']:.3f} "
+    print(f"{recording_id}: {result.outcome}  psi_h={s['human_safety_1']:.3f} "
           f"psi_f={s['object_safety_1']:.3f} psi_f_measured={s['object_safety_measured_1']:.3f} "
           f"delivery={s['delivery_1']:.3f}  -> {out}")  # fmt: skip
-    return 0
 
 
 def _calibrate_args(parser: argparse.ArgumentParser) -> None:

@@ -35,7 +35,7 @@ from sim import robot_model as rm
 from sim.approach import approach_target
 from sim.container_body import ContainerBody, convex_parts, create_container_body, mesh_from_points
 from sim.effort import FORCE_PER_EFFORT_N, EffortModel, load_effort_model
-from sim.episode_log import FrameLogger
+from sim.episode_log import FrameLogger, log_inputs
 from sim.episode_state import EpisodeConfig, EpisodeResult, State
 from sim.hand_body import HandBody
 from sim.person import PersonTrack, person_track
@@ -83,11 +83,14 @@ def _finish(
 
 
 def run_episode(
-    est: Estimates, true_mass_kg: float, cfg: EpisodeConfig, log: RunLog
-) -> EpisodeResult:
+    est: Estimates, true_mass_kg: float, cfg: EpisodeConfig, log: RunLog,
+    switch: tuple[int, EpisodeConfig] | None = None,
+) -> EpisodeResult:  # fmt: skip
     """Simulate one handover from ``est`` with a container of true mass ``true_mass_kg`` (kg),
-    logging to ``log``. Bad estimates end in a named outcome, never an exception."""
+    logging to ``log``. Bad estimates end in a named outcome, never an exception.
+    ``switch=(K, cfg2)`` runs with ``cfg2`` from frame K on (a what-if branch)."""
     st = State()
+    log_inputs(log, est)
     log.log_static(schema.MASSES, [float(est.mass_kg), float(true_mass_kg)])
     log.log_static(
         schema.ROBOT_LINK_GEOMETRY,
@@ -110,7 +113,7 @@ def run_episode(
     log.log_static(schema.SIM_CONTAINER_MESH, schema.Mesh(mesh.vertices, mesh.faces))
     scene = build_scene(SceneConfig(solver_iterations=cfg.solver_iterations), cfg.cache_dir)
     try:
-        return _simulate(scene, est, track, mesh, true_mass_kg, cfg, log, st)
+        return _simulate(scene, est, track, mesh, true_mass_kg, cfg, log, st, switch)
     finally:
         scene.close()
 
@@ -130,6 +133,7 @@ def _invalid_reason(est: Estimates, track: PersonTrack, true_mass: float) -> str
 def _simulate(
     scene: Scene, est: Estimates, track: PersonTrack, mesh: object, true_mass: float,
     cfg: EpisodeConfig, log: RunLog, st: State,
+    switch: tuple[int, EpisodeConfig] | None = None,
 ) -> EpisodeResult:  # fmt: skip
     client = scene.client
     parts = convex_parts(mesh, cfg.cache_dir)  # type: ignore[arg-type]
@@ -164,6 +168,8 @@ def _simulate(
     max_frames = track.n_frames + int((cfg.deliver_timeout_s + 4 * cfg.settle_s + 3) * 30)
     flog.phase(st.step, st.phase)
     while frame < max_frames and st.phase != "done":
+        if switch is not None and frame == switch[0]:
+            cfg = switch[1]
         pf = min(frame, track.n_frames - 1)
         t, quat = track.centroid_m[pf], track.orientation_xyzw[pf]
         if st.phase == "approach":

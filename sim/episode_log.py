@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from replay import schema
+from replay.estimates import Estimates
 from replay.log import RunLog
 from sim import robot_model as rm
 from sim.container_body import ContainerBody
@@ -147,3 +148,27 @@ class FrameLogger:
         out = poses.copy()
         out[:, :3] += np.einsum("lij,lj->li", rot, _OFFSETS)
         return out
+
+
+def log_inputs(log: RunLog, est: Estimates) -> None:
+    """Log everything the simulator reads from ``est`` (schema.SIM_INPUTS), exactly, so the
+    run can be simulated again from its log (``replay.sim_inputs.inputs_from_episode``)."""
+    log.log_static(schema.SIM_INPUT_SOURCE, {"source": est.source,
+                                             "recording_id": est.recording_id,
+                                             "filling_class": est.filling_class})
+    log.log_static(schema.SIM_INPUT_PROPERTIES, [
+        est.width_top_m, est.width_bottom_m, est.width_max_m, est.height_m, est.volume_ml,
+        est.container_mass_kg, est.filling_mass_kg, est.mass_kg, est.frame_rate_hz,
+        float(est.n_frames)])
+    if len(est.shape_points_m):
+        log.log_static(schema.SIM_INPUT_SHAPE, est.shape_points_m)
+    profile = np.asarray(est.width_profile_m, dtype=np.float64).reshape(-1, 2)
+    if len(profile) and np.isfinite(profile).all():
+        log.log_static(schema.SIM_INPUT_PROFILE, np.stack(
+            [profile[:, 1], np.zeros(len(profile)), profile[:, 0]], axis=1))
+    poses = np.concatenate([est.centroid_m, est.orientation_xyzw], axis=1)
+    hands = [schema.entity(schema.SIM_INPUT_HAND_KEYPOINTS, side=s) for s in schema.SIDES]
+    for frame in range(est.n_frames):
+        log.log(schema.SIM_INPUT_CONTAINER_POSE, poses[frame], frame=frame)
+        for side, entity in enumerate(hands):
+            log.log(entity, est.hands_m[frame, side], frame=frame)

@@ -74,6 +74,7 @@ def test_presence_timeline_and_shape_checks(logs):
     (d,) = compare_episodes(golden, missing, tol).divergences
     assert (d.entity, d.check) == (path, "presence")
     ch = cand.channels[path]
+    assert d.frame == int(golden.channels[path].frames[0])  # where the entity's rows begin
     shorter = dataclasses.replace(ch, frames=ch.frames[:-1], times_ns=ch.times_ns[:-1],
                                   values=ch.values[:-1])
     (d,) = compare_episodes(golden, dataclasses.replace(

@@ -1,0 +1,145 @@
+"""``diagnose --explain``: which what-if branch would have avoided a failure.
+
+For each warn or error finding, a few changes that address its kind (see
+:data:`CANDIDATES`: the person holding still for a target switch, a firmer
+grip for a slip, a slower arm for a tip-over, …) are tried as branches of the
+run from a little before the finding's first frame. Each branch is diagnosed
+in turn; a change *avoids* the finding when the branch has no finding of that
+kind from the branch frame on.
+
+The branches run in the simulator, which ``replay`` never imports: the
+``branch`` subcommand is loaded through the ``handover.commands`` entry point
+(like the dispatcher does), so ``--explain`` needs the ``[sim]`` extra and
+says so in one line when it is missing.
+
+>>> [c.label for c in CANDIDATES["target_switching"]]
+['--freeze-hand']
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import io
+from collections.abc import Callable
+from importlib.metadata import entry_points
+from pathlib import Path
+
+from replay.errors import InputError
+from replay.findings import Finding
+from replay.log import read_episode
+
+LEAD_FRAMES = 5
+"""Branch this many frames before the finding's first frame (the cause comes before)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Candidate:
+    """One change to try: its ``handover branch`` flags."""
+
+    args: tuple[str, ...]
+
+    @property
+    def label(self) -> str:
+        """The flags as typed on the command line."""
+        return " ".join(self.args)
+
+
+CANDIDATES: dict[str, tuple[Candidate, ...]] = {
+    "target_switching": (Candidate(("--freeze-hand",)),),
+    "no_safe_region": (Candidate(("--hand-offset", "0,0,-0.06")),),
+    "not_executed": (Candidate(("--hand-offset", "0,0,-0.06")), Candidate(("--freeze-hand",))),
+    "arm_cannot_follow": (Candidate(("--set", "max_speed_m_s=0.25")),),
+    "slip": (Candidate(("--set", "effort_override=1.25")), Candidate(("--set", "tighter_m=0.02"))),
+    "drop": (Candidate(("--set", "effort_override=1.25")), Candidate(("--set", "tighter_m=0.02"))),
+    "tip_over": (Candidate(("--set", "max_accel_m_s2=1.0", "--set", "max_speed_m_s=0.25")),),
+    "missed_delivery": (Candidate(("--set", "deliver_timeout_s=12")),),
+    "robot_collision": (Candidate(("--set", "max_speed_m_s=0.25")),),
+}
+"""Changes worth trying per finding kind (kinds without an entry are not explained)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Explanation:
+    """A tried branch: the finding, the change, where it branched, and whether it helped."""
+
+    finding: Finding
+    change: str
+    at_frame: int
+    avoided: bool
+    outcome: str
+    branch_log: str
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready dict."""
+        return {"kind": self.finding.kind, "frames": self.finding.frames, "change": self.change,
+                "at_frame": self.at_frame, "avoided": self.avoided, "outcome": self.outcome,
+                "branch_log": self.branch_log}  # fmt: skip
+
+
+def load_branch_command() -> Callable[[argparse.Namespace], int]:
+    """The simulator's ``branch`` subcommand (its run function), through its entry point."""
+    found = [ep for ep in entry_points(group="handover.commands") if ep.name == "branch"]
+    if not found:
+        raise InputError("diagnose --explain runs what-if branches in the simulator: install the "
+                         "[sim] extra (pip install 'handover-replay[sim]')")  # fmt: skip
+    command = found[0].load()
+    parser = argparse.ArgumentParser(prog="handover branch")
+    command.add_arguments(parser)
+
+    def run(ns: argparse.Namespace) -> int:
+        return int(command.run(ns))
+
+    run.parser = parser  # type: ignore[attr-defined]
+    return run
+
+
+def explain(
+    log_path: Path, findings: list[Finding], out_dir: Path,
+    branch: Callable[[argparse.Namespace], int] | None = None,
+) -> list[Explanation]:  # fmt: skip
+    """Try the :data:`CANDIDATES` of every warn/error finding of ``log_path`` as branches
+    into ``out_dir/<kind>-<n>/``; returns one :class:`Explanation` per branch tried."""
+    from replay.diagnose import diagnose
+
+    run = branch or load_branch_command()
+    parser: argparse.ArgumentParser = run.parser  # type: ignore[attr-defined]
+    out: list[Explanation] = []
+    n_frames = _n_frames(log_path)
+    for f in findings:
+        if f.severity == "info":
+            continue
+        for i, cand in enumerate(CANDIDATES.get(f.kind, ())):
+            k = min(max(f.frame_start - LEAD_FRAMES, 0), max(n_frames - 1, 0))
+            target = out_dir / f"{f.kind}-{f.frame_start}-{i}"
+            ns = parser.parse_args([str(log_path), "--at-frame", str(k), "--out", str(target),
+                                    *cand.args])  # fmt: skip
+            with contextlib.redirect_stdout(io.StringIO()):
+                run(ns)
+            child_log = target / "run.mcap"
+            child = read_episode(child_log)
+            again = [g for g in diagnose(child) if g.kind == f.kind and g.frame_end >= k
+                     and g.severity != "info"]  # fmt: skip
+            outcome_ch = child.get("sim/outcome")
+            outcome = str(outcome_ch.last()) if outcome_ch is not None and len(outcome_ch) else ""
+            out.append(Explanation(f, cand.label, k, not again, outcome, str(child_log)))
+    return out
+
+
+def _n_frames(log_path: Path) -> int:
+    from replay.sim_inputs import inputs_from_episode
+
+    return inputs_from_episode(read_episode(log_path)).estimates.n_frames
+
+
+def format_explanations(items: list[Explanation]) -> str:
+    """Terminal lines: per tried branch, whether it avoided the finding."""
+    if not items:
+        return "  explain: no warn/error finding with a branch to try"
+    lines = []
+    for e in items:
+        verdict = "avoids it" if e.avoided else "does not avoid it"
+        lines.append(f"  explain {e.finding.kind} (frames {e.finding.frames}): branch --at-frame "
+                     f"{e.at_frame} {e.change} {verdict} (outcome {e.outcome}) -> {e.branch_log}")
+    return "\n".join(lines)

@@ -1,0 +1,256 @@
+"""What-if replay: simulate a logged run again from its log alone, or branch it at a frame.
+
+The simulator logs every input it reads (``replay.schema.SIM_INPUTS``), and a run
+is deterministic, so the log alone reproduces it (:func:`resimulate`). A branch
+(:func:`branch`) runs the same inputs and configuration up to frame K and then
+continues with changes: other controller or gripper parameters, safe grasp
+on or off, or the person's hands frozen or moved from frame K on. Everything
+before K is computed exactly as in the parent (the episode loop is causal), so
+``handover compare PARENT BRANCH`` names frame K or later as the first
+divergence.
+
+>>> sorted(BRANCH_PARAMETERS)[:3]
+['close_steps', 'container_constraint_n', 'deliver_timeout_s']
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from replay.episode_scores import ScoreParameters
+from replay.errors import InputError
+from replay.estimates import Estimates
+from replay.log import RunLog, read_episode
+from replay.sim_inputs import SimInputs, inputs_from_episode
+from sim.episode_state import EpisodeConfig, EpisodeResult
+
+# Parameters that act on the controller and the gripper while the episode runs (so a change
+# at frame K takes effect from K), with the range a value must lie in.
+BRANCH_PARAMETERS: dict[str, tuple[float, float]] = {
+    "standoff_m": (0.0, 0.5),
+    "hold_standoff_m": (0.0, 0.8),
+    "max_person_speed_m_s": (0.0, 2.0),
+    "trigger_m": (0.001, 0.1),
+    "max_speed_m_s": (0.01, 3.0),
+    "max_accel_m_s2": (0.1, 20.0),
+    "gain": (0.01, 1.0),
+    "close_steps": (1, 2400),
+    "hold_steps": (1, 2400),
+    "tighter_m": (0.0, 0.05),
+    "deliver_timeout_s": (0.5, 30.0),
+    "settle_s": (0.1, 10.0),
+    "open_s": (0.05, 5.0),
+    "effort_override": (0.01, 1.25),
+    "container_constraint_n": (1.0, 1000.0),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class WhatIfRun:
+    """A re-simulated or branched run: its result, the estimates and config it started from."""
+
+    result: EpisodeResult
+    estimates: Estimates
+    config: EpisodeConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class BranchChanges:
+    """What a branch changes from its frame K on (all optional)."""
+
+    safe_grasp: bool | None = None
+    parameters: tuple[tuple[str, float], ...] = ()
+    freeze_hand: bool = False
+    hand_offset_m: tuple[float, float, float] | None = None
+
+    def describe(self) -> dict[str, Any]:
+        """The changes as a JSON-able dict (logged in the branch's metadata)."""
+        out: dict[str, Any] = {}
+        if self.safe_grasp is not None:
+            out["safe_grasp"] = self.safe_grasp
+        if self.parameters:
+            out["set"] = dict(self.parameters)
+        if self.freeze_hand:
+            out["freeze_hand"] = True
+        if self.hand_offset_m is not None:
+            out["hand_offset_m"] = list(self.hand_offset_m)
+        return out
+
+
+def parse_set(items: list[str]) -> tuple[tuple[str, float], ...]:
+    """``name=value`` strings → checked (name, value) pairs; InputError naming the valid ones."""
+    out = []
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in BRANCH_PARAMETERS:
+            raise InputError(f"--set {item}: unknown parameter; use one of "
+                             f"{', '.join(sorted(BRANCH_PARAMETERS))}")  # fmt: skip
+        try:
+            value = float(text)
+        except ValueError:
+            raise InputError(f"--set {item}: {text!r} is not a number") from None
+        lo, hi = BRANCH_PARAMETERS[name]
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise InputError(f"--set {item}: {name} must be in [{lo:g}, {hi:g}]")
+        out.append((name, value))
+    return tuple(out)
+
+
+def config_from_logged(config: dict[str, Any]) -> EpisodeConfig:
+    """The :class:`EpisodeConfig` a run logged in ``meta/run`` (paths and score parameters
+    restored); unknown keys (a newer simulator) are an InputError."""
+    known = {f.name for f in dataclasses.fields(EpisodeConfig)}
+    extra = set(config) - known
+    if extra:
+        raise InputError("logged config has parameters this simulator does not know: "
+                         f"{', '.join(sorted(extra))}; use the version that wrote the log")
+    values = dict(config)
+    for key in ("effort_model_path", "cache_dir"):
+        if values.get(key) is not None:
+            values[key] = Path(values[key])
+    if isinstance(values.get("score_params"), dict):
+        values["score_params"] = ScoreParameters(**values["score_params"])
+    return EpisodeConfig(**values)
+
+
+def _changed_estimates(est: Estimates, at_frame: int, changes: BranchChanges) -> Estimates:
+    """``est`` with the hands frozen at frame K and/or offset (m, world) from frame K on."""
+    if not changes.freeze_hand and changes.hand_offset_m is None:
+        return est
+    hands = est.hands_m.copy()
+    if changes.freeze_hand:
+        hands[at_frame:] = hands[at_frame]
+    if changes.hand_offset_m is not None:
+        hands[at_frame:] += np.asarray(changes.hand_offset_m, dtype=np.float64)
+    return dataclasses.replace(est, hands_m=hands)
+
+
+def _run(inputs: SimInputs, est: Estimates, cfg: EpisodeConfig, out: Path,
+         metadata: dict[str, Any], switch: tuple[int, EpisodeConfig] | None) -> EpisodeResult:
+    from sim.episode import run_episode
+
+    meta = {k: v for k, v in inputs.metadata.items()
+            if k not in ("schema_version", "run_id", "recording_id", "package_version",
+                         "git_commit", "seed")}  # fmt: skip
+    meta.update(metadata)
+    with RunLog(out, stem="run", recording_id=est.recording_id, metadata=meta,
+                seed=inputs.seed) as log:  # fmt: skip
+        return run_episode(est, inputs.true_mass_kg, cfg, log, switch)
+
+
+def resimulate(log_path: Path, out: Path) -> WhatIfRun:
+    """Run the simulator again on the inputs logged in ``log_path``; logs into ``out``."""
+    inputs = inputs_from_episode(read_episode(log_path))
+    cfg = config_from_logged(inputs.config)
+    meta = {"command": "resimulate", "resimulated_from": str(log_path)}
+    return WhatIfRun(_run(inputs, inputs.estimates, cfg, out, meta, None), inputs.estimates, cfg)
+
+
+def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path) -> WhatIfRun:
+    """The logged run, identical up to frame ``at_frame``, then continued with ``changes``."""
+    ep = read_episode(log_path)
+    inputs = inputs_from_episode(ep)
+    n = inputs.estimates.n_frames
+    if not 0 <= at_frame < n:
+        raise InputError(f"--at-frame {at_frame}: outside the run's recording (frames 0-{n - 1})")
+    cfg = config_from_logged(inputs.config)
+    after = cfg
+    if changes.safe_grasp is not None:
+        after = dataclasses.replace(after, safe_grasp=changes.safe_grasp)
+    for name, value in changes.parameters:
+        kind = type(getattr(EpisodeConfig(), name) or 0.0)
+        after = dataclasses.replace(after, **{name: int(value) if kind is int else value})
+    est = _changed_estimates(inputs.estimates, at_frame, changes)
+    parent = {"run_id": ep.metadata.get("run_id"), "log": str(log_path), "at_frame": at_frame,
+              "changes": changes.describe()}  # fmt: skip
+    result = _run(inputs, est, cfg, out, {"command": "branch", "parent": parent},
+                  (at_frame, after) if after != cfg else None)
+    return WhatIfRun(result, est, after)
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepRow:
+    """One branch of a sweep: the value, where it was written, its outcome and scores."""
+
+    value: float
+    out: Path
+    outcome: str
+    scores: dict[str, float]
+
+
+def _sweep_one(job: tuple[Path, int, str, float, Path]) -> SweepRow:
+    log_path, at_frame, name, value, out = job
+    run = branch(log_path, at_frame, BranchChanges(parameters=((name, value),)), out)
+    return SweepRow(value, out, run.result.outcome, dict(run.result.scores))
+
+
+def sweep(log_path: Path, at_frame: int, name: str, values: list[float], out: Path,
+          workers: int = 2, progress: bool = False) -> list[SweepRow]:  # fmt: skip
+    """One branch of ``log_path`` at ``at_frame`` per value of parameter ``name``, run on
+    ``workers`` processes; each into ``out/<name>=<value>/``. Rows in the order of values."""
+    parse_set([f"{name}={v}" for v in values])  # range checks before any work
+    inputs_from_episode(read_episode(log_path))  # a log without inputs fails before any work
+    jobs = [(log_path, at_frame, name, v, out / f"{name}={v:g}") for v in values]
+    if workers <= 1 or len(jobs) == 1:
+        return [_sweep_one(j) for j in _progress(jobs, progress)]
+    import multiprocessing as mp
+
+    # spawn: a RunLog's flusher thread does not survive a fork
+    with mp.get_context("spawn").Pool(min(workers, len(jobs)), maxtasksperchild=8) as pool:
+        return list(_progress(pool.imap(_sweep_one, jobs), progress, total=len(jobs)))
+
+
+def _progress(items: Any, on: bool, total: int | None = None) -> Any:
+    if not on:
+        return items
+    from tqdm import tqdm
+
+    return tqdm(items, total=total, desc="sweep", unit="branch")
+
+
+def write_sweep_table(rows: list[SweepRow], name: str, out: Path) -> tuple[Path, Path]:
+    """``out/sweep.csv`` (value, outcome, scores, folder) and ``out/sweep.png`` (scores
+    against the value, failures marked), both written atomically; returns their paths."""
+    import csv
+    import io
+
+    from replay.dataset import atomic_write_bytes
+
+    keys = ("human_safety_1", "object_safety_1", "object_safety_measured_1", "delivery_1")
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow([name, "outcome", *keys, "folder"])
+    for r in rows:
+        writer.writerow([f"{r.value:g}", r.outcome, *(f"{r.scores[k]:.6f}" for k in keys),
+                         r.out.name])  # fmt: skip
+    csv_path, png_path = out / "sweep.csv", out / "sweep.png"
+    atomic_write_bytes(csv_path, buf.getvalue().encode())
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5), dpi=100)
+    xs = [r.value for r in rows]
+    for k, label in zip(keys, ("ψ_h", "ψ_f", "ψ̄_f", "Δ"), strict=True):
+        ax.plot(xs, [r.scores[k] for r in rows], marker="o", label=label)
+    for r in rows:
+        if r.outcome != "delivered":
+            ax.axvline(r.value, color="red", alpha=0.25)
+            ax.annotate(r.outcome, (r.value, 0.02), rotation=90, fontsize=7, color="red")
+    ax.set_xlabel(name)
+    ax.set_ylabel("score")
+    ax.set_ylim(-0.02, 1.05)
+    ax.legend(fontsize=8)
+    ax.set_title(f"sweep of {name} (failures in red)")
+    fig.tight_layout()
+    png = io.BytesIO()
+    fig.savefig(png, format="png")
+    plt.close(fig)
+    atomic_write_bytes(png_path, png.getvalue())
+    return csv_path, png_path
