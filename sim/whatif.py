@@ -151,13 +151,22 @@ def resimulate(log_path: Path, out: Path) -> WhatIfRun:
     return WhatIfRun(_run(inputs, inputs.estimates, cfg, out, meta, None), inputs.estimates, cfg)
 
 
+def _last_frame(ep: Any) -> int:
+    """The last video frame the logged run simulated (its scores row), or the inputs' end."""
+    ch = ep.get("scores")
+    if ch is not None and len(ch):
+        return int(ch.frames[-1])
+    return int(inputs_from_episode(ep).estimates.n_frames)
+
+
 def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path) -> WhatIfRun:
     """The logged run, identical up to frame ``at_frame``, then continued with ``changes``."""
     ep = read_episode(log_path)
     inputs = inputs_from_episode(ep)
-    n = inputs.estimates.n_frames
-    if not 0 <= at_frame < n:
-        raise InputError(f"--at-frame {at_frame}: outside the run's recording (frames 0-{n - 1})")
+    last = _last_frame(ep)
+    if not 0 <= at_frame < last:
+        raise InputError(f"--at-frame {at_frame}: outside the run (frames 0-{last - 1}); "
+                         "pick a frame before the run ended")  # fmt: skip
     cfg = config_from_logged(inputs.config)
     after = cfg
     if changes.safe_grasp is not None:
