@@ -28,7 +28,7 @@ from pathlib import Path
 
 from replay.errors import InputError
 from replay.findings import Finding
-from replay.log import read_episode
+from replay.log import Episode, read_episode
 
 LEAD_FRAMES = 5
 """Branch this many frames before the finding's first frame (the cause comes before)."""
@@ -36,9 +36,12 @@ LEAD_FRAMES = 5
 
 @dataclasses.dataclass(frozen=True)
 class Candidate:
-    """One change to try: its ``handover branch`` flags."""
+    """One change to try: its ``handover branch`` flags, and where to branch: a little before
+    the finding (``"finding"``) or where the run entered a phase (``"grasp"``: a grip is
+    decided when the gripper closes, long before the container slips)."""
 
     args: tuple[str, ...]
+    anchor: str = "finding"
 
     @property
     def label(self) -> str:
@@ -51,8 +54,10 @@ CANDIDATES: dict[str, tuple[Candidate, ...]] = {
     "no_safe_region": (Candidate(("--hand-offset", "0,0,-0.06")),),
     "not_executed": (Candidate(("--hand-offset", "0,0,-0.06")), Candidate(("--freeze-hand",))),
     "arm_cannot_follow": (Candidate(("--set", "max_speed_m_s=0.25")),),
-    "slip": (Candidate(("--set", "effort_override=1.25")), Candidate(("--set", "tighter_m=0.02"))),
-    "drop": (Candidate(("--set", "effort_override=1.25")), Candidate(("--set", "tighter_m=0.02"))),
+    "slip": (Candidate(("--set", "effort_override=1.25"), "grasp"),
+             Candidate(("--set", "tighter_m=0.02"), "grasp")),
+    "drop": (Candidate(("--set", "effort_override=1.25"), "grasp"),
+             Candidate(("--set", "tighter_m=0.02"), "grasp")),
     "tip_over": (Candidate(("--set", "max_accel_m_s2=1.0", "--set", "max_speed_m_s=0.25")),),
     "missed_delivery": (Candidate(("--set", "deliver_timeout_s=12")),),
     "robot_collision": (Candidate(("--set", "max_speed_m_s=0.25")),),
@@ -106,12 +111,16 @@ def explain(
     run = branch or load_branch_command()
     parser: argparse.ArgumentParser = run.parser  # type: ignore[attr-defined]
     out: list[Explanation] = []
-    n_frames = _n_frames(log_path)
+    parent = read_episode(log_path, entities=["sim/phase", "scores"])
+    last = int(parent.require("scores").frames[-1])
     for f in findings:
         if f.severity == "info":
             continue
         for i, cand in enumerate(CANDIDATES.get(f.kind, ())):
-            k = min(max(f.frame_start - LEAD_FRAMES, 0), max(n_frames - 1, 0))
+            k = _phase_frame(parent, cand.anchor) if cand.anchor != "finding" else None
+            if k is None or k > f.frame_start:
+                k = f.frame_start - LEAD_FRAMES
+            k = min(max(k, 0), max(last - 1, 0))
             target = out_dir / f"{f.kind}-{f.frame_start}-{i}"
             ns = parser.parse_args([str(log_path), "--at-frame", str(k), "--out", str(target),
                                     *cand.args])  # fmt: skip
@@ -127,10 +136,15 @@ def explain(
     return out
 
 
-def _n_frames(log_path: Path) -> int:
-    from replay.sim_inputs import inputs_from_episode
-
-    return inputs_from_episode(read_episode(log_path)).estimates.n_frames
+def _phase_frame(ep: Episode, phase: str) -> int | None:
+    """The frame at which the logged run entered ``phase`` (None when it never did)."""
+    ch = ep.get("sim/phase")
+    if ch is None:
+        return None
+    for frame, value in zip(ch.frames, ch.values, strict=True):
+        if str(value) == phase:
+            return int(frame)
+    return None
 
 
 def format_explanations(items: list[Explanation]) -> str:
