@@ -67,6 +67,8 @@ class BranchChanges:
     parameters: tuple[tuple[str, float], ...] = ()
     freeze_hand: bool = False
     hand_offset_m: tuple[float, float, float] | None = None
+    estimator: str | None = None  # per-frame container pose and hands from this estimator
+    recording: str | None = None  # the recording the estimator reads
 
     def describe(self) -> dict[str, Any]:
         """The changes as a JSON-able dict (logged in the branch's metadata)."""
@@ -79,6 +81,9 @@ class BranchChanges:
             out["freeze_hand"] = True
         if self.hand_offset_m is not None:
             out["hand_offset_m"] = list(self.hand_offset_m)
+        if self.estimator is not None:
+            out["estimator"] = self.estimator
+            out["recording"] = self.recording
         return out
 
 
@@ -118,8 +123,39 @@ def config_from_logged(config: dict[str, Any]) -> EpisodeConfig:
     return EpisodeConfig(**values)
 
 
+PER_FRAME = ("centroid_m", "centroid_raw_m", "orientation_xyzw", "hands_m", "hands_raw_m",
+             "boxes_px", "filling_probs")
+"""The per-frame arrays of an :class:`Estimates` record (what a branch can change from K)."""
+
+
+def _from_estimator(est: Estimates, at_frame: int, changes: BranchChanges) -> Estimates:
+    """``est`` with its per-frame arrays from frame K on taken from ``changes.estimator`` run
+    on ``changes.recording`` (the shape, mass and filling stay: the container body was built
+    from them before K)."""
+    from replay.estimator import load_estimator
+
+    if not changes.recording:
+        raise InputError(f"--estimator {changes.estimator}: give the recording it reads "
+                         "with --recording")  # fmt: skip
+    new = load_estimator(str(changes.estimator)).estimate(changes.recording)
+    if new.n_frames != est.n_frames or (new.recording_id and est.recording_id
+                                        and new.recording_id != est.recording_id):
+        raise InputError(f"--recording {changes.recording}: {new.recording_id} with "
+                         f"{new.n_frames} frames, but the run is of {est.recording_id} with "
+                         f"{est.n_frames} frames; give the run's own recording")  # fmt: skip
+    arrays = {}
+    for name in PER_FRAME:
+        a = getattr(est, name).copy()
+        a[at_frame:] = getattr(new, name)[at_frame:]
+        arrays[name] = a
+    return dataclasses.replace(est, **arrays)
+
+
 def _changed_estimates(est: Estimates, at_frame: int, changes: BranchChanges) -> Estimates:
-    """``est`` with the hands frozen at frame K and/or offset (m, world) from frame K on."""
+    """``est`` with per-frame arrays from another estimator, and the hands frozen at frame K
+    and/or offset (m, world), from frame K on."""
+    if changes.estimator is not None:
+        est = _from_estimator(est, at_frame, changes)
     if not changes.freeze_hand and changes.hand_offset_m is None:
         return est
     hands = est.hands_m.copy()

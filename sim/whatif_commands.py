@@ -60,6 +60,12 @@ def _branch_args(parser: argparse.ArgumentParser) -> None:
                         help="the person's hands hold still from frame K")
     parser.add_argument("--hand-offset", type=_offset, default=None, metavar="X,Y,Z",
                         help="the hands move by this offset (m, world) from frame K")
+    parser.add_argument("--estimator", default=None, metavar="NAME",
+                        help="the container pose and hands from frame K come from this "
+                             "estimator (e.g. oracle: what if perception had been right from "
+                             "here); shape, mass and filling stay the run's")
+    parser.add_argument("--recording", default=None,
+                        help="the recording --estimator reads (the run's own recording)")
 
 
 def _branch(args: argparse.Namespace) -> int:
@@ -67,7 +73,8 @@ def _branch(args: argparse.Namespace) -> int:
     from sim.whatif import BranchChanges, branch, parse_set
 
     changes = BranchChanges(safe_grasp=args.safe_grasp, parameters=parse_set(args.set),
-                            freeze_hand=bool(args.freeze_hand), hand_offset_m=args.hand_offset)
+                            freeze_hand=bool(args.freeze_hand), hand_offset_m=args.hand_offset,
+                            estimator=args.estimator, recording=args.recording)
     if changes == BranchChanges():
         print("branch: no changes given; the branch reproduces its parent")
     run = branch(args.log, int(args.at_frame), changes, args.out)

@@ -90,3 +90,16 @@ def test_bad_branch_input_is_one_line(tmp_path: Path) -> None:
                           check=False)  # fmt: skip
     assert done.returncode == 2 and "unknown parameter" in done.stderr
     assert not (tmp_path / "r").exists() or not any((tmp_path / "r").iterdir())
+
+
+def test_oracle_branch_of_an_oracle_run_changes_nothing(tmp_path: Path) -> None:
+    """The demo golden ran on oracle estimates: taking the oracle's trajectories from K on
+    reproduces it; a recording of another length is refused in one line."""
+    golden = GOLDEN / "demo.mcap"
+    changes = BranchChanges(estimator="oracle", recording=str(REPO / "recordings" / "demo"))
+    branch(golden, 150, changes, tmp_path / "o")
+    same = compare_episodes(read_episode(golden), read_episode(tmp_path / "o" / "run.mcap"))
+    assert same.matched, same.first.line() if same.first else ""
+    other = BranchChanges(estimator="oracle", recording=str(REPO / "recordings" / "no_region"))
+    with pytest.raises(InputError, match="give the run's own recording"):
+        branch(golden, 150, other, tmp_path / "x")
