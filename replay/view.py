@@ -9,6 +9,14 @@
 Without a display (``$DISPLAY`` and ``$WAYLAND_DISPLAY`` unset) nothing is
 spawned; :func:`no_display_message` says how to open the file elsewhere.
 
+H.264 camera streams (our synthetic recordings, real CCM videos) are decoded
+by the native viewer only through an ``ffmpeg`` executable on its PATH (AV1 it
+decodes itself). :func:`viewer_env` puts one there when the machine has none:
+the static FFmpeg build shipped in the pinned ``imageio-ffmpeg`` wheel (a
+registry package, installed with the project; nothing is downloaded at run
+time), linked as ``ffmpeg`` in a folder of the work dir. The log's video is
+shown as it was logged, not transcoded.
+
 Example::
 
     handover view out/run.rrd
@@ -51,6 +59,41 @@ def rerun_binary() -> str | None:
     if beside.exists():
         return str(beside)
     return shutil.which("rerun")
+
+
+def bundled_ffmpeg() -> Path | None:
+    """The FFmpeg executable of the pinned ``imageio-ffmpeg`` package, or None without it."""
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return None
+    try:
+        exe = Path(imageio_ffmpeg.get_ffmpeg_exe())
+    except RuntimeError:  # the wheel's binary is missing (e.g. an sdist install)
+        return None
+    return exe if exe.is_file() else None
+
+
+def viewer_env(work_dir: Path, env: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment to start the viewer in: ``env`` (default: this process's) with an
+    ``ffmpeg`` for H.264 on PATH — the one already there, else the bundled one linked as
+    ``work_dir/ffmpeg-bin/ffmpeg`` and put first on PATH. Unchanged when neither exists."""
+    out = dict(os.environ if env is None else env)
+    if shutil.which("ffmpeg", path=out.get("PATH")):
+        return out
+    exe = bundled_ffmpeg()
+    if exe is None:
+        return out
+    folder = Path(work_dir) / "ffmpeg-bin"
+    folder.mkdir(parents=True, exist_ok=True)
+    link = folder / "ffmpeg"
+    if not (link.is_symlink() and link.resolve() == exe.resolve()):
+        tmp = folder / f".ffmpeg.{os.getpid()}.tmp"
+        tmp.unlink(missing_ok=True)
+        tmp.symlink_to(exe)
+        os.replace(tmp, link)
+    out["PATH"] = os.pathsep.join([str(folder), *filter(None, [out.get("PATH")])])
+    return out
 
 
 def comparison_blueprint(prefixes: Sequence[str] = PREFIXES) -> rrb.Blueprint:
@@ -147,4 +190,6 @@ def no_display_message(files: Sequence[Path]) -> str:
     cmd = " ".join(viewer_command(files))
     return (f"no display ($DISPLAY and $WAYLAND_DISPLAY are unset), so no viewer was started.\n"
             f"Open it on a machine with a display:   {cmd}\n"
-            f"or serve it to a browser from here:    {cmd} --web-viewer")
+            f"or serve it to a browser from here:    {cmd} --web-viewer\n"
+            "(H.264 camera views need an `ffmpeg` on the viewer's PATH; `handover view` "
+            "provides one)")

@@ -7,7 +7,9 @@ Examples::
     handover view golden.mcap out/run.rrd      # side by side: a/… and b/…, scores overlaid
     handover view out/run.rrd --frame 120      # opened paused at video frame 120
 
-Without a display it prints how to open the file and exits 0.
+Without a display it prints how to open the file and exits 0. The viewer is
+started with an ``ffmpeg`` on its PATH (the one of the pinned imageio-ffmpeg
+package when the machine has none), so H.264 camera views decode.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ def _at_frame(files: list[str], frame: int, binary: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Prepare the files, then spawn the viewer (or say how to open them)."""
+    import os
     import subprocess
     import sys
     import tempfile
@@ -71,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         prepare,
         rerun_binary,
         viewer_command,
+        viewer_env,
     )
 
     if len(args.logs) > 2:
@@ -85,11 +89,13 @@ def run(args: argparse.Namespace) -> int:
     if binary is None:
         raise InputError("no `rerun` viewer binary beside this Python or on PATH; install the "
                          f"pinned rerun-sdk, or open {files[0]} elsewhere")
+    env = viewer_env(work)
     if args.frame is not None:
+        os.environ["PATH"] = env["PATH"]  # ViewerClient.spawn inherits this process's PATH
         return _at_frame([str(f) for f in files], args.frame, binary)
     cmd = viewer_command(files)
     print(" ".join(cmd), file=sys.stderr)
-    proc = subprocess.Popen(cmd, start_new_session=not args.wait)
+    proc = subprocess.Popen(cmd, start_new_session=not args.wait, env=env)
     return proc.wait() if args.wait else 0
 
 

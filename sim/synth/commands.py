@@ -5,6 +5,7 @@ Examples::
     handover synth --out data/synth --containers C1 C5 --fillings water90 --scenarios 1
     handover synth --out data/paper --paper --workers 2          # the 112 recordings
     handover synth --samples recordings/                          # the committed sample set
+    handover synth --out data/av1 --containers C1 --codec av1     # AV1 instead of H.264
 
 This module is light: PyBullet, PyAV and the renderer load inside ``run``.
 """
@@ -90,6 +91,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="also write each recording's ground truth as .rrd + .mcap",
     )
+    parser.add_argument(
+        "--codec",
+        choices=["h264", "av1"],
+        default="h264",
+        help="video codec (default h264: what OpenCV and the CORSMAL tools read; av1 is "
+        "smaller but cv2.VideoCapture reads no frame of it)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -112,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
             size=args.size,
             n_frames=args.frames,
             workers=args.workers,
+            codec=args.codec,
         )
         return 0
     if args.out is None:
@@ -139,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
         args.workers,
         gt_logs=args.gt_logs,
         progress=not args.no_progress,
+        codec=args.codec,
     )
     print(f"synth: {len(rows)} recordings in {args.out} (annotations.csv)")
     return 0

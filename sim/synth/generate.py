@@ -178,8 +178,10 @@ def generate_recording(
     n_frames: int = DEFAULT_FRAMES,
     master_seed: int = 0,
     gt_logs: bool = False,
+    codec: str = "h264",
 ) -> dict[str, Any]:
-    """Render and write one recording under ``root``; returns its annotation row."""
+    """Render and write one recording under ``root`` (videos in ``codec``, ``h264`` or
+    ``av1``); returns its annotation row."""
     import pybullet as p
 
     from sim.synth.cameras import ccm_views
@@ -209,7 +211,7 @@ def generate_recording(
             client, shape, motion, spec.background, rng, static_client=static_client
         )
         backgrounds = [render_background(bodies, cam, spec.lighting) for cam in cams]
-        writers = [VideoWriter(rec.video(v), width, height) for v in (1, 2)]
+        writers = [VideoWriter(rec.video(v), width, height, codec) for v in (1, 2)]
         for f in range(n):
             pose_scene(bodies, motion, f)
             world_pts = points + motion.container_pose[f, :3]
@@ -250,7 +252,7 @@ def generate_recording(
     if gt_logs:
         from sim.synth.gt_log import write_gt_log
 
-        write_gt_log(rec, gt, cams, row)
+        write_gt_log(rec, gt, cams, row, codec)
     write_sidecar(rec, {
         "annotation": row,
         "region_case": region_case(n_parts),
@@ -266,6 +268,7 @@ def generate_recording(
         },
         "capacity_ml_shape": shape.capacity_ml,
         "master_seed": int(master_seed),
+        "codec": codec,
         "format": "handover.synth/1",
     })  # fmt: skip
     return row
@@ -311,9 +314,11 @@ def _jsonable(obj: Any) -> Any:
 
 
 # --------------------------------------------------------------------------- batches
-def _worker(args: tuple[str, RecordingSpec, tuple[int, int], int, int, bool]) -> dict[str, Any]:
-    root, spec, size, n_frames, seed, gt_logs = args
-    return generate_recording(Path(root), spec, size, n_frames, seed, gt_logs)
+def _worker(
+    args: tuple[str, RecordingSpec, tuple[int, int], int, int, bool, str],
+) -> dict[str, Any]:
+    root, spec, size, n_frames, seed, gt_logs, codec = args
+    return generate_recording(Path(root), spec, size, n_frames, seed, gt_logs, codec)
 
 
 def generate_batch(
@@ -325,6 +330,7 @@ def generate_batch(
     workers: int = 1,
     gt_logs: bool = False,
     progress: bool = True,
+    codec: str = "h264",
 ) -> list[dict[str, Any]]:
     """Generate every spec not already complete under ``root`` (resumable), with ``workers``
     processes and a progress bar; rewrites ``annotations.csv/.json`` with every complete
@@ -335,8 +341,9 @@ def generate_batch(
 
     root = Path(root)
     specs = list(specs)
-    todo = [s for s in specs if not _complete_for(root, s, size, n_frames, master_seed, gt_logs)]
-    jobs = [(str(root), s, size, n_frames, master_seed, gt_logs) for s in todo]
+    todo = [s for s in specs
+            if not _complete_for(root, s, size, n_frames, master_seed, gt_logs, codec)]
+    jobs = [(str(root), s, size, n_frames, master_seed, gt_logs, codec) for s in todo]
     bar = tqdm(total=len(specs), initial=len(specs) - len(todo), desc="synth", unit="rec",
                disable=not progress)  # fmt: skip
     try:
@@ -377,8 +384,9 @@ def _complete_for(
     n_frames: int,
     seed: int,
     gt_logs: bool = False,
+    codec: str = "h264",
 ) -> bool:
-    """Complete *and* made with the same size, length and seed (else regenerate)."""
+    """Complete *and* made with the same size, length, seed and codec (else regenerate)."""
     from sim.synth.writer import is_complete, read_sidecar
 
     rec = RecordingPaths(root, spec.container_id, spec.stem)
@@ -392,4 +400,5 @@ def _complete_for(
     return bool(
         row.get("width_px") == size[0] and row.get("height_px") == size[1]
         and row.get("n_frames") == n_frames and doc.get("master_seed") == seed
+        and doc.get("codec", "av1") == codec
     )  # fmt: skip

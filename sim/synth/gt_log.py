@@ -2,7 +2,8 @@
 
 Written beside the ground truth as ``<container>/gt/<stem>.rrd`` and ``.mcap``
 through :class:`replay.log.RunLog`: both camera calibrations, the videos'
-encoded samples (AV1, so the Rerun viewer decodes them itself), the true
+encoded samples (H.264 or AV1 as written; ``handover view`` gives the viewer
+the FFmpeg it needs for H.264), the true
 container and jug mask outlines per view, both hands' true 3D keypoints, the
 container and jug poses, the true container surface points and
 ``meta/ground_truth``. Open with ``rerun <stem>.rrd`` or Foxglove.
@@ -45,7 +46,11 @@ def ground_truth_record(row: dict[str, Any]) -> dict[str, Any]:
 
 
 def write_gt_log(
-    rec: RecordingPaths, gt: GroundTruth, cams: tuple[CameraCalibration, ...], row: dict[str, Any]
+    rec: RecordingPaths,
+    gt: GroundTruth,
+    cams: tuple[CameraCalibration, ...],
+    row: dict[str, Any],
+    codec: str = "h264",
 ) -> None:
     """Write ``<container>/gt/<stem>.rrd`` and ``.mcap`` for one generated recording."""
     from replay.log import RunLog
@@ -60,7 +65,7 @@ def write_gt_log(
             view = schema.VIEWS[v]
             log.log_static(schema.entity(schema.CAMERA, view=view), cam.to_schema())
             video = schema.entity(schema.CAMERA_VIDEO, view=view)
-            log.log_static(video, "av1")
+            log.log_static(video, codec)
             for frame, data, _key in iter_packets(rec.video(v + 1)):
                 log.log(video, data, frame=frame)
         for f in range(gt.n_frames):

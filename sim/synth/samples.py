@@ -43,8 +43,10 @@ def write_samples(
     size: tuple[int, int] | None = None,
     n_frames: int | None = None,
     workers: int = 1,
+    codec: str = "h264",
 ) -> dict[str, dict[str, object]]:
-    """Generate every sample under ``out/<name>/``; returns name → annotation row."""
+    """Generate every sample under ``out/<name>/`` (videos in ``codec``); returns name →
+    annotation row."""
     rows: dict[str, dict[str, object]] = {}
     for name, spec in SAMPLES.items():
         logs = gt_logs or name in SAMPLE_GT_LOGS
@@ -57,6 +59,7 @@ def write_samples(
             workers=workers,
             gt_logs=logs,
             progress=progress,
+            codec=codec,
         )
         rows[name] = got[0]
         write_preview(Path(out) / name)

@@ -1,12 +1,18 @@
-"""Writing a synthetic recording: AV1 video, CCM calibration pickles + JSON, ground truth.
+"""Writing a synthetic recording: H.264 or AV1 video, CCM calibration pickles + JSON, ground truth.
 
 Every file is written to a temporary name in its folder and renamed when
 complete, so an interrupted run never leaves a half file under the final name.
 
-Video: AV1 (SVT-AV1) in mp4, yuv420p, 30 fps, a key frame every second
-(seekable), constant quality, low-delay prediction (no frame reordering:
-decode order = presentation order, so every sample can be logged at its own
-frame); H.264 (libx264, no B-frames) as a fallback when AV1 is missing.
+Video (mp4, yuv420p, 30 fps, a key frame every second so it seeks, constant
+quality, no frame reordering: decode order = presentation order, so every
+sample can be logged at its own frame):
+
+* ``h264`` (default): libx264, no B-frames, a fixed thread count (the bytes do
+  not depend on the machine's cores). What the field's tools read: OpenCV's
+  ``cv2.VideoCapture`` (opencv-python-headless, which all CORSMAL code uses)
+  decodes it, while it reads no frame of AV1.
+* ``av1``: SVT-AV1, low-delay prediction. Smaller and decoded by the Rerun
+  viewer without an FFmpeg executable, but unreadable by OpenCV's wheels.
 """
 
 from __future__ import annotations
@@ -26,6 +32,10 @@ from replay.dataset import RecordingPaths, atomic_write_bytes
 FPS = 30
 KEYINT = 30
 AV1_CRF = 40
+H264_CRF = 23
+H264_THREADS = 2  # fixed: x264's bytes depend on its thread count
+CODECS: tuple[str, ...] = ("h264", "av1")
+DEFAULT_CODEC = "h264"
 
 
 class VideoWriter:
@@ -40,26 +50,44 @@ class VideoWriter:
     True
     """
 
-    def __init__(self, path: Path, width_px: int, height_px: int, crf: int = AV1_CRF) -> None:
+    def __init__(
+        self,
+        path: Path,
+        width_px: int,
+        height_px: int,
+        codec: str = DEFAULT_CODEC,
+        crf: int | None = None,
+    ) -> None:
         import av
 
+        if codec not in CODECS:
+            raise ValueError(f"codec {codec!r}: use one of {', '.join(CODECS)}")
         os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1: errors only
+        self.codec = codec
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=self.path.name, suffix=".tmp")
         os.close(fd)
         self._tmp = Path(tmp)
         self._out = av.open(str(self._tmp), "w", format="mp4")
-        try:
+        if codec == "av1":
             stream = self._out.add_stream("libsvtav1", rate=FPS)
             stream.options = {
                 "preset": "10",
-                "crf": str(crf),
+                "crf": str(AV1_CRF if crf is None else crf),
                 "svtav1-params": f"keyint={KEYINT}:scd=0:pred-struct=1:lp=1",
             }
-        except Exception:  # AV1 encoder missing: H.264
+        else:
             stream = self._out.add_stream("libx264", rate=FPS)
-            stream.options = {"preset": "veryfast", "crf": "26", "g": str(KEYINT), "bf": "0"}
+            stream.options = {
+                "preset": "veryfast",
+                "crf": str(H264_CRF if crf is None else crf),
+                "g": str(KEYINT),
+                "keyint_min": str(KEYINT),
+                "sc_threshold": "0",
+                "bf": "0",
+                "threads": str(H264_THREADS),
+            }
         stream.width, stream.height, stream.pix_fmt = width_px, height_px, "yuv420p"
         self._stream = stream
         self.n_frames = 0

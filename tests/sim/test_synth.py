@@ -73,18 +73,68 @@ def test_layout_and_annotations(dataset: Path) -> None:
     assert single == recs[0]
 
 
-def test_videos_decode_to_expected_frames(dataset: Path) -> None:
+def _pyav_frames(path: Path) -> tuple[str, list[np.ndarray]]:
     import av
 
+    with av.open(str(path)) as box:
+        stream = box.streams.video[0]
+        return stream.codec_context.name, [f.to_ndarray(format="bgr24") for f in box.decode(stream)]
+
+
+def _opencv_frames(path: Path) -> list[np.ndarray]:
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    frames = []
+    try:
+        while True:
+            ok, img = cap.read()
+            if not ok:
+                break
+            frames.append(img)
+    finally:
+        cap.release()
+    return frames
+
+
+def test_videos_decode_to_expected_frames(dataset: Path) -> None:
+    """The default codec is H.264, and OpenCV (what CORSMAL code reads video with) reads
+    every frame, the same pixels as PyAV within the two decoders' colour conversion."""
     for rec in list_recordings(dataset):
         for cam in (1, 2):
-            with av.open(str(rec.video(cam))) as box:
-                stream = box.streams.video[0]
-                assert stream.codec_context.name in ("libdav1d", "av1", "libaom-av1")
-                frames = [f.to_ndarray(format="rgb24") for f in box.decode(stream)]
+            codec, frames = _pyav_frames(rec.video(cam))
+            assert codec == "h264"
             assert len(frames) == FRAMES
             assert frames[0].shape == (SIZE[1], SIZE[0], 3)
             assert float(np.std(frames[0])) > 5.0  # a real picture, not a flat frame
+            seen = _opencv_frames(rec.video(cam))
+            assert len(seen) == FRAMES, f"{rec.video(cam)}: OpenCV read {len(seen)} frames"
+            for i in (0, FRAMES // 2, FRAMES - 1):
+                diff = np.abs(seen[i].astype(int) - frames[i].astype(int))
+                assert diff.mean() < 2.0 and np.percentile(diff, 99) <= 8, (i, diff.mean())
+            # frames differ from each other: OpenCV returns each frame, not one repeated
+            assert np.abs(seen[0].astype(int) - seen[-1].astype(int)).mean() > 1.0
+
+
+def test_av1_on_request_and_what_opencv_makes_of_it(tmp_path: Path) -> None:
+    """``codec="av1"`` writes AV1 (PyAV decodes it); OpenCV's wheel reads no frame of it —
+    why H.264 is the default."""
+    from sim.synth.writer import VideoWriter
+
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 255, (64, 96, 3), dtype=np.uint8) for _ in range(5)]
+    for codec in ("h264", "av1"):
+        with VideoWriter(tmp_path / f"{codec}.mp4", 96, 64, codec) as vw:
+            for img in images:
+                vw.write(img)
+        name, frames = _pyav_frames(tmp_path / f"{codec}.mp4")
+        assert len(frames) == 5 and name in (("h264",) if codec == "h264" else
+                                              ("libdav1d", "av1", "libaom-av1"))
+    assert len(_opencv_frames(tmp_path / "h264.mp4")) == 5
+    assert len(_opencv_frames(tmp_path / "av1.mp4")) < 5  # 0 with opencv-python-headless 4.13
+    with pytest.raises(ValueError, match="codec"):
+        VideoWriter(tmp_path / "x.mp4", 96, 64, "vp9")
+    assert not list(tmp_path.glob("x.mp4*"))  # nothing half-written
 
 
 def test_calibration_files_load_like_real_ccm(dataset: Path) -> None:
