@@ -121,6 +121,11 @@ def run_recording(
     from sim.episode import EpisodeConfig, run_episode
 
     rec = open_recording(recording)
+    if rec.annotation is None and rec.ground_truth_path is None:
+        missing = next((w for w in rec.warnings if w.startswith("annotation_missing")), "")
+        source = missing.split(" in ", 1)[-1].split(";", 1)[0] if missing else "the dataset"
+        raise InputError(f"{source}: no annotation row for {rec.recording_id}; the true mass is "
+                         "needed to score the handover: add the row, or use `handover perceive`")
     row = rec.annotation or {}
     start = (
         int(row["handover_start_frame"]) if isinstance(row.get("handover_start_frame"), int) else 0

@@ -18,6 +18,15 @@ ground-truth file is perceived and compared:
 * tracking failures: frames where a view lost the container, and
   re-initialisations.
 
+Real CCM recordings (either layout, annotated by the official
+``ccm_train_annotation.csv``, :mod:`replay.ccm`) have no per-frame ground
+truth: they get the property metrics only (width, top width, height against
+the annotated dimensions, capacity, filling, mass) with outcome
+``properties_only``; centroid, hand and volume errors are n/a. A recording that
+cannot be evaluated is listed with a named outcome and a warning line, and the
+others go on: ``annotation_missing`` (no ground truth, no annotation row),
+``missing_view``, ``unreadable``.
+
 Writes ``evaluation.json``, ``evaluation.csv`` and ``evaluation.png`` (bar
 chart) in the output folder and prints a table.
 
@@ -41,12 +50,34 @@ from replay.dataset import GroundTruth, atomic_write_bytes, list_recordings
 from replay.errors import InputError
 
 COLUMNS = (
-    "recording_id", "container_id", "centroid_error_mm", "centroid_raw_error_mm",
+    "recording_id", "container_id", "outcome", "centroid_error_mm", "centroid_raw_error_mm",
     "width_error_pct", "width_top_error_pct", "height_error_pct", "volume_error_pct",
     "capacity_error_pct",
     "hand_error_mm", "filling_true", "filling_pred", "filling_correct", "transparent",
     "mass_error_g", "lost_frames", "reinitialisations", "n_frames",
 )  # fmt: skip
+
+
+def find_targets(root: Path) -> list[tuple[str, Path]]:
+    """(recording id, RECORDING argument) of every recording under ``root``, either layout:
+    our/old ``<container>/rgb/*_c1.mp4`` roots (or a folder of them) and CCM's new
+    ``<split>/view{1,2}/rgb/NNNNNN.mp4`` (a CCM root or a split folder)."""
+    from replay.ccm import list_split_recordings, split_dirs
+
+    root = Path(root)
+    if not root.is_dir():
+        raise InputError(f"{root}: not a folder")
+    found: list[tuple[str, Path]] = []
+    for split in split_dirs(root):
+        found += [(r.recording_id, r.split_dir / r.index) for r in list_split_recordings(split)]
+    try:
+        found += [(r.recording_id, r.root / r.container_id / r.stem)
+                  for r in find_recordings(root)]  # fmt: skip
+    except InputError:
+        if not found:
+            raise InputError(f"{root}: no recordings (expected <container>/rgb/*_c1.mp4 or "
+                             "<split>/view1/rgb/NNNNNN.mp4)") from None
+    return found
 
 
 def find_recordings(root: Path) -> list[Any]:
@@ -73,6 +104,51 @@ def _median_norm_mm(a: np.ndarray, b: np.ndarray) -> float:
     d = np.linalg.norm(np.asarray(a) - np.asarray(b), axis=-1)
     d = d[np.isfinite(d)]
     return float(np.median(d) * 1000) if d.size else math.nan
+
+
+def skipped_row(rec_id: str, outcome: str) -> dict[str, Any]:
+    """The row of a recording that could not be evaluated (every metric n/a)."""
+    row: dict[str, Any] = {k: math.nan for k in COLUMNS}
+    row.update(recording_id=rec_id, container_id="", outcome=outcome, filling_true="",
+               filling_pred="", filling_correct=False, transparent=False, lost_frames=0,
+               reinitialisations=0, n_frames=0)  # fmt: skip
+    return row
+
+
+def property_metrics(rec_id: str, container_id: str, est: Any,
+                     annotation: dict[str, Any]) -> dict[str, Any]:  # fmt: skip
+    """The metrics of a recording without per-frame ground truth (a real CCM recording):
+    dimensions, capacity, filling and mass against its annotation row; the rest n/a."""
+    spec = CONTAINERS.get(container_id)
+    row = annotation
+
+    def val(key: str) -> float:
+        v = row.get(key)
+        return float(v) if isinstance(v, int | float) and math.isfinite(v) else math.nan
+
+    top, bottom = val("width_top_m"), val("width_bottom_m")
+    ftype, level = str(row.get("filling_type", "none")), val("filling_level")
+    transparent = bool(spec.transparent) if spec else False
+    truth = filling_class(ftype, level if math.isfinite(level) else 0.0) if transparent \
+        else "unknown"
+    extra = est.extra or {}
+    mass = val("mass_kg")
+    return {
+        "recording_id": rec_id, "container_id": container_id, "outcome": "properties_only",
+        "centroid_error_mm": math.nan, "centroid_raw_error_mm": math.nan,
+        "width_error_pct": _pct(est.width_max_m, max(top, bottom)),
+        "width_top_error_pct": _pct(est.width_top_m, top),
+        "height_error_pct": _pct(est.height_m, val("height_m")),
+        "volume_error_pct": math.nan,
+        "capacity_error_pct": _pct(est.volume_ml, val("capacity_ml")),
+        "hand_error_mm": math.nan,
+        "filling_true": truth, "filling_pred": est.filling_class,
+        "filling_correct": est.filling_class == truth, "transparent": transparent,
+        "mass_error_g": abs(est.mass_kg - mass) * 1000 if math.isfinite(mass) else math.nan,
+        "lost_frames": int(sum(extra.get("tracking_lost_frames", [0]))),
+        "reinitialisations": int(sum(extra.get("tracking_reinitialisations", [0]))),
+        "n_frames": int(est.n_frames),
+    }  # fmt: skip
 
 
 def recording_metrics(rec_id: str, container_id: str, est: Any, gt: GroundTruth,
@@ -103,6 +179,7 @@ def recording_metrics(rec_id: str, container_id: str, est: Any, gt: GroundTruth,
     return {
         "recording_id": rec_id,
         "container_id": container_id,
+        "outcome": "evaluated",
         "centroid_error_mm": _median_norm_mm(est.centroid_m[:n], true_c),
         "centroid_raw_error_mm": _median_norm_mm(est.centroid_raw_m[:n], true_c),
         "width_error_pct": _pct(est.width_max_m, true_w),
@@ -132,9 +209,14 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         v = v[np.isfinite(v)]
         return float(np.median(v)) if v.size else math.nan
 
+    outcomes: dict[str, int] = {}
+    for r in rows:
+        outcomes[r.get("outcome", "evaluated")] = outcomes.get(r.get("outcome", "evaluated"), 0) + 1
+    rows = [r for r in rows if r.get("outcome", "evaluated") in ("evaluated", "properties_only")]
     transparent = [r for r in rows if r["transparent"]]
     return {
         "n_recordings": len(rows),
+        "outcomes": outcomes,
         "centroid_error_mm": med("centroid_error_mm"),
         "centroid_raw_error_mm": med("centroid_raw_error_mm"),
         "width_error_pct": med("width_error_pct"),
@@ -174,6 +256,9 @@ def table(rows: list[dict[str, Any]], summary: dict[str, Any]) -> str:
         )
 
     for r in rows:
+        if r.get("outcome") not in (None, "evaluated", "properties_only"):
+            lines.append(f"{r['recording_id'][:34]:34s} {r['outcome']}")
+            continue
         fill = f"{r['filling_pred']}{'' if r['filling_correct'] else '≠' + r['filling_true']}"
         lines.append(
             f"{r['recording_id'][:34]:34s} {f(r['centroid_error_mm']):>7s} "
@@ -233,23 +318,43 @@ def evaluate_root(
     root: Path, out: Path, config: Any, limit: int | None = None, progress: bool = True,
     log: bool = False,
 ) -> dict[str, Any]:  # fmt: skip
-    """Perceive every recording under ``root`` and compare with the ground truth."""
+    """Perceive every recording under ``root`` and compare with the ground truth (per-frame
+    for synthetic recordings, the annotation's properties for real ones)."""
+    import sys
+
     from perception.perceive_log import perceive_to_dir
+    from perception.recording import open_recording
 
-    recs = [r for r in find_recordings(root) if r.ground_truth.exists()]
-    if not recs:
-        raise InputError(f"{root}: no recording with ground truth (<container>/gt/<stem>.npz)")
-    recs = recs[:limit] if limit else recs
-    rows = []
-    for rec in recs:
+    targets = find_targets(root)
+    targets = targets[:limit] if limit else targets
+    rows: list[dict[str, Any]] = []
+    for rec_id, arg in targets:
+        try:
+            rec = open_recording(arg)
+        except InputError as exc:
+            outcome = "missing_view" if "video not found" in str(exc) else "unreadable"
+            print(f"warning: {rec_id}: {outcome}: {exc}", file=sys.stderr)
+            rows.append(skipped_row(rec_id, outcome))
+            continue
+        gt = rec.ground_truth(masks=False)
+        if gt is None and rec.annotation is None:
+            print(f"warning: {rec_id}: annotation_missing: no ground truth and no annotation "
+                  "row; not evaluated", file=sys.stderr)  # fmt: skip
+            rows.append(skipped_row(rec_id, "annotation_missing"))
+            continue
         sub = Path(out) / rec.recording_id.replace("/", "_")
-        res, _ = perceive_to_dir(rec.video(1), sub, config, formats=("rrd", "mcap") if log else (),
+        res, _ = perceive_to_dir(arg, sub, config, formats=("rrd", "mcap") if log else (),
                                  progress=progress)  # fmt: skip
-        gt = GroundTruth.load(rec.ground_truth, masks=False)
-        from replay.dataset import annotation_for
-
-        rows.append(recording_metrics(rec.recording_id, rec.container_id, res.estimates, gt,
-                                      annotation_for(rec)))  # fmt: skip
+        cid = rec.container_id or str((rec.annotation or {}).get("container_id", ""))
+        if gt is not None:
+            rows.append(recording_metrics(rec.recording_id, cid, res.estimates, gt,
+                                          rec.annotation))  # fmt: skip
+        else:
+            assert rec.annotation is not None
+            rows.append(property_metrics(rec.recording_id, cid, res.estimates, rec.annotation))
+    if not any(r["outcome"] in ("evaluated", "properties_only") for r in rows):
+        raise InputError(f"{root}: no recording could be evaluated (no ground truth or "
+                         "annotation row, or unreadable: see the warnings above)")  # fmt: skip
     summary = summarise(rows)
     doc = {"root": str(root), "masks": config.masks, "summary": summary,
            "recordings": [{k: _clean(v) for k, v in r.items()} for r in rows]}  # fmt: skip

@@ -13,6 +13,7 @@ truth beside them when the recording has it.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -188,6 +189,11 @@ def perceive_to_dir(
         log = RunLog(out, stem=stem, recording_id=rec.recording_id, metadata=meta,
                      seed=c.seed, formats=formats)  # fmt: skip
     try:
+        for warning in rec.warnings:  # input problems the run goes on with: said and logged
+            name, _, message = warning.partition(": ")
+            print(f"warning: {rec.recording_id}: {message}", file=sys.stderr)
+            if formats or not own:
+                log.event(name, frame=0, level="warn", message=message)
         logger = _Logger(log, rec) if formats or not own else None
         res = perceive(rec, c, on_frame=logger.frame if logger else None, progress=progress)
         if logger is not None:

@@ -8,7 +8,14 @@ Layouts (DESIGN §6):
   :func:`replay.dataset.resolve_recording`;
 * new: ``ROOT/{train,test_pub,test_priv}/view{1..4}/{rgb,calib}/NNNNNN.{mp4,pickle}``;
   the RECORDING argument is ``ROOT/<split>/NNNNNN``, any file of it, or
-  ``ROOT/<split>`` holding exactly one id.
+  ``ROOT/<split>`` holding exactly one id. The annotation row comes from the
+  official ``ccm_<split>_annotation.csv`` (:mod:`replay.ccm`), which also
+  annotates old-layout folders that have no ``annotations.csv`` of ours.
+
+What is wrong but lets a run go on is kept in :attr:`Recording.warnings` as
+``name: message`` lines (``views_differ_in_length``, ``annotation_missing``):
+the runners print them and log them as events. A view that is missing or
+unreadable stops the run (:class:`InputError`, one line).
 
 Frames are decoded with PyAV (threaded) and yielded as
 ``(frame_index, view1_bgr, view2_bgr)`` ``uint8 (H, W, 3)`` arrays.
@@ -31,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from replay.calibration import CameraCalibration, load_calibration
+from replay.ccm import SplitRecordingPaths
 from replay.dataset import GroundTruth, RecordingPaths, annotation_for, resolve_recording
 from replay.errors import InputError
 
@@ -58,6 +66,8 @@ class Recording:
     frame_rate_hz: float
     codec: str
     keypoint_dirs: tuple[Path | None, Path | None] = (None, None)
+    warnings: tuple[str, ...] = ()
+    frames_per_view: tuple[int, int] = (0, 0)
 
     def ground_truth(self, masks: bool = False) -> GroundTruth | None:
         """The ground truth record, or None when the recording has none."""
@@ -66,13 +76,14 @@ class Recording:
         return GroundTruth.load(self.ground_truth_path, masks=masks)
 
 
-def _calibration(pickle_path: Path) -> CameraCalibration:
+def _calibration(pickle_path: Path, camera: int) -> CameraCalibration:
     json_path = pickle_path.with_suffix(".json")
-    if pickle_path.exists():
-        return load_calibration(pickle_path)
-    if json_path.exists():
-        return load_calibration(json_path)
-    raise InputError(f"{pickle_path}: calibration not found (nor its .json twin)")
+    shared = pickle_path.with_name(f"c{camera}_calib.pickle")  # one per container folder
+    for cand in (pickle_path, json_path, shared):
+        if cand.exists():
+            return load_calibration(cand)
+    raise InputError(f"{pickle_path}: calibration of view {camera} not found (nor its .json "
+                     f"twin, nor {shared.name}); a stereo recording needs both views calibrated")
 
 
 def probe_video(path: Path) -> tuple[int, int, int, float, str]:
@@ -128,15 +139,29 @@ def _finish(
     annotation: dict[str, Any] | None,
     container: str | None,
     keypoint_dirs: tuple[Path | None, Path | None],
+    annotation_source: str = "annotations.csv",
 ) -> Recording:
-    for v in videos:
+    for cam, v in enumerate(videos, start=1):
         if not v.exists():
-            raise InputError(f"{v}: video not found")
+            raise InputError(f"{v}: view {cam} video not found; a stereo recording needs "
+                             "views 1 and 2")  # fmt: skip
     n1, w, h, rate, codec = probe_video(videos[0])
     n2, w2, h2, _, _ = probe_video(videos[1])
     if (w, h) != (w2, h2):
         raise InputError(f"{videos[1]}: size {w2}x{h2} differs from view 1's {w}x{h}")
-    cals = tuple(dataclasses.replace(_calibration(c), width_px=w, height_px=h) for c in calibs)
+    if min(n1, n2) == 0:
+        empty = videos[0] if n1 == 0 else videos[1]
+        raise InputError(f"{empty}: the video has no frame")
+    warnings = []
+    if n1 != n2:
+        warnings.append(f"views_differ_in_length: view 1 has {n1} frames, view 2 {n2}; "
+                        f"using the first {min(n1, n2)} of both")  # fmt: skip
+    if annotation is None:
+        warnings.append(f"annotation_missing: no row for {rid} in {annotation_source}; the "
+                        "ground truth (dimensions, masses, filling) is unknown, so nothing "
+                        "is scored against it")  # fmt: skip
+    cals = tuple(dataclasses.replace(_calibration(c, cam), width_px=w, height_px=h)
+                 for cam, c in enumerate(calibs, start=1))  # fmt: skip
     return Recording(
         recording_id=rid,
         videos=videos,
@@ -150,6 +175,8 @@ def _finish(
         frame_rate_hz=rate,
         codec=codec,
         keypoint_dirs=keypoint_dirs,
+        warnings=tuple(warnings),
+        frames_per_view=(n1, n2),
     )
 
 
@@ -161,16 +188,20 @@ def open_recording(arg: str | os.PathLike[str]) -> Recording:
     new = _split_layout(path)
     if new is not None:
         split, rid = new
-        videos = (split / "view1" / "rgb" / f"{rid}.mp4", split / "view2" / "rgb" / f"{rid}.mp4")
-        calibs = (
-            split / "view1" / "calib" / f"{rid}.pickle",
-            split / "view2" / "calib" / f"{rid}.pickle",
+        paths = SplitRecordingPaths(split, rid)
+        kps = tuple(d if d.is_dir() else None for d in (paths.openpose_dir(v) for v in (1, 2)))
+        ann_file = paths.annotation_file
+        row = paths.annotation()
+        return _finish(
+            paths.recording_id,
+            (paths.video(1), paths.video(2)),
+            (paths.calibration(1), paths.calibration(2)),
+            paths.ground_truth,
+            row,
+            None if row is None else str(row["container_id"]),
+            (kps[0], kps[1]),
+            str(ann_file or f"{split.parent}/ccm_{split.name}_annotation.csv (absent)"),
         )
-        kps = tuple(
-            d if d.is_dir() else None
-            for d in (split / f"view{v}" / "openpose" / rid for v in (1, 2))
-        )
-        return _finish(f"{split.name}/{rid}", videos, calibs, None, None, None, (kps[0], kps[1]))
     rec: RecordingPaths = resolve_recording(path)
     row = annotation_for(rec)
     kps = tuple(
@@ -185,6 +216,7 @@ def open_recording(arg: str | os.PathLike[str]) -> Recording:
         row,
         rec.container_id,
         (kps[0], kps[1]),
+        str(rec.annotations_csv),
     )
 
 

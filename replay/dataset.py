@@ -135,11 +135,18 @@ def read_annotations(root: Path) -> list[dict[str, Any]]:
 
 
 def annotation_for(rec: RecordingPaths) -> dict[str, Any] | None:
-    """This recording's annotation row, or None."""
+    """This recording's annotation row, or None: our ``annotations.csv``, else the official
+    CCM annotation file of the root (``ccm_train_annotation.csv``, :mod:`replay.ccm`) matched
+    on container and ``sS_fiF_fuU_bB_lL``."""
     for row in read_annotations(rec.root):
         if row.get("recording_id") == rec.recording_id:
             return row
-    return None
+    from replay.ccm import official_annotation_file, old_layout_row, read_official_annotations
+
+    official = official_annotation_file(rec.root)
+    if official is None:
+        return None
+    return old_layout_row(read_official_annotations(official), rec.container_id, rec.stem)
 
 
 def write_annotations(root: Path, rows: list[dict[str, Any]]) -> None:

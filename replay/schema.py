@@ -207,6 +207,8 @@ EVENT_NAMES: tuple[str, ...] = (
     "outcome",
     "finding",  # written by `handover diagnose`
     "error",
+    "views_differ_in_length",  # input: the two views have different frame counts (warn)
+    "annotation_missing",  # input: no annotation row, ground truth unknown (warn)
 )
 
 # --------------------------------------------------------------------------

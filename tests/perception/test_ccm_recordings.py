@@ -1,0 +1,140 @@
+"""Real CCM folders as they come: both layouts, the official annotation file, real
+calibration pickles; and the bad inputs (missing view, views of different lengths, no
+annotation row). The dataset is built at test time by :mod:`tests.ccm_fixture` from our
+synthetic frames, the real pickles and real annotation rows (skips without ../shared)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from perception.recording import iter_frames, open_recording
+from replay.calibration import load_calibration
+from replay.errors import InputError
+from tests.ccm_fixture import (
+    CALIBRATION,
+    GOOD,
+    MISSING_VIEW2,
+    N_FRAMES,
+    SHORT_VIEW2,
+    UNANNOTATED,
+    build_new_layout,
+    build_old_layout,
+    require_corsmal,
+)
+
+
+@pytest.fixture(scope="module")
+def ccm(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    require_corsmal()
+    return build_new_layout(tmp_path_factory.mktemp("ccm"))
+
+
+def test_new_layout_recording_with_official_annotation(ccm: Path) -> None:
+    rec = open_recording(ccm / "train" / f"{GOOD:06d}")
+    assert rec.recording_id == f"train/{GOOD:06d}"
+    assert rec.codec == "h264" and (rec.width_px, rec.height_px) == (1280, 720)
+    assert rec.n_frames == N_FRAMES and rec.warnings == ()
+    row = rec.annotation
+    assert row is not None and rec.container_id == row["container_id"] == "C5"
+    assert row["height_m"] == 0.136 and row["mass_kg"] == 0.134 and row["filling_type"] == "none"
+    assert rec.ground_truth() is None  # real data: no per-frame ground truth
+    for v in (1, 2):  # the real pickles, read safely
+        real = load_calibration(CALIBRATION / f"c{v}_calib.pickle")
+        np.testing.assert_array_equal(rec.calibrations[v - 1].k, real.k)
+        np.testing.assert_array_equal(rec.calibrations[v - 1].world_from_camera,
+                                      real.world_from_camera)
+    # any file of the recording names it too
+    assert open_recording(ccm / "train/view2/rgb" / f"{GOOD:06d}.mp4").recording_id == \
+        rec.recording_id
+    frames = list(iter_frames(rec))
+    assert len(frames) == N_FRAMES and frames[0][1].shape == (720, 1280, 3)
+
+
+def test_old_layout_annotated_by_the_official_file(tmp_path: Path) -> None:
+    root, rid = build_old_layout(tmp_path / "old")
+    rec = open_recording(root / rid)
+    assert rec.recording_id == rid and rec.annotation is not None
+    assert rec.annotation["ccm_recording_id"] == f"train/{GOOD:06d}"
+    assert rec.annotation["container_id"] == rec.container_id == "C5"
+    assert rec.warnings == ()
+    real = load_calibration(CALIBRATION / "c2_calib.pickle")  # <container>/calib/c2_calib.pickle
+    np.testing.assert_array_equal(rec.calibrations[1].k, real.k)
+
+
+def test_missing_view_stops_with_one_line_and_writes_nothing(ccm: Path, tmp_path: Path,
+                                                              capsys) -> None:  # fmt: skip
+    from replay.cli import main
+
+    with pytest.raises(InputError, match=r"view2/rgb/000041.mp4: view 2 video not found"):
+        open_recording(ccm / "train" / f"{MISSING_VIEW2:06d}")
+    out = tmp_path / "out"
+    assert main(["perceive", str(ccm / "train" / f"{MISSING_VIEW2:06d}"), "--out", str(out),
+                 "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "view 2 video not found" in err[0] and "Traceback" not in err[0]
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_views_of_different_lengths_warn_and_log_a_named_event(ccm: Path, tmp_path: Path,
+                                                                capsys) -> None:  # fmt: skip
+    from perception.perceive_log import perceive_to_dir
+    from perception.pipeline import PerceptionConfig
+    from replay.log import read_episode
+
+    rec = open_recording(ccm / "train" / f"{SHORT_VIEW2:06d}")
+    assert rec.frames_per_view == (N_FRAMES, N_FRAMES - 2) and rec.n_frames == N_FRAMES - 2
+    (warning,) = rec.warnings
+    assert warning.startswith("views_differ_in_length: view 1 has 10 frames, view 2 8")
+    res, _ = perceive_to_dir(rec.videos[0], tmp_path / "p", PerceptionConfig(max_frames=3),
+                             formats=("mcap",), progress=False)  # fmt: skip
+    assert "warning: train/000040: view 1 has 10 frames, view 2 8" in capsys.readouterr().err
+    ep = read_episode(tmp_path / "p" / "perception.mcap")
+    names = [e.name for e in ep.channels["events"].values]
+    assert "views_differ_in_length" in names
+
+
+def test_unannotated_recording_perceives_with_a_warning_and_cannot_run(ccm: Path,
+                                                                      tmp_path: Path,
+                                                                      capsys) -> None:  # fmt: skip
+    from replay.cli import main
+
+    rec = open_recording(ccm / "train" / f"{UNANNOTATED:06d}")
+    assert rec.annotation is None and rec.container_id is None
+    (warning,) = rec.warnings
+    assert warning.startswith("annotation_missing: no row for train/999999 in ")
+    out = tmp_path / "run"
+    assert main(["run", str(ccm / "train" / f"{UNANNOTATED:06d}"), "--out", str(out),
+                 "--no-progress", "--max-frames", "3"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no annotation row for train/999999" in err[0]
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_evaluate_over_a_real_layout_root(ccm: Path, tmp_path: Path, capsys) -> None:
+    """Property metrics against the official annotation where it applies; the bad inputs
+    are listed with their named outcome and a warning, the rest goes on."""
+    import json
+
+    from perception.evaluate import evaluate_root
+    from perception.pipeline import PerceptionConfig
+
+    doc = evaluate_root(ccm, tmp_path / "eval", PerceptionConfig(max_frames=4), progress=False)
+    by_id = {r["recording_id"]: r for r in doc["recordings"]}
+    assert by_id[f"train/{GOOD:06d}"]["outcome"] == "properties_only"
+    assert by_id[f"train/{SHORT_VIEW2:06d}"]["outcome"] == "properties_only"
+    assert by_id[f"train/{MISSING_VIEW2:06d}"]["outcome"] == "missing_view"
+    assert by_id[f"train/{UNANNOTATED:06d}"]["outcome"] == "annotation_missing"
+    good = by_id[f"train/{GOOD:06d}"]
+    assert good["centroid_error_mm"] is None and good["hand_error_mm"] is None  # no trajectories
+    assert good["filling_true"] == "empty"  # a transparent wine glass, empty
+    assert doc["summary"]["outcomes"] == {"properties_only": 2, "missing_view": 1,
+                                          "annotation_missing": 1}
+    err = capsys.readouterr().err
+    assert "warning: train/000041: missing_view" in err
+    assert "warning: train/999999: annotation_missing" in err
+    saved = json.loads((tmp_path / "eval" / "evaluation.json").read_text())
+    assert saved["summary"]["n_recordings"] == 2
+    assert (tmp_path / "eval" / "evaluation.png").stat().st_size > 0
