@@ -8,7 +8,9 @@ For each size it renders ``--frames`` frames of two representative scenes
 (an opaque cup, C1 rice; a transparent glass with water, C5 water 90 %: the
 worst case, three render passes) in both views and reports, per view, the
 full per-frame cost (render + compositing + masks + keypoint visibility) and
-the AV1 encode cost, next to a baseline in the same process: one render of
+the encode cost in both codecs of ``handover synth --codec`` (H.264, the
+default, and AV1: CPU and wall seconds per frame, bytes per frame), next to a
+baseline in the same process: one render of
 the static set (table, walls, person) in the same camera, which a one-pass
 renderer would pay on every frame and ours pays once per recording. Times are
 the process's CPU time (``time.process_time``): the renderer is
@@ -78,12 +80,19 @@ def bench_scene(cid: str, filling: str, level: float, size: tuple[int, int], fra
     import tempfile
     from pathlib import Path
 
+    encode = {}
     with tempfile.TemporaryDirectory() as d:
-        t0 = time.process_time()
-        with VideoWriter(Path(d) / "v.mp4", *size) as vw:
-            for img in images:
-                vw.write(img)
-        t_encode = (time.process_time() - t0) / len(images)
+        for codec in ("h264", "av1"):
+            t0, w0 = time.process_time(), time.perf_counter()
+            with VideoWriter(Path(d) / f"{codec}.mp4", *size, codec) as vw:
+                for img in images:
+                    vw.write(img)
+            encode[codec] = {
+                "cpu_s": (time.process_time() - t0) / len(images),
+                "wall_s": (time.perf_counter() - w0) / len(images),
+                "bytes": (Path(d) / f"{codec}.mp4").stat().st_size / len(images),
+            }
+    t_encode = encode["h264"]["cpu_s"]
     per_view = t_render / len(images)
     return {
         "scene": f"{cid} {filling} {level}",
@@ -93,6 +102,8 @@ def bench_scene(cid: str, filling: str, level: float, size: tuple[int, int], fra
         "static_set_render_s": round(t_bare, 4),
         "ratio_to_static_set_render": round(per_view / t_bare, 2),
         "encode_s_per_view_frame": round(t_encode, 4),
+        **{f"{c}_{k}": round(v, 4 if k != "bytes" else 0) for c, e in encode.items()
+           for k, v in e.items()},
     }
 
 

@@ -105,9 +105,36 @@ def _jpeg(view: str, frame: int, box: np.ndarray) -> bytes:
     return out.getvalue()
 
 
+def log_recording_video(log: RunLog, root: Path) -> str:
+    """Log a recording's two camera calibrations and its encoded videos (both views, each
+    access unit at its frame), as perception does; returns the codec (``h264``/``av1``)."""
+    import av
+
+    from replay.calibration import load_calibration
+    from replay.dataset import resolve_recording
+    from replay.video_packets import iter_packets
+
+    rec = resolve_recording(root)
+    codec = ""
+    for v, view in enumerate(schema.VIEWS, start=1):
+        with av.open(str(rec.video(v))) as box:
+            name = box.streams.video[0].codec_context.name
+            w, h = box.streams.video[0].width, box.streams.video[0].height
+        codec = "h264" if name == "h264" else "av1"
+        cal = dataclasses.replace(load_calibration(rec.calibration(v)), width_px=w, height_px=h)
+        log.log_static(schema.entity(schema.CAMERA, view=view), cal.to_schema())
+        video = schema.entity(schema.CAMERA_VIDEO, view=view)
+        log.log_static(video, codec)
+        for frame, data, _key in iter_packets(rec.video(v)):
+            log.log(video, data, frame=frame)
+    return codec
+
+
 def write_case(out_dir: Path, name: str, faults: Faults | None = None,
-               formats: tuple[str, ...] = ("rrd", "mcap"), seed: int = 0) -> dict[str, Path]:
-    """Write one episode; returns ``{format: path}``."""
+               formats: tuple[str, ...] = ("rrd", "mcap"), seed: int = 0,
+               video_of: Path | None = None) -> dict[str, Path]:
+    """Write one episode; returns ``{format: path}``. ``video_of`` (a recording): log its
+    calibrations and encoded camera videos instead of the small JPEG frames."""
     fl = faults or Faults()
     rng = np.random.default_rng(seed)
     template = hand_template()
@@ -116,7 +143,9 @@ def write_case(out_dir: Path, name: str, faults: Faults | None = None,
                                                       "phi_rad": params.phi_rad}}
     with RunLog(out_dir, stem=name, recording_id="C1/s0_fi3_fu2_b0_l0", metadata=meta,
                 seed=seed, formats=formats) as log:
-        if fl.images:
+        if video_of is not None:
+            log_recording_video(log, video_of)
+        elif fl.images:
             for view, x in zip(schema.VIEWS, (-0.6, 0.6), strict=True):
                 t = np.eye(4)
                 t[:3, :3] = [[1, 0, 0], [0, 0, 1], [0, -1, 0]]
@@ -168,7 +197,7 @@ def write_case(out_dir: Path, name: str, faults: Faults | None = None,
                             _poly(_px(c, view), (40.0, 50.0)), frame=f)
                     log.log(schema.entity(schema.GT_JUG_MASK, view=view),
                             _poly(_px(JUG, view), (25.0, 90.0)), frame=f)
-                if fl.images:
+                if fl.images and video_of is None:
                     log.log(schema.entity(schema.CAMERA_IMAGE, view=view),
                             _jpeg(view, f, box), frame=f)
         # simulation frames (the recording's last poses held after it ends)

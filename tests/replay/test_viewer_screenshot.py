@@ -4,8 +4,17 @@ Runs the venv's ``rerun`` binary in an Xvfb display with Mesa's lavapipe
 software Vulkan (``.ci/run`` installs ``xvfb`` and ``mesa-vulkan-drivers``),
 drives it with ``rerun.experimental.ViewerClient`` (open the file, move the
 time cursor to a frame, take screenshots) and checks that the 3D view and
-both camera views have content: non-uniform pixels, and in the camera views
-the red container drawn in the logged JPEG frames.
+both camera views have content.
+
+The camera views are checked on the log of an H.264 recording (the committed
+demo sample's videos, as perception logs them): the native viewer decodes
+H.264 only through an ``ffmpeg`` executable, which a fresh machine does not
+have. PATH is stripped of any ``ffmpeg`` and given the one ``handover view``
+provides (:func:`replay.view.viewer_env`: the pinned imageio-ffmpeg build);
+each camera view must then hold the decoded frame itself — the screenshot
+correlates with PyAV's decode of that frame — and not the "Failed to decode:
+Couldn't find an installation of the FFmpeg executable" placeholder
+(``data/view1_no_ffmpeg.png``, a screenshot of it, fails the same check).
 """
 
 from __future__ import annotations
@@ -26,6 +35,8 @@ from tests.replay.handover_cases import Faults, write_case
 
 LAVAPIPE = Path("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json")
 FRAME = 60
+DEMO = Path(__file__).resolve().parents[2] / "recordings" / "demo"
+NO_FFMPEG_SHOT = Path(__file__).with_name("data") / "view1_no_ffmpeg.png"
 
 
 def _missing() -> str | None:
@@ -39,6 +50,61 @@ def _missing() -> str | None:
 
 
 pytestmark = pytest.mark.skipif(_missing() is not None, reason=str(_missing()))
+
+
+def _decoded_frame(view: int, index: int) -> np.ndarray:
+    """Frame ``index`` of the demo's view ``view`` decoded by PyAV, RGB."""
+    import av
+
+    from replay.dataset import resolve_recording
+
+    with av.open(str(resolve_recording(DEMO).video(view))) as box:
+        for i, frame in enumerate(box.decode(video=0)):
+            if i == index:
+                return frame.to_ndarray(format="rgb24")
+    raise AssertionError(f"no frame {index}")
+
+
+def picture_match(shot_png: Path, frame_rgb: np.ndarray) -> float:
+    """Correlation (grey levels) between a camera view's screenshot and a video frame fitted
+    into it (aspect kept, centred, as the 2D view shows an image; best of ±4 px shifts):
+    ~1 when the view shows that picture, ~0 for an error placeholder or an empty view."""
+    from PIL import Image
+
+    shot = np.asarray(Image.open(shot_png).convert("L"), dtype=np.float64)
+    h, w = shot.shape
+    scale = min(w / frame_rgb.shape[1], h / frame_rgb.shape[0])
+    rw, rh = int(round(frame_rgb.shape[1] * scale)), int(round(frame_rgb.shape[0] * scale))
+    ref = np.asarray(Image.fromarray(frame_rgb).convert("L").resize((rw, rh), Image.BILINEAR),
+                     dtype=np.float64).ravel()
+    x0, y0 = (w - rw) // 2, (h - rh) // 2
+    best = -1.0
+    for dy in range(-4, 5):
+        for dx in range(-4, 5):
+            ya, xa = y0 + dy, x0 + dx
+            if ya >= 0 and xa >= 0 and ya + rh <= h and xa + rw <= w:
+                crop = shot[ya:ya + rh, xa:xa + rw].ravel()
+                if crop.std() > 0:
+                    best = max(best, float(np.corrcoef(crop, ref)[0, 1]))
+    return best
+
+
+@pytest.fixture
+def fresh_path(tmp_path, monkeypatch) -> str:
+    """PATH as on a fresh machine (no ffmpeg), plus the ffmpeg ``handover view`` provides."""
+    from replay.view import viewer_env
+
+    dirs = [d for d in os.environ.get("PATH", "").split(os.pathsep)
+            if d and not (Path(d) / "ffmpeg").exists()]
+    monkeypatch.setenv("PATH", os.pathsep.join(dirs))
+    env = viewer_env(tmp_path / "view-work", {"PATH": os.pathsep.join(dirs)})
+    assert (Path(env["PATH"].split(os.pathsep)[0]) / "ffmpeg").exists(), "no bundled ffmpeg"
+    return env["PATH"]
+
+
+def test_picture_check_rejects_the_no_ffmpeg_placeholder():
+    """The check the camera views must pass fails on the viewer's decode-error view."""
+    assert picture_match(NO_FFMPEG_SHOT, _decoded_frame(1, FRAME)) < 0.3
 
 
 def _free_port() -> int:
@@ -99,10 +165,18 @@ def _open(client, path: Path, views: set[str]) -> str:
         time.sleep(0.5)
 
 
-def test_viewer_shows_scene_and_both_cameras_at_a_frame(xvfb, tmp_path):
+def test_viewer_shows_scene_and_both_h264_cameras_at_a_frame(xvfb, fresh_path, tmp_path,
+                                                            monkeypatch):  # fmt: skip
     from rerun.experimental import ViewerClient
 
-    sample = write_case(tmp_path, "sample", Faults(images=True), formats=("rrd",))["rrd"]
+    sample = write_case(tmp_path, "sample", Faults(images=True), formats=("rrd",),
+                        video_of=DEMO)["rrd"]  # fmt: skip
+    from replay.log import read_episode
+
+    ep = read_episode(sample, include_heavy=True)
+    assert {ep.channels[f"world/cameras/{v}/video"].info["codec"] for v in ("view1", "view2")} \
+        == {"h264"}
+    monkeypatch.setenv("PATH", fresh_path)  # the viewer inherits it
     client = ViewerClient.spawn(port=_free_port(), hide_welcome_screen=True,
                                 executable_path=rerun_binary())
     try:
@@ -136,11 +210,11 @@ def test_viewer_shows_scene_and_both_cameras_at_a_frame(xvfb, tmp_path):
         "view1 looks the same at frames 5 and 60")
     fraction, _ = _content(shots["scene"])
     assert fraction > 0.01, f"3D view has no content ({fraction:.4f} of pixels differ)"
-    for cam in ("view1", "view2"):
-        fraction, img = _content(shots[cam])
+    for v, cam in enumerate(("view1", "view2"), start=1):
+        fraction, _ = _content(shots[cam])
         assert fraction > 0.2, f"{cam}: camera view has no image ({fraction:.3f})"
-        red = (img[..., 0] > 160) & (img[..., 1] < 80) & (img[..., 2] < 80)
-        assert red.mean() > 0.001, f"{cam}: the container drawn at frame {FRAME} is not visible"
+        match = picture_match(shots[cam], _decoded_frame(v, FRAME))
+        assert match > 0.9, f"{cam}: the view does not show the H.264 frame {FRAME} ({match:.2f})"
 
 
 def test_side_by_side_view_has_both_runs_and_overlaid_scores(xvfb, tmp_path):
@@ -170,13 +244,18 @@ def test_side_by_side_view_has_both_runs_and_overlaid_scores(xvfb, tmp_path):
     assert fraction > 0.02, "the overlaid contact-force plot is empty"
 
 
-def test_handover_view_spawns_the_viewer_at_a_frame(xvfb, tmp_path, capsys):
-    """``handover view LOG --frame F`` with a display: a real viewer, paused at frame F."""
+def test_handover_view_spawns_the_viewer_at_a_frame(xvfb, tmp_path, capsys, monkeypatch):
+    """``handover view LOG --frame F`` with a display and no ffmpeg on PATH: a real viewer,
+    paused at frame F, whose H.264 camera view decodes (``handover view`` gave it ffmpeg)."""
     from rerun.experimental import ViewerClient
 
     from replay.cli import main
 
-    sample = write_case(tmp_path, "sample", Faults(images=True), formats=("mcap",))["mcap"]
+    dirs = [d for d in os.environ.get("PATH", "").split(os.pathsep)
+            if d and not (Path(d) / "ffmpeg").exists()]
+    monkeypatch.setenv("PATH", os.pathsep.join(dirs))  # a fresh machine: no ffmpeg
+    sample = write_case(tmp_path, "sample", Faults(images=True), formats=("mcap",),
+                        video_of=DEMO)["mcap"]  # fmt: skip
     assert main(["view", str(sample), "--frame", "42", "--work-dir", str(tmp_path / "w")]) == 0
     out = capsys.readouterr().out
     words = out.split("viewer: ")[1].split()
@@ -187,5 +266,14 @@ def test_handover_view_spawns_the_viewer_at_a_frame(xvfb, tmp_path, capsys):
         (rec,) = state.recordings
         assert rec.current_timeline == "frame" and rec.current_time == 42
         assert {"scene", "view1", "view2"} <= {v.name for v in state.views}
+        deadline = time.monotonic() + 60
+        while client.get_state().loading and time.monotonic() < deadline:
+            time.sleep(0.5)
+        time.sleep(3.0)
+        (view1,) = [v for v in client.get_state().views if v.name == "view1"]
+        shot = tmp_path / "view1_at_42.png"
+        client.save_screenshot(str(shot), view_id=view1.view_id)
+        match = picture_match(shot, _decoded_frame(1, 42))
+        assert match > 0.9, f"view1 does not show the H.264 frame 42 ({match:.2f})"
     finally:
         os.kill(pid, signal.SIGTERM)  # the detached viewer this test started

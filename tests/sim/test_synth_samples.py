@@ -22,7 +22,7 @@ def test_sample_set_is_small() -> None:
     total = sum(
         f.stat().st_size for name in SAMPLES for f in (RECORDINGS / name).rglob("*") if f.is_file()
     )
-    assert total < 8e6, f"sample set is {total / 1e6:.1f} MB"
+    assert total < 8e6, f"sample set is {total / 1e6:.1f} MB"  # recordings/ (with goldens) ≤ 20 MB
 
 
 @pytest.mark.parametrize("name", sorted(SAMPLES))
@@ -49,3 +49,28 @@ def test_sample_holds_its_case(name: str) -> None:
         # and the jug's mask really covers where the container is in some frame of view 1
         view1 = gt.jug_masks[:, 0] & binary_dilation(gt.container_masks[:, 0], [[[1, 1, 1]]])
         assert view1.sum(axis=(1, 2)).max() > 20
+
+
+@pytest.mark.parametrize("name", sorted(SAMPLES))
+def test_sample_videos_are_h264_and_opencv_reads_every_frame(name: str) -> None:
+    """The committed samples are what the field's tools read: OpenCV's VideoCapture gives
+    all 210 frames of both views, the same pictures as PyAV's decode."""
+    import av
+    import cv2
+
+    rec = resolve_recording(RECORDINGS / name)
+    for cam in (1, 2):
+        with av.open(str(rec.video(cam))) as box:
+            assert box.streams.video[0].codec_context.name == "h264"
+            ref = [f.to_ndarray(format="bgr24") for f in box.decode(video=0)]
+        cap = cv2.VideoCapture(str(rec.video(cam)))
+        seen = []
+        while True:
+            ok, img = cap.read()
+            if not ok:
+                break
+            seen.append(img)
+        cap.release()
+        assert len(seen) == len(ref) == SAMPLE_FRAMES
+        for i in (0, SAMPLE_FRAMES // 2, SAMPLE_FRAMES - 1):
+            assert np.abs(seen[i].astype(int) - ref[i].astype(int)).mean() < 2.0
