@@ -81,6 +81,13 @@ def resolve_inputs(recording: str, estimates: str) -> SimulateInputs:
     if estimates in ("oracle", "scripted"):
         from replay.oracle import oracle_estimates
 
+        if not rec.ground_truth.exists():
+            raise InputError(
+                f"{rec.recording_id}: no per-frame ground truth ({rec.ground_truth} absent: a "
+                "real recording); the oracle knows its properties from the annotation but not "
+                "the container and hand trajectories the simulator follows: use `handover run`, "
+                "or `handover import-estimates oracle --estimates <perception estimates.npz> "
+                f"--recording {recording}` and simulate those")
         est = oracle_estimates(rec.recording_id, GroundTruth.load(rec.ground_truth, masks=False),
                                row)  # fmt: skip
     else:

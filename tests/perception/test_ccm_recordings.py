@@ -138,3 +138,27 @@ def test_evaluate_over_a_real_layout_root(ccm: Path, tmp_path: Path, capsys) -> 
     saved = json.loads((tmp_path / "eval" / "evaluation.json").read_text())
     assert saved["summary"]["n_recordings"] == 2
     assert (tmp_path / "eval" / "evaluation.png").stat().st_size > 0
+
+
+def test_oracle_on_real_data_gives_the_annotated_properties(ccm: Path, tmp_path: Path,
+                                                            capsys) -> None:  # fmt: skip
+    """The oracle on a real recording: the annotation's properties over perception's
+    trajectories (`import-estimates oracle`); alone it cannot drive the simulator."""
+    from perception.importers import import_estimates
+    from perception.perceive_log import perceive_to_dir
+    from perception.pipeline import PerceptionConfig
+    from replay.cli import main
+
+    root, rid = build_old_layout(tmp_path / "old")
+    _, est_path = perceive_to_dir(root / rid, tmp_path / "p", PerceptionConfig(max_frames=3),
+                                  formats=(), progress=False)  # fmt: skip
+    est = import_estimates("oracle", est_path, str(root / rid))
+    assert est.source == "oracle" and est.recording_id == rid
+    assert (est.height_m, est.width_top_m, est.mass_kg, est.container_mass_kg) == (
+        0.136, 0.081, 0.134, 0.134)
+    assert est.filling_class == "empty" and est.n_frames == 3
+    assert main(["simulate", str(root / rid), "--estimates", "oracle", "--out",
+                 str(tmp_path / "sim")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no per-frame ground truth" in err[0]
+    assert not (tmp_path / "sim").exists()
