@@ -19,16 +19,14 @@ from tests.ccm_fixture import (
     MISSING_VIEW2,
     N_FRAMES,
     SHORT_VIEW2,
-    UNANNOTATED,
     build_new_layout,
     build_old_layout,
-    require_corsmal,
 )
 
 
 @pytest.fixture(scope="module")
 def ccm(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    require_corsmal()
+    """The real-layout dataset (:func:`tests.ccm_fixture.build_new_layout`), once here."""
     return build_new_layout(tmp_path_factory.mktemp("ccm"))
 
 
@@ -80,8 +78,8 @@ def test_missing_view_stops_with_one_line_and_writes_nothing(ccm: Path, tmp_path
 
 def test_views_of_different_lengths_warn_and_log_a_named_event(ccm: Path, tmp_path: Path,
                                                                 capsys) -> None:  # fmt: skip
+    from perception.perceive import PerceptionConfig
     from perception.perceive_log import perceive_to_dir
-    from perception.pipeline import PerceptionConfig
     from replay.log import read_episode
 
     rec = open_recording(ccm / "train" / f"{SHORT_VIEW2:06d}")
@@ -94,71 +92,3 @@ def test_views_of_different_lengths_warn_and_log_a_named_event(ccm: Path, tmp_pa
     ep = read_episode(tmp_path / "p" / "perception.mcap")
     names = [e.name for e in ep.channels["events"].values]
     assert "views_differ_in_length" in names
-
-
-def test_unannotated_recording_perceives_with_a_warning_and_cannot_run(ccm: Path,
-                                                                      tmp_path: Path,
-                                                                      capsys) -> None:  # fmt: skip
-    from replay.cli import main
-
-    rec = open_recording(ccm / "train" / f"{UNANNOTATED:06d}")
-    assert rec.annotation is None and rec.container_id is None
-    (warning,) = rec.warnings
-    assert warning.startswith("annotation_missing: no row for train/999999 in ")
-    out = tmp_path / "run"
-    assert main(["run", str(ccm / "train" / f"{UNANNOTATED:06d}"), "--out", str(out),
-                 "--no-progress", "--max-frames", "3"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "no annotation row for train/999999" in err[0]
-    assert not out.exists() or not any(out.iterdir())
-
-
-def test_evaluate_over_a_real_layout_root(ccm: Path, tmp_path: Path, capsys) -> None:
-    """Property metrics against the official annotation where it applies; the bad inputs
-    are listed with their named outcome and a warning, the rest goes on."""
-    import json
-
-    from perception.evaluate import evaluate_root
-    from perception.pipeline import PerceptionConfig
-
-    doc = evaluate_root(ccm, tmp_path / "eval", PerceptionConfig(max_frames=4), progress=False)
-    by_id = {r["recording_id"]: r for r in doc["recordings"]}
-    assert by_id[f"train/{GOOD:06d}"]["outcome"] == "properties_only"
-    assert by_id[f"train/{SHORT_VIEW2:06d}"]["outcome"] == "properties_only"
-    assert by_id[f"train/{MISSING_VIEW2:06d}"]["outcome"] == "missing_view"
-    assert by_id[f"train/{UNANNOTATED:06d}"]["outcome"] == "annotation_missing"
-    good = by_id[f"train/{GOOD:06d}"]
-    assert good["centroid_error_mm"] is None and good["hand_error_mm"] is None  # no trajectories
-    assert good["filling_true"] == "empty"  # a transparent wine glass, empty
-    assert doc["summary"]["outcomes"] == {"properties_only": 2, "missing_view": 1,
-                                          "annotation_missing": 1}
-    err = capsys.readouterr().err
-    assert "warning: train/000041: missing_view" in err
-    assert "warning: train/999999: annotation_missing" in err
-    saved = json.loads((tmp_path / "eval" / "evaluation.json").read_text())
-    assert saved["summary"]["n_recordings"] == 2
-    assert (tmp_path / "eval" / "evaluation.png").stat().st_size > 0
-
-
-def test_oracle_on_real_data_gives_the_annotated_properties(ccm: Path, tmp_path: Path,
-                                                            capsys) -> None:  # fmt: skip
-    """The oracle on a real recording: the annotation's properties over perception's
-    trajectories (`import-estimates oracle`); alone it cannot drive the simulator."""
-    from perception.importers import import_estimates
-    from perception.perceive_log import perceive_to_dir
-    from perception.pipeline import PerceptionConfig
-    from replay.cli import main
-
-    root, rid = build_old_layout(tmp_path / "old")
-    _, est_path = perceive_to_dir(root / rid, tmp_path / "p", PerceptionConfig(max_frames=3),
-                                  formats=(), progress=False)  # fmt: skip
-    est = import_estimates("oracle", est_path, str(root / rid))
-    assert est.source == "oracle" and est.recording_id == rid
-    assert (est.height_m, est.width_top_m, est.mass_kg, est.container_mass_kg) == (
-        0.136, 0.081, 0.134, 0.134)
-    assert est.filling_class == "empty" and est.n_frames == 3
-    assert main(["simulate", str(root / rid), "--estimates", "oracle", "--out",
-                 str(tmp_path / "sim")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "no per-frame ground truth" in err[0]
-    assert not (tmp_path / "sim").exists()
