@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -69,3 +70,22 @@ def test_bad_input_exit_2(logs, tmp_path, capsys):
     assert main(["view", str(logs["rrd"]), str(logs["b"]), str(logs["mcap"])]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and str(junk) in err[0]
+
+
+def test_viewer_env_gives_the_viewer_an_ffmpeg_for_h264(tmp_path):
+    """No ffmpeg on PATH (a fresh machine): the pinned imageio-ffmpeg build is linked as
+    ``ffmpeg`` first on the viewer's PATH and runs; an ffmpeg already there is kept."""
+    import subprocess
+
+    from replay.view import bundled_ffmpeg, viewer_env
+
+    assert bundled_ffmpeg() is not None, "imageio-ffmpeg (pinned in pyproject.toml) is missing"
+    env = viewer_env(tmp_path / "w", {"PATH": "/nonexistent"})
+    first = env["PATH"].split(os.pathsep)[0]
+    assert Path(first, "ffmpeg").resolve() == bundled_ffmpeg().resolve()
+    assert env["PATH"].endswith("/nonexistent")
+    out = subprocess.run(["ffmpeg", "-hide_banner", "-decoders"], env=env, capture_output=True,
+                         text=True, timeout=60, check=True).stdout
+    assert " h264 " in out
+    again = viewer_env(tmp_path / "w", env)  # an ffmpeg on PATH: left as it is
+    assert again["PATH"] == env["PATH"]
