@@ -38,6 +38,7 @@ from replay.errors import InputError
 from replay.estimates import Estimates
 
 if TYPE_CHECKING:
+    from replay.dataset import RecordingPaths
     from replay.log import RunLog
 
 ENTRY_POINT_GROUP = "handover.estimators"
@@ -140,14 +141,19 @@ class OracleEstimator:
             raise InputError(f"{rec.annotations_csv}: no annotation row for {rec.recording_id}; "
                              "the oracle needs it")  # fmt: skip
         if not rec.ground_truth.exists():
-            raise InputError(
-                f"{rec.ground_truth}: no per-frame ground truth for {rec.recording_id} (a real "
-                "recording); the oracle knows its properties from the annotation but not the "
-                "container and hand trajectories the simulator follows: use the vision "
-                "estimator, or `handover import-estimates oracle --estimates <perception "
-                f"estimates.npz> --recording {recording}` and simulate those")
+            raise InputError(oracle_without_ground_truth(rec, recording))
         return oracle_estimates(rec.recording_id,
                                 GroundTruth.load(rec.ground_truth, masks=False), row)  # fmt: skip
+
+
+def oracle_without_ground_truth(rec: RecordingPaths, recording: str | Path) -> str:
+    """The one line said when the oracle is asked for a recording without per-frame ground
+    truth (a real CCM recording): what it can give instead."""
+    return (f"{rec.ground_truth}: no per-frame ground truth for {rec.recording_id} (a real "
+            "recording); the oracle knows its properties from the annotation but not the "
+            "container and hand trajectories the simulator follows: use the vision estimator, "
+            "or `handover import-estimates oracle --estimates <perception estimates.npz> "
+            f"--recording {recording}` and simulate those")
 
 
 def oracle(argument: str | None, options: EstimatorOptions) -> Estimator:

@@ -124,6 +124,10 @@ def resolve_target(recording: str, estimator: str, seed: int = 0) -> SimulateTar
     except (KeyError, TypeError, ValueError):
         raise InputError(f"{rec.annotations_csv}: {rec.recording_id} has no mass_kg") from None
     impl = load_estimator(estimator, EstimatorOptions(seed=seed, progress=sys.stderr.isatty()))
+    if impl.source == "oracle" and not rec.ground_truth.exists():  # say it before any log opens
+        from replay.estimator import oracle_without_ground_truth
+
+        raise InputError(oracle_without_ground_truth(rec, recording))
     start = row.get("handover_start_frame", 0)
     start_frame = int(start) if isinstance(start, int | float) and math.isfinite(start) else 0
     return SimulateTarget(impl, true_mass, max(start_frame, 0), rec.recording_id)
