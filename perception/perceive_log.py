@@ -208,7 +208,8 @@ def perceive_logged(
     rec = recording if isinstance(recording, Recording) else open_recording(recording)
     for warning in rec.warnings:  # input problems the run goes on with: said and logged
         name, _, message = warning.partition(": ")
-        print(f"warning: {rec.recording_id}: {message}", file=sys.stderr)
+        if name != "views_differ_in_length":  # that one is said when the recording opens
+            print(f"warning: {rec.recording_id}: {message}", file=sys.stderr)
         if log is not None:
             log.event(name, frame=0, level="warn", message=message)
     logger = _Logger(log, rec) if log is not None else None

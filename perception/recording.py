@@ -13,8 +13,9 @@ Layouts (DESIGN §6):
   annotates old-layout folders that have no ``annotations.csv`` of ours.
 
 What is wrong but lets a run go on is kept in :attr:`Recording.warnings` as
-``name: message`` lines (``views_differ_in_length``, ``annotation_missing``):
-the runners print them and log them as events. A view that is missing or
+``name: message`` lines (``views_differ_in_length``, said on stderr when the
+recording is opened; ``annotation_missing``): perception prints the rest and
+logs them all as events. A view that is missing or
 unreadable stops the run (:class:`InputError`, one line).
 
 Frames are decoded with PyAV (threaded) and yielded as
@@ -30,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -153,9 +155,9 @@ def _finish(
         empty = videos[0] if n1 == 0 else videos[1]
         raise InputError(f"{empty}: the video has no frame")
     warnings = []
-    if n1 != n2:
-        warnings.append(f"views_differ_in_length: view 1 has {n1} frames, view 2 {n2}; "
-                        f"using the first {min(n1, n2)} of both")  # fmt: skip
+    differ = check_view_lengths(videos, n1, n2)
+    if differ is not None:
+        warnings.append(f"views_differ_in_length: {differ}")
     if annotation is None:
         warnings.append(f"annotation_missing: no row for {rid} in {annotation_source}; the "
                         "ground truth (dimensions, masses, filling) is unknown, so nothing "
@@ -178,6 +180,28 @@ def _finish(
         warnings=tuple(warnings),
         frames_per_view=(n1, n2),
     )
+
+
+MAX_VIEW_LENGTH_DIFF_FRAMES = 2
+"""Views this many frames apart or less (a real camera dropping a frame at the end) are
+used up to the shorter with a warning; more is an error (a cut or broken video)."""
+
+
+def check_view_lengths(videos: tuple[Path, Path], n1: int, n2: int) -> str | None:
+    """Never drop frames silently: views of different lengths give a one-line warning on
+    stderr (≤ :data:`MAX_VIEW_LENGTH_DIFF_FRAMES` apart; returned, for the log's
+    ``views_differ_in_length`` event) or an :class:`InputError`. None when equal."""
+    if n1 == n2:
+        return None
+    longer, n_long, n_short = (videos[0], n1, n2) if n1 > n2 else (videos[1], n2, n1)
+    msg = (f"{longer}: {n_long} frames, but the other view has {n_short}; "
+           f"view 1 has {n1}, view 2 has {n2}")
+    if n_long - n_short > MAX_VIEW_LENGTH_DIFF_FRAMES:
+        raise InputError(f"{msg}: the two views must cover the same frames (a cut or broken "
+                         "video?); re-export or trim both to the same length")
+    warning = f"{msg}: using the first {n_short} frames of both ({n_long - n_short} dropped)"
+    print(f"warning: {warning}", file=sys.stderr)
+    return warning
 
 
 def open_recording(arg: str | os.PathLike[str]) -> Recording:

@@ -85,10 +85,11 @@ def test_views_of_different_lengths_warn_and_log_a_named_event(ccm: Path, tmp_pa
     rec = open_recording(ccm / "train" / f"{SHORT_VIEW2:06d}")
     assert rec.frames_per_view == (N_FRAMES, N_FRAMES - 2) and rec.n_frames == N_FRAMES - 2
     (warning,) = rec.warnings
-    assert warning.startswith("views_differ_in_length: view 1 has 10 frames, view 2 8")
+    assert warning.startswith("views_differ_in_length: ") and \
+        "view 1 has 10, view 2 has 8: using the first 8 frames of both (2 dropped)" in warning
     res, _ = perceive_to_dir(rec.videos[0], tmp_path / "p", PerceptionConfig(max_frames=3),
                              formats=("mcap",), progress=False)  # fmt: skip
-    assert "warning: train/000040: view 1 has 10 frames, view 2 8" in capsys.readouterr().err
+    assert "view 2 has 8: using the first 8 frames of both" in capsys.readouterr().err
     ep = read_episode(tmp_path / "p" / "perception.mcap")
     names = [e.name for e in ep.channels["events"].values]
     assert "views_differ_in_length" in names
