@@ -74,11 +74,16 @@ def bundled_ffmpeg() -> Path | None:
     return exe if exe.is_file() else None
 
 
-def viewer_env(work_dir: Path, env: Mapping[str, str] | None = None) -> dict[str, str]:
+def viewer_env(work_dir: Path | None, env: Mapping[str, str] | None = None) -> dict[str, str]:
     """The environment to start the viewer in: ``env`` (default: this process's) with an
     ``ffmpeg`` for H.264 on PATH — the one already there, else the bundled one linked as
-    ``work_dir/ffmpeg-bin/ffmpeg`` and put first on PATH. Unchanged when neither exists."""
+    ``work_dir/ffmpeg-bin/ffmpeg`` (default work dir: ``$TMPDIR/handover-view-<uid>``) and
+    put first on PATH. Unchanged when neither exists."""
     out = dict(os.environ if env is None else env)
+    if work_dir is None:
+        import tempfile
+
+        work_dir = Path(tempfile.gettempdir()) / f"handover-view-{os.getuid()}"
     if shutil.which("ffmpeg", path=out.get("PATH")):
         return out
     exe = bundled_ffmpeg()

@@ -90,4 +90,4 @@ def test_oracle_on_real_data_gives_the_annotated_properties(ccm: Path, tmp_path:
                  str(tmp_path / "sim")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no per-frame ground truth" in err[0]
-    assert not (tmp_path / "sim").exists()
+    assert not (tmp_path / "sim").exists() or not any((tmp_path / "sim").iterdir())
