@@ -7,6 +7,7 @@ Examples::
     handover diagnose runs/*.rrd --json             # findings of every log as JSON
     handover diagnose out/run.rrd --out-log dx/     # + dx/run-diagnosis.{rrd,mcap}: findings
                                                     #   as "finding" events on the timelines
+    handover diagnose out/run.mcap --explain wi/    # + which what-if branch avoids each one
 
     handover diagnose out/run.mcap --fail-on error  # exit 1 when the handover failed (CI gate)
 
@@ -28,6 +29,7 @@ from replay.cli import Command
 from replay.commands._batch import add_reading_arguments
 
 if TYPE_CHECKING:
+    from replay.explain import Explanation
     from replay.findings import Finding
 
 HELP = "find failures in logged runs: target switching, wrong object, hand pose, NE, drops, ..."
@@ -43,6 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fail-on", choices=("warn", "error"), default=None,
                         help="exit 1 when a finding of this severity or worse exists "
                              "(default: findings never change the exit status)")
+    parser.add_argument("--explain", metavar="DIR", default=None,
+                        help="try what-if branches that address each warn/error finding "
+                             "(written under DIR) and say which avoid it; needs the [sim] extra")
     add_reading_arguments(parser)
 
 
@@ -81,14 +86,26 @@ def run(args: argparse.Namespace) -> int:
 
             written = [str(p) for p in write_findings_log(ep.path, findings, out_dir,
                                                           ep.metadata, stem=stems[path])]
+        if explain_dir is not None:
+            from replay.explain import explain
+
+            explained[path] = explain(ep.path, findings, explain_dir / stems[path])
         return path, findings, written, str(ep.metadata.get("recording_id", ""))
 
+    explain_dir = output_dir(args.explain, "--explain") if args.explain else None
+    explained: dict[str, list[Explanation]] = {}
+    if explain_dir is not None:
+        from replay.explain import load_branch_command
+
+        load_branch_command()  # one line and exit 2 before any work when [sim] is missing
     done, failures = run_batch(args.logs, work,
                                progress=None if args.no_progress else "diagnose")
     if args.json:
         doc = {
             "results": [{"path": p, "recording_id": rid, "findings": [f.as_dict() for f in fs],
-                         "derived_logs": w} for p, fs, w, rid in done],
+                         "derived_logs": w,
+                         "explanations": [e.as_dict() for e in explained.get(p, [])]}
+                        for p, fs, w, rid in done],
             "failures": [{"path": p, "error": m} for p, m in failures],
         }
         json.dump(doc, sys.stdout, indent=2)
@@ -98,6 +115,10 @@ def run(args: argparse.Namespace) -> int:
             print(format_findings(p, fs, rid))
             for w in written:
                 print(f"  wrote {w}")
+            if explain_dir is not None:
+                from replay.explain import format_explanations
+
+                print(format_explanations(explained.get(p, [])))
         for p, m in failures:
             print(f"{p}: ERROR {m}")
     if failures:
