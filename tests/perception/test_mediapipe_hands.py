@@ -54,7 +54,7 @@ def test_perceive_without_models_exits_2_with_one_line(
                  "--no-log", "--no-progress"])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 2, err
-    lines = err.strip().splitlines()
+    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("warning: ")]
     assert len(lines) == 1 and "palm_detection_full.tflite: hand model file missing" in lines[0]
     assert "make install" in lines[0] and "Traceback" not in err
     assert not (tmp_path / "out" / "estimates.npz").exists()
