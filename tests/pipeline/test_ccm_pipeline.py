@@ -81,6 +81,7 @@ def test_oracle_on_real_data_gives_the_annotated_properties(ccm: Path, tmp_path:
     root, rid = build_old_layout(tmp_path / "old")
     _, est_path = perceive_to_dir(root / rid, tmp_path / "p", PerceptionConfig(max_frames=3),
                                   formats=(), progress=False)  # fmt: skip
+    capsys.readouterr()  # perceive's own warnings (the real hand detector finds no hand here)
     est = import_estimates("oracle", est_path, str(root / rid))
     assert est.source == "oracle" and est.recording_id == rid
     assert (est.height_m, est.width_top_m, est.mass_kg, est.container_mass_kg) == (
