@@ -1,11 +1,16 @@
 """Reproducible training of the container/jug segmentation network.
 
-Data: whole views rendered by the recording generator itself
-(:func:`perception.filling.synth_source.synth_frames`, ``--synth-scenes``, the
-held-out set from another seed), optionally wide views of our mini scene
-(``--n-mini``) and frames of synthetic CCM-style recordings on disk with their
-ground-truth container and jug masks (``--recordings DIR``, repeatable).
-Frames and labels are used at about 320 px wide (labels: a block is
+Data: whole frames rendered by the recording generator itself from one CCM side view
+and one random camera per posed scene (:func:`perception.segmentation_data.dr_frames`,
+``--dr-scenes``); optionally both CCM side views (``--synth-scenes``), wide views of our
+mini scene (``--n-mini``) and frames of synthetic CCM-style recordings on disk with their
+ground-truth container and jug masks (``--recordings DIR``, repeatable). The held-out
+set is ``--val-synth-scenes`` generator scenes of another seed in the CCM side views
+(the same set as before the domain randomisation, so the figures compare). A fraction
+``--augment`` of the training patches is domain-randomised
+(:func:`perception.segmentation_data.augment`: jug and container looks, procedural
+backgrounds and distractors, zoom, white balance, exposure, blur, noise, codec
+artefacts). Frames and labels are used at about 320 px wide (labels: a block is
 container/jug when a quarter of it is). Writes atomically the weights (default
 ``perception/models/segmentation.pt``), ``<weights>.metrics.json`` (per-step
 loss, held-out IoU of container and jug) and ``<weights>.curves.png``.
@@ -38,8 +43,15 @@ DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "models" / "segmentation.pt"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of the segmentation training script."""
     p.add_argument("--out", type=Path, default=DEFAULT_WEIGHTS)
-    p.add_argument("--synth-scenes", type=int, default=150,
-                   help="scenes rendered with the recording generator (sim.synth)")
+    p.add_argument("--synth-scenes", type=int, default=0,
+                   help="scenes rendered with the recording generator (sim.synth), both CCM "
+                        "side views")
+    p.add_argument("--dr-scenes", type=int, default=200,
+                   help="scenes rendered with the generator from one CCM side view and one "
+                        "random camera (perception.segmentation_data.dr_frames)")
+    p.add_argument("--augment", type=float, default=0.8,
+                   help="fraction of training patches domain-randomised "
+                        "(perception.segmentation_data.augment); 0 = renders as they are")
     p.add_argument("--frames-per-scene", type=int, default=4)
     p.add_argument("--val-synth-scenes", type=int, default=25)
     p.add_argument("--cache", type=Path, default=None,
@@ -171,6 +183,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
 
     from perception.filling.synth_source import synth_frames
     from perception.segmentation import SCALE, ContainerSegmenter, SegNet
+    from perception.segmentation_data import PERSON, augment, dr_frames
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(max(1, args.threads))
@@ -187,6 +200,11 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     x, y = recording_frames(args.recordings, args.every, SCALE, progress)
     if args.synth_scenes:
         x, y = _joined(x, y, *synth_set("seg", args.synth_scenes, 5))
+    if args.dr_scenes:
+        x, y = _joined(x, y, *_cached(
+            args.cache, f"segdr_{args.dr_scenes}_{args.frames_per_scene}_{args.seed}",
+            lambda: dr_frames(args.dr_scenes, args.seed * 1000 + 8, args.frames_per_scene,
+                              SCALE, progress=progress)))
     if args.n_mini:
         size = (x.shape[1], x.shape[2]) if len(x) else (180, 320)
         x, y = _joined(x, y, *mini_frames(args.n_mini, args.seed * 1000 + 7, size, progress))
@@ -202,7 +220,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         n_val = max(1, int(len(x) * args.val_fraction))
         xv, yv = x[order[:n_val]], y[order[:n_val]]
         x, y = x[order[n_val:]], y[order[n_val:]]
-    freq = np.bincount(y.reshape(-1), minlength=3) / y.size
+    freq = np.bincount(np.where(y == PERSON, 0, y).reshape(-1), minlength=3)[:3] / y.size
     inv = np.clip((1.0 / np.maximum(freq, 1e-6)) ** args.weight_power, 1, 30)
     weights = torch.tensor(inv / inv[0], dtype=torch.float32)
     net = SegNet()
@@ -230,8 +248,11 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             else:
                 y0 = int(rng.integers(x.shape[1] - ph + 1))
                 x0 = int(rng.integers(x.shape[2] - pw + 1))
-            xb[k] = x[i, y0:y0 + ph, x0:x0 + pw]
-            yb[k] = y[i, y0:y0 + ph, x0:x0 + pw]
+            xi, yi = x[i, y0:y0 + ph, x0:x0 + pw], y[i, y0:y0 + ph, x0:x0 + pw]
+            if rng.random() < args.augment:
+                xi, yi = augment(xi, yi, rng)
+            xb[k] = xi
+            yb[k] = np.where(yi == PERSON, 0, yi)
         xt = torch.from_numpy(xb).permute(0, 3, 1, 2).float().div_(255.0)
         return xt, torch.from_numpy(yb)
 

@@ -68,6 +68,7 @@ class ViewRender:
     hands_px: FloatArray  # (2, 21, 2)
     hands_visible: NDArray[np.bool_]  # (2, 21)
     jug_occlusion: float  # fraction of the container's projected points hidden by the jug
+    person_mask: NDArray[np.bool_] | None = None  # hands and arms (moving person parts)
 
 
 def _render(
@@ -264,4 +265,6 @@ def render_view(
         hands_px=uv.reshape(2, -1, 2),
         hands_visible=visible.reshape(2, -1),
         jug_occlusion=occl,
+        person_mask=np.isin(seg, [*sorted(bodies.hand_ids), *bodies.forearms,
+                                  *bodies.upper_arms]),
     )

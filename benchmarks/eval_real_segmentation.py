@@ -1,0 +1,201 @@
+"""Container segmentation on real images: mask IoU, jug confusion, silhouette dimensions.
+
+Scores the committed segmenter (or ``--weights``) on the real CCM frames and the
+real-container crops of ``../shared/corsmal/real/`` against the hand-drawn polygons
+of ``benchmarks/labels/real_segmentation.json``, for each refinement of the
+full-resolution mask (``--methods``, default all of :data:`perception.refine.REFINEMENTS`).
+See :mod:`perception.evaluate_real` for what is measured and the single-view
+assumption behind the dimensions. Writes ``real_segmentation.csv``, one overlay PNG per
+image (prediction of ``--overlay-method`` tinted red; labels: container green, jug blue),
+``real_segmentation.png`` (figure) and prints the summary::
+
+    .venv/bin/python benchmarks/eval_real_segmentation.py --out out/real_seg
+    .venv/bin/python benchmarks/eval_real_segmentation.py --labels-only --out out/labels
+
+(``--labels-only``: overlays of the labels alone, to check them by eye.)
+The real images are CC BY-NC 4.0 (CORSMAL): they are read, never copied into the repo.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import os
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_REAL = ROOT.parent / "shared" / "corsmal" / "real"
+DEFAULT_LABELS = ROOT / "benchmarks" / "labels" / "real_segmentation.json"
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per method: mean IoU of CCM frames (opaque / transparent) and crops (opaque /
+    transparent), jug confusions, median |dimension errors| of the crops."""
+    out: dict[str, dict[str, Any]] = {}
+    for m in sorted({r["method"] for r in rows}):
+        rs = [r for r in rows if r["method"] == m]
+
+        def mean_iou(crop: bool, transparent: bool, rs: list[dict[str, Any]] = rs) -> float:
+            v = [r["iou"] for r in rs if r["image"].startswith("containers/") == crop
+                 and r["transparent"] is transparent and np.isfinite(r["iou"])]
+            return float(np.mean(v)) if v else float("nan")
+
+        dims = [r for r in rs if "err_h_pct" in r]
+
+        def med(key: str, sel: list[dict[str, Any]]) -> float:
+            v = [abs(r[key]) for r in sel if np.isfinite(r[key])]
+            return float(np.median(v)) if v else float("nan")
+
+        def within(sel: list[dict[str, Any]]) -> str:
+            ok = sum(abs(r["err_h_pct"]) <= 10 and abs(r["err_w_pct"]) <= 10 for r in sel
+                     if np.isfinite(r["err_h_pct"]))
+            return f"{ok}/{len(sel)}"
+
+        opq = [r for r in dims if not r["transparent"]]
+        out[m] = {
+            "ccm_iou_opaque": mean_iou(False, False),
+            "ccm_iou_transparent": mean_iou(False, True),
+            "crop_iou_opaque": mean_iou(True, False),
+            "crop_iou_transparent": mean_iou(True, True),
+            "jug_taken": sum(r["jug_taken"] for r in rs),
+            "other_taken": sum(r["other_taken"] for r in rs),
+            "not_found": sum(not r["found"] for r in rs if r["container"] is not None),
+            "dim_err_h_median_pct": med("err_h_pct", dims),
+            "dim_err_w_median_pct": med("err_w_pct", dims),
+            "dim_within_10pct": within(dims),
+            "dim_within_10pct_opaque": within(opq),
+            "label_err_h_median_pct": med("label_err_h_pct", dims),
+        }
+    return out
+
+
+def figure_png(rows: list[dict[str, Any]]) -> bytes:
+    """Bar charts: IoU per image per method, and the crops' height-from-width errors."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = sorted({r["method"] for r in rows})
+    images = list(dict.fromkeys(r["image"] for r in rows))
+    fig, ax = plt.subplots(2, 1, figsize=(13, 7.5))
+    width = 0.8 / len(methods)
+    for k, m in enumerate(methods):
+        by = {r["image"]: r for r in rows if r["method"] == m}
+        x = np.arange(len(images)) + k * width
+        ax[0].bar(x, [by[i]["iou"] if np.isfinite(by[i]["iou"]) else 0 for i in images],
+                  width, label=m)
+        crops = [i for i in images if "err_h_pct" in by[i]]
+        ax[1].bar(np.arange(len(crops)) + k * width,
+                  [by[i]["err_h_pct"] if np.isfinite(by[i]["err_h_pct"]) else 0 for i in crops],
+                  width, label=m)
+    labels = [Path(i).stem.replace("object_", "obj").replace("ccm_", "") +
+              ("*" if next(r for r in rows if r["image"] == i)["transparent"] else "")
+              for i in images]
+    ax[0].set_xticks(np.arange(len(images)) + 0.4 - width / 2, labels, rotation=70,
+                     fontsize=7)
+    ax[0].axhline(0.8, color="k", lw=0.6, ls="--")
+    ax[0].axhline(0.6, color="grey", lw=0.6, ls=":")
+    ax[0].set_ylabel("container IoU")
+    ax[0].set_title("real images (* transparent); dashed: targets 0.8 opaque / 0.6 transparent")
+    ax[0].legend(fontsize=8)
+    crops = [i for i in images if "err_h_pct" in
+             next(r for r in rows if r["image"] == i)]
+    ax[1].set_xticks(np.arange(len(crops)) + 0.4 - width / 2,
+                     [labels[images.index(i)] for i in crops], rotation=70, fontsize=7)
+    ax[1].axhspan(-10, 10, color="g", alpha=0.1)
+    ax[1].set_ylabel("height from known width, error %")
+    ax[1].set_ylim(-80, 80)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the evaluation (see the module docstring)."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--real", type=Path, default=DEFAULT_REAL)
+    p.add_argument("--labels", type=Path, default=DEFAULT_LABELS)
+    p.add_argument("--weights", type=Path, default=None)
+    p.add_argument("--methods", default="none,guided,grabcut")
+    p.add_argument("--overlay-method", default="grabcut")
+    p.add_argument("--out", type=Path, default=Path("out/real_seg"))
+    p.add_argument("--labels-only", action="store_true")
+    p.add_argument("--threads", type=int, default=1)
+    args = p.parse_args(argv)
+
+    import cv2
+
+    from perception.evaluate_real import evaluate_image, load_labels, overlay, read_dimensions
+    from replay.dataset import atomic_write_bytes
+    from replay.errors import InputError
+
+    try:
+        if not args.real.is_dir():
+            raise InputError(f"{args.real}: real CORSMAL images not found "
+                             "(expected ../shared/corsmal/real; give --real DIR)")
+        labels = load_labels(args.labels)
+        dims = read_dimensions(args.real / "containers" / "dimensions.csv")
+        seg = None
+        if not args.labels_only:
+            import torch
+
+            from perception.segmentation import ContainerSegmenter
+
+            torch.set_num_threads(args.threads)
+            seg = (ContainerSegmenter.load(args.weights) if args.weights
+                   else ContainerSegmenter.load_default())
+        methods = tuple(m for m in args.methods.split(",") if m)
+        args.out.mkdir(parents=True, exist_ok=True)
+        rows: list[dict[str, Any]] = []
+        for img in labels:
+            frame = cv2.imread(str(args.real / img.path), cv2.IMREAD_COLOR)
+            if frame is None:
+                raise InputError(f"{args.real / img.path}: unreadable image")
+            name = img.path.replace("/", "_").rsplit(".", 1)[0] + ".png"
+            pred = None
+            if seg is not None:
+                mid = re.fullmatch(r"containers/object_(\d+)\.jpeg", img.path)
+                d = dims.get(int(mid.group(1))) if mid else None
+                if img.container == "C1":
+                    d = (119.0, 98.0)  # DESIGN §6: C1 height, top width
+                r, preds = evaluate_image(img, frame, seg, methods, d)
+                rows.extend(r)
+                pred = preds.get(args.overlay_method)
+                print(f"{img.path}: " + "  ".join(
+                    f"{x['method']} IoU {x['iou']:.2f}" + (" JUG" if x["jug_taken"] else "")
+                    for x in r), flush=True)
+            ok, buf = cv2.imencode(".png", overlay(frame, img, pred))
+            atomic_write_bytes(args.out / name, buf.tobytes())
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if not rows:
+        print(f"wrote label overlays to {args.out}")
+        return 0
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, keys)
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in r.items()})
+    atomic_write_bytes(args.out / "real_segmentation.csv", buf.getvalue().encode())
+    atomic_write_bytes(args.out / "real_segmentation.png", figure_png(rows))
+    for m, s in summarise(rows).items():
+        print(f"{m:8s} " + "  ".join(
+            f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}" for k, v in s.items()))
+    print(f"wrote {args.out / 'real_segmentation.csv'}, .png and overlays "
+          f"(load average {os.getloadavg()[0]:.1f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

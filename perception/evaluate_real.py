@@ -1,0 +1,192 @@
+"""Container segmentation scored on real images with hand-drawn polygon labels.
+
+Labels: ``benchmarks/labels/real_segmentation.json`` (polygons of the container,
+the jug and other objects in the real CCM frames and the real-container crops of
+``../shared/corsmal/real/``; how they were made is written in the file). Per
+image, the perception path for one frame without hands — the tracker's
+initialisation on the segmenter's candidates
+(:class:`perception.tracking.ContainerTracker`), its container part, then the
+full-resolution mask by one refinement of :mod:`perception.refine` — is scored:
+
+- container mask IoU against the label;
+- jug confusion: the predicted container covers more of the labelled jug than of
+  the labelled container (the track is on the jug);
+- dimensions: a single photo has no calibration, so the metric size cannot be
+  measured; what can be is the *shape* of the silhouette. Assuming a camera at
+  about the container's height (silhouette height ≈ true height, widest row ≈
+  true max width), the height follows from the known width and the width from the
+  known height: ``h_est = W_true · H_mask / W_mask`` (and the reverse). The same
+  numbers from the *label* masks show what the assumption itself costs (the
+  top ellipse seen from above adds to the silhouette's height).
+
+Container crops are tight around the object, far bigger than the network's
+working size: each is placed in an edge-replicated 16:9 canvas (crop height = 65 %
+of the canvas) so the container appears at the size of a CCM frame, and the masks
+are cut back to the crop.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from replay.errors import InputError
+
+CROP_FILL = 0.65
+"""Fraction of the canvas height a real-container crop takes."""
+
+
+@dataclasses.dataclass(frozen=True)
+class LabelledImage:
+    """One labelled real image: ``path`` relative to the real folder, polygons (px)."""
+
+    path: str
+    size_px: tuple[int, int]  # (width, height)
+    transparent: bool | None
+    container: str | None
+    polygons: dict[str, list[NDArray[np.float64]]]
+
+    @property
+    def is_crop(self) -> bool:
+        """True for the real-container crops (``containers/object_N.jpeg``)."""
+        return self.path.startswith("containers/")
+
+    def mask(self, label: str) -> NDArray[np.bool_]:
+        """Union of the ``label`` polygons as a (H, W) mask."""
+        w, h = self.size_px
+        m = np.zeros((h, w), np.uint8)
+        for poly in self.polygons.get(label, []):
+            cv2.fillPoly(m, [np.round(poly).astype(np.int32)], 1)
+        return m > 0
+
+
+def load_labels(path: Path) -> list[LabelledImage]:
+    """Read the polygon label file; :class:`InputError` naming it when unreadable."""
+    try:
+        doc = json.loads(Path(path).read_text())
+        out = []
+        for rel, d in doc["images"].items():
+            polys: dict[str, list[NDArray[np.float64]]] = {}
+            for o in d["objects"]:
+                polys.setdefault(o["label"], []).append(np.asarray(o["polygon"], np.float64))
+            out.append(LabelledImage(rel, (int(d["size"][0]), int(d["size"][1])),
+                                     d.get("transparent"), d.get("container"), polys))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"{path}: unreadable label file ({exc})") from None
+    return out
+
+
+def read_dimensions(path: Path) -> dict[int, tuple[float, float]]:
+    """``dimensions.csv`` of the real containers: id → (height mm, width mm)."""
+    with open(path, newline="") as f:
+        return {int(r["ID"]): (float(r["Height (mm)"]), float(r["Width (mm)"]))
+                for r in csv.DictReader(f)}
+
+
+def crop_canvas(crop_bgr: NDArray[np.uint8]) -> tuple[NDArray[np.uint8], tuple[int, int]]:
+    """The crop in an edge-replicated 16:9 canvas where it is :data:`CROP_FILL` of the
+    height, horizontally centred; returns (canvas, (x0, y0) of the crop in it)."""
+    h, w = crop_bgr.shape[:2]
+    ch = int(round(h / CROP_FILL))
+    cw = max(int(round(ch * 16 / 9)), w)
+    y0, x0 = (ch - h) // 2, (cw - w) // 2
+    canvas = cv2.copyMakeBorder(crop_bgr, y0, ch - h - y0, x0, cw - w - x0,
+                                cv2.BORDER_REPLICATE)
+    return np.asarray(canvas, np.uint8), (x0, y0)
+
+
+def mask_iou(a: NDArray[np.bool_], b: NDArray[np.bool_]) -> float:
+    """IoU of two masks (NaN when both are empty)."""
+    union = int(np.logical_or(a, b).sum())
+    return float(np.logical_and(a, b).sum() / union) if union else float("nan")
+
+
+def silhouette_size_px(mask: NDArray[np.bool_]) -> tuple[float, float]:
+    """(height, widest row) of a mask in px; NaN when empty."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return float("nan"), float("nan")
+    widths = [np.flatnonzero(r)[-1] - np.flatnonzero(r)[0] + 1 for r in mask[rows]]
+    return float(rows[-1] - rows[0] + 1), float(max(widths))
+
+
+def dims_from_ratio(mask: NDArray[np.bool_], height_mm: float, width_mm: float
+                    ) -> tuple[float, float]:
+    """(height from the known width, width from the known height), mm, of a silhouette."""
+    hp, wp = silhouette_size_px(mask)
+    if not (np.isfinite(hp) and wp > 0):
+        return float("nan"), float("nan")
+    return width_mm * hp / wp, height_mm * wp / hp
+
+
+def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ...],
+            threshold: float = 0.4) -> dict[str, NDArray[np.bool_]]:
+    """Container mask of one frame by each refinement method (the perception path of a
+    frame without hands: tracker initialisation, container part, refinement); empty
+    masks when no candidate starts a track."""
+    from perception.refine import refine
+    from perception.tracking import ContainerTracker
+
+    seg = segmenter.segment(frame_bgr)
+    track = ContainerTracker(segmenter).update(None, None, seg)
+    shape = (int(frame_bgr.shape[0]), int(frame_bgr.shape[1]))
+    if track.lost:
+        return {m: np.zeros(shape, bool) for m in methods}
+    return {m: refine(m, frame_bgr, seg.probs, track.mask, seg.scale, threshold)
+            for m in methods}
+
+
+def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: Any,
+                   methods: tuple[str, ...], dims_mm: tuple[float, float] | None
+                   ) -> tuple[list[dict[str, Any]], dict[str, NDArray[np.bool_]]]:
+    """Rows of scores (one per method) and the predicted masks (image size) of one image."""
+    if img.is_crop:
+        canvas, (x0, y0) = crop_canvas(frame_bgr)
+        h, w = frame_bgr.shape[:2]
+        preds = {m: p[y0:y0 + h, x0:x0 + w] for m, p in
+                 predict(canvas, segmenter, methods).items()}
+    else:
+        preds = predict(frame_bgr, segmenter, methods)
+    cont, jug, other = img.mask("container"), img.mask("jug"), img.mask("other")
+    rows = []
+    for m, pred in preds.items():
+        on_c, on_j = int((pred & cont).sum()), int((pred & jug).sum())
+        row: dict[str, Any] = {
+            "image": img.path, "method": m, "container": img.container,
+            "transparent": img.transparent, "found": bool(pred.any()),
+            "iou": mask_iou(pred, cont) if cont.any() else float("nan"),
+            "jug_px": on_j, "jug_taken": bool(on_j > on_c),
+            "other_taken": bool(other.any() and (pred & other).sum() > on_c),
+        }
+        if dims_mm is not None:
+            hh, ww = dims_mm
+            eh, ew = dims_from_ratio(pred, hh, ww)
+            lh, lw = dims_from_ratio(cont, hh, ww)
+            row.update({"true_h_mm": hh, "true_w_mm": ww, "est_h_mm": eh, "est_w_mm": ew,
+                        "err_h_pct": 100 * (eh - hh) / hh, "err_w_pct": 100 * (ew - ww) / ww,
+                        "label_err_h_pct": 100 * (lh - hh) / hh,
+                        "label_err_w_pct": 100 * (lw - ww) / ww})
+        rows.append(row)
+    return rows, preds
+
+
+def overlay(frame_bgr: NDArray[np.uint8], img: LabelledImage,
+            pred: NDArray[np.bool_] | None) -> NDArray[np.uint8]:
+    """The frame with the prediction tinted red and the labels' outlines (container
+    green, jug blue, other yellow)."""
+    out = frame_bgr.copy()
+    if pred is not None and pred.any():
+        out[pred] = (0.5 * out[pred] + 0.5 * np.array([40, 40, 255])).astype(np.uint8)
+    colours = {"container": (0, 220, 0), "jug": (255, 120, 0), "other": (0, 220, 220)}
+    for label, polys in img.polygons.items():
+        for poly in polys:
+            cv2.polylines(out, [np.round(poly).astype(np.int32)], True,
+                          colours.get(label, (255, 255, 255)), 2)
+    return out

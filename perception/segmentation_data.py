@@ -1,0 +1,297 @@
+"""Domain-randomised training data for the container/jug segmentation network.
+
+Two parts, both seeded (explicit ``numpy.random.Generator``), pure apart from the
+renderer:
+
+- :func:`dr_frames` renders whole frames with the recording generator
+  (:mod:`sim.synth`): one CCM-like side view (as the recordings) and one view from a
+  random camera on the robot's side of the table (frontal, high, low, near, far),
+  at 320×180, with labels 0 background, 1 container, 2 jug and 3 the person's
+  hands and arms (3 is only used to keep them in front of a replaced background,
+  and trains as background);
+- :func:`augment` randomises one training patch the way real footage differs from
+  our renders: the jug's look (white paper with dark tape, as CCM's real jug, or
+  any colour), opaque containers' colour, the background (procedural walls, tables,
+  clothes, chairs; never real images), distractor shapes, zoom, white balance,
+  exposure/gamma/saturation, blur (defocus and motion), sensor noise, chroma
+  subsampling and JPEG blocking (a stand-in for H.264 artefacts).
+
+>>> rng = np.random.default_rng(0)
+>>> img = np.full((48, 64, 3), 128, np.uint8); lab = np.zeros((48, 64), np.uint8)
+>>> lab[10:30, 20:40] = 1
+>>> a, b = augment(img, lab, rng)
+>>> a.shape, b.shape, a.dtype, int(b.max()) <= 2
+((48, 64, 3), (48, 64), dtype('uint8'), True)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+UInt8Image = NDArray[np.uint8]
+PERSON = 3
+"""Label of the person's hands and arms in rendered frames (trained as background)."""
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """Probabilities and ranges of :func:`augment` (each step is drawn independently)."""
+
+    p_jug_recolour: float = 0.7
+    p_jug_white: float = 0.6
+    p_container_recolour: float = 0.25
+    p_background: float = 0.5
+    p_distractors: float = 0.5
+    zoom: tuple[float, float] = (0.7, 2.2)
+    p_zoom: float = 0.6
+    wb_gain: float = 0.25
+    p_blur: float = 0.5
+    p_motion_blur: float = 0.25
+    noise_sigma: tuple[float, float] = (0.0, 8.0)
+    p_jpeg: float = 0.6
+    jpeg_quality: tuple[int, int] = (25, 90)
+
+
+# ----------------------------------------------------------------------------- textures
+def value_noise(rng: np.random.Generator, h: int, w: int, cell: float) -> NDArray[np.float32]:
+    """Smooth noise in [0, 1] of size (h, w) with features ~``cell`` px."""
+    gh, gw = max(2, int(h / cell) + 2), max(2, int(w / cell) + 2)
+    grid = rng.random((gh, gw)).astype(np.float32)
+    return np.asarray(cv2.resize(grid, (w, h), interpolation=cv2.INTER_CUBIC).clip(0, 1),
+                      np.float32)
+
+
+def procedural_texture(rng: np.random.Generator, h: int, w: int) -> NDArray[np.float32]:
+    """A random real-looking surface (h, w, 3) float in [0, 1]: plain painted wall with a
+    lighting gradient, wood grain, fabric, stripes, blotches or a tablecloth of dots."""
+    base = rng.uniform(0.05, 0.95, 3).astype(np.float32)
+    if rng.random() < 0.4:  # greyish (walls, clothes)
+        base = np.full(3, rng.uniform(0.1, 0.95), np.float32) + rng.normal(0, 0.04, 3)
+    kind = int(rng.integers(6))
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    if kind == 0:  # plain wall + gradient
+        shade = 0.85 + 0.15 * value_noise(rng, h, w, max(h, w) / 2)
+    elif kind == 1:  # wood grain
+        n = value_noise(rng, h, w, 24)
+        ang = rng.uniform(0, np.pi)
+        t = xx * np.cos(ang) + yy * np.sin(ang)
+        shade = 0.8 + 0.12 * np.sin(t / rng.uniform(1.5, 5) + 6 * n) + 0.08 * n
+    elif kind == 2:  # fabric / sensor-level texture
+        shade = 0.75 + 0.25 * value_noise(rng, h, w, rng.uniform(1.5, 4))
+    elif kind == 3:  # stripes
+        ang = rng.uniform(0, np.pi)
+        t = xx * np.cos(ang) + yy * np.sin(ang)
+        shade = 0.7 + 0.3 * (np.sin(t / rng.uniform(2, 12)) > 0)
+    elif kind == 4:  # blotches
+        shade = 0.6 + 0.4 * (value_noise(rng, h, w, rng.uniform(6, 30)) > 0.5)
+    else:  # dotted tablecloth
+        period = rng.uniform(5, 14)
+        dots = (np.hypot((xx % period) - period / 2, (yy % period) - period / 2)
+                < period * rng.uniform(0.15, 0.35))
+        shade = np.where(dots, rng.uniform(0.3, 0.8), 1.0)
+    tex = base[None, None, :] * np.asarray(shade, np.float32)[..., None]
+    if rng.random() < 0.5:  # a second colour
+        other = rng.uniform(0.05, 0.95, 3).astype(np.float32)
+        m = value_noise(rng, h, w, rng.uniform(8, 40))[..., None] > rng.uniform(0.5, 0.8)
+        tex = np.where(m, other[None, None, :] * np.asarray(shade, np.float32)[..., None], tex)
+    return np.asarray(np.clip(tex, 0, 1), np.float32)
+
+
+def room_background(rng: np.random.Generator, h: int, w: int) -> NDArray[np.float32]:
+    """A procedural scene (h, w, 3) in [0, 1]: wall above, table below a random horizon,
+    sometimes a person-like dark torso and chair arms (procedural, no real imagery)."""
+    wall = procedural_texture(rng, h, w)
+    out = wall.copy()
+    if rng.random() < 0.7:
+        horizon = int(rng.uniform(0.45, 0.85) * h)
+        table = procedural_texture(rng, h, w)
+        out[horizon:] = table[horizon:]
+    if rng.random() < 0.5:  # torso / clothes
+        cx, cw = rng.uniform(0.2, 0.8) * w, rng.uniform(0.2, 0.45) * w
+        top = int(rng.uniform(0.0, 0.4) * h)
+        cloth = procedural_texture(rng, h, w) * rng.uniform(0.2, 0.7)
+        x0, x1 = int(max(cx - cw / 2, 0)), int(min(cx + cw / 2, w))
+        out[top:, x0:x1] = cloth[top:, x0:x1]
+    return out
+
+
+def _paste_shapes(img: NDArray[np.float32], keep: NDArray[np.bool_], rng: np.random.Generator,
+                  n: int) -> None:
+    """Draw ``n`` random distractor shapes (chair arms, boxes, blobs, cables) into ``img``
+    except on ``keep`` pixels (in place)."""
+    h, w = keep.shape
+    for _ in range(n):
+        m = np.zeros((h, w), np.uint8)
+        kind = int(rng.integers(4))
+        cx, cy = int(rng.integers(w)), int(rng.integers(h))
+        if kind == 0:  # box
+            bw, bh = int(rng.uniform(0.05, 0.4) * w), int(rng.uniform(0.05, 0.4) * h)
+            cv2.rectangle(m, (cx - bw // 2, cy - bh // 2), (cx + bw // 2, cy + bh // 2), 1, -1)
+        elif kind == 1:  # ellipse blob
+            cv2.ellipse(m, (cx, cy), (int(rng.uniform(3, 0.25 * w)), int(rng.uniform(3, 0.25 * h))),
+                        float(rng.uniform(0, 180)), 0, 360, 1, -1)
+        elif kind == 2:  # thick bar (chair arm, table edge)
+            ang = rng.uniform(0, np.pi)
+            ln = rng.uniform(0.1, 0.6) * w
+            dx, dy = np.cos(ang) * ln / 2, np.sin(ang) * ln / 2
+            cv2.line(m, (int(cx - dx), int(cy - dy)), (int(cx + dx), int(cy + dy)), 1,
+                     int(rng.integers(2, 9)))
+        else:  # polygon
+            pts = np.stack([cx + rng.normal(0, 0.1 * w, 5), cy + rng.normal(0, 0.1 * h, 5)], 1)
+            cv2.fillPoly(m, [pts.astype(np.int32)], 1)
+        sel = (m > 0) & ~keep
+        if sel.any():
+            img[sel] = procedural_texture(rng, h, w)[sel]
+
+
+# ----------------------------------------------------------------------------- photometric
+def _recolour(img: NDArray[np.float32], sel: NDArray[np.bool_], colour: NDArray[np.float32],
+              ) -> None:
+    """Replace the colour of ``sel`` pixels by ``colour`` keeping their relative shading."""
+    if not sel.any():
+        return
+    lum = img[sel].mean(axis=1)
+    shade = lum / max(float(np.percentile(lum, 90)), 1e-3)
+    img[sel] = np.clip(colour[None, :] * shade[:, None], 0, 1)
+
+
+def _tape(img: NDArray[np.float32], sel: NDArray[np.bool_], rng: np.random.Generator) -> None:
+    """Dark tape strips on the ``sel`` region (CCM's jug is white paper with black tape)."""
+    ys, xs = np.nonzero(sel)
+    if xs.size < 20:
+        return
+    x0, x1, y0, y1 = xs.min(), xs.max() + 1, ys.min(), ys.max() + 1
+    for _ in range(int(rng.integers(1, 4))):
+        m = np.zeros(sel.shape, bool)
+        if rng.random() < 0.5:
+            yy = int(rng.integers(y0, y1))
+            m[yy:yy + max(1, int((y1 - y0) * rng.uniform(0.05, 0.15))),
+              int(rng.integers(x0, x1)):int(x1)] = True
+        else:
+            xx = int(rng.integers(x0, x1))
+            m[int(rng.integers(y0, y1)):int(y1),
+              xx:xx + max(1, int((x1 - x0) * rng.uniform(0.05, 0.2)))] = True
+        img[m & sel] = rng.uniform(0.02, 0.15)
+
+
+def _jpeg(img_u8: UInt8Image, quality: int) -> UInt8Image:
+    ok, buf = cv2.imencode(".jpg", img_u8, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    return np.asarray(cv2.imdecode(buf, cv2.IMREAD_COLOR), np.uint8) if ok else img_u8
+
+
+def _motion_kernel(rng: np.random.Generator) -> NDArray[np.float32]:
+    n = int(rng.integers(3, 8))
+    k = np.zeros((n, n), np.float32)
+    ang = rng.uniform(0, np.pi)
+    c = (n - 1) / 2
+    for t in np.linspace(-c, c, 4 * n):
+        k[int(round(c + t * np.sin(ang))), int(round(c + t * np.cos(ang)))] = 1
+    return k / k.sum()
+
+
+def augment(img_bgr: UInt8Image, labels: NDArray[np.uint8], rng: np.random.Generator,
+            cfg: AugmentConfig = AugmentConfig()) -> tuple[UInt8Image, NDArray[np.uint8]]:
+    """One domain-randomised copy of a BGR patch and its labels (0/1/2, and
+    :data:`PERSON` which is kept in front of a new background and returned as 0)."""
+    h, w = labels.shape
+    img = np.asarray(img_bgr, np.float32) / 255.0
+    lab = np.asarray(labels, np.uint8).copy()
+    if rng.random() < cfg.p_zoom:  # zoom about a random point (objects bigger or smaller)
+        z = float(np.exp(rng.uniform(np.log(cfg.zoom[0]), np.log(cfg.zoom[1]))))
+        cx, cy = rng.uniform(0.3, 0.7) * w, rng.uniform(0.3, 0.7) * h
+        m = np.array([[z, 0, (1 - z) * cx], [0, z, (1 - z) * cy]], np.float32)
+        img = cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_REFLECT)
+        lab = cv2.warpAffine(lab, m, (w, h), flags=cv2.INTER_NEAREST,
+                             borderMode=cv2.BORDER_REFLECT)
+    jug, cont = lab == 2, lab == 1
+    if jug.any() and rng.random() < cfg.p_jug_recolour:
+        if rng.random() < cfg.p_jug_white:
+            colour = np.full(3, rng.uniform(0.75, 1.0), np.float32) + rng.normal(0, 0.03, 3)
+        else:
+            colour = rng.uniform(0.05, 1.0, 3).astype(np.float32)
+        _recolour(img, jug, np.clip(colour, 0, 1).astype(np.float32))
+        if rng.random() < 0.6:
+            _tape(img, jug, rng)
+    if cont.any() and rng.random() < cfg.p_container_recolour:
+        # opaque-looking container of another colour (a transparent one becomes opaque:
+        # still a container)
+        _recolour(img, cont, rng.uniform(0.05, 1.0, 3).astype(np.float32))
+    keep = lab > 0
+    if rng.random() < cfg.p_background:
+        bg = room_background(rng, h, w)
+        img = np.where(keep[..., None], img, bg)
+    if rng.random() < cfg.p_distractors:
+        _paste_shapes(img, keep, rng, int(rng.integers(1, 5)))
+    lab[lab == PERSON] = 0
+    # white balance, exposure, gamma, saturation
+    img = img * (1 + rng.uniform(-cfg.wb_gain, cfg.wb_gain, 3)).astype(np.float32)
+    img = img * rng.uniform(0.6, 1.4) + rng.uniform(-0.08, 0.08)
+    img = np.clip(img, 0, 1) ** rng.uniform(0.7, 1.4)
+    grey = img.mean(axis=2, keepdims=True)
+    img = np.clip(grey + (img - grey) * rng.uniform(0.5, 1.5), 0, 1)
+    if rng.random() < cfg.p_blur:
+        img = cv2.GaussianBlur(img, (0, 0), float(rng.uniform(0.3, 1.3)))
+    if rng.random() < cfg.p_motion_blur:
+        img = cv2.filter2D(img, -1, _motion_kernel(rng))
+    out = np.clip(img * 255 + rng.normal(0, rng.uniform(*cfg.noise_sigma), img.shape), 0, 255)
+    u8 = out.astype(np.uint8)
+    if rng.random() < cfg.p_jpeg:
+        if rng.random() < 0.5:  # 4:2:0 chroma subsampling as video codecs do
+            ycc = cv2.cvtColor(u8, cv2.COLOR_BGR2YCrCb)
+            small = cv2.resize(ycc[..., 1:], (max(1, w // 2), max(1, h // 2)),
+                               interpolation=cv2.INTER_AREA)
+            ycc[..., 1:] = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+            u8 = cv2.cvtColor(ycc, cv2.COLOR_YCrCb2BGR)
+        u8 = _jpeg(u8, int(rng.integers(cfg.jpeg_quality[0], cfg.jpeg_quality[1] + 1)))
+    return np.ascontiguousarray(u8), lab
+
+
+# ----------------------------------------------------------------------------- rendering
+def random_camera(width_px: int, height_px: int, rng: np.random.Generator) -> object:
+    """A calibrated camera on the robot's side of the table at a random place (frontal to
+    side-on, 0.6–1.5 m away, from table height to well above), looking near the action."""
+    from replay.calibration import from_extrinsics
+    from sim.synth.cameras import LOOK_AT_M, intrinsics, look_at_extrinsics
+
+    az = rng.uniform(-1.0, 1.0)  # rad from the frontal direction (+y)
+    dist = rng.uniform(0.6, 1.5)
+    height = rng.uniform(0.05, 0.7)
+    target = np.asarray(LOOK_AT_M) + rng.normal(0, [0.08, 0.06, 0.06])
+    centre = np.array([dist * np.sin(az), target[1] + dist * np.cos(az), height])
+    rot, t = look_at_extrinsics(centre, target)
+    k = intrinsics(width_px, height_px)
+    k[:2, :2] *= rng.uniform(0.8, 1.25)
+    return from_extrinsics(k, rot, t, width_px, height_px)
+
+
+def dr_frames(n_scenes: int, seed: int, frames_per_scene: int = 4, scale: int = 4,
+              progress: bool = True) -> tuple[UInt8Image, NDArray[np.uint8]]:
+    """Whole frames at 1/``scale`` of 1280×720, BGR (N, h, w, 3), and labels (N, h, w)
+    0/1/2/3: per posed scene one CCM side view and one random view
+    (:func:`random_camera`). Deterministic for a seed."""
+    from perception.filling.synth_source import FULL_H, FULL_W, _render_scenes
+    from replay.containers import CONTAINERS
+    from sim.synth.cameras import ccm_views
+    from sim.synth.render import render_view
+
+    w, h = FULL_W // scale, FULL_H // scale
+    xs, ys = [], []
+    for _, _, _, _, bodies, motion, (f, pts), rng in _render_scenes(
+            n_scenes, seed, frames_per_scene, tuple(CONTAINERS), progress, "DR frames"):
+        side = ccm_views(w, h, rng.normal(0, 0.02, (2, 3)))[int(rng.integers(2))]
+        for cam in (side, random_camera(w, h, rng)):
+            out = render_view(bodies, cam, int(rng.integers(2)), motion.hands_m[f], pts)
+            lab = np.zeros((h, w), np.uint8)
+            if out.person_mask is not None:
+                lab[out.person_mask] = PERSON
+            lab[out.jug_mask] = 2
+            lab[out.container_mask] = 1
+            img = np.ascontiguousarray(out.rgb[:, :, ::-1])
+            xs.append(cv2.GaussianBlur(img, (3, 3), float(rng.uniform(0.2, 0.7))))
+            ys.append(lab)
+    return np.stack(xs), np.stack(ys)
