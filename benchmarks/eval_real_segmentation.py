@@ -75,6 +75,23 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     return out
 
 
+def montage(tiles: list[Any]) -> Any:
+    """Overlays side by side: the frames (3 a row, 480×270) above the crops (11 a row)."""
+    import cv2
+
+    frames = [cv2.resize(t, (480, 270)) for t in tiles if t.shape[0] < t.shape[1]]
+    crops = [cv2.resize(t, (130, 236)) for t in tiles if t.shape[0] >= t.shape[1]]
+    parts = []
+    for group, n in ((frames, 3), (crops, 11)):
+        for i in range(0, len(group), n):
+            row = group[i:i + n]
+            row += [np.zeros_like(row[0])] * (n - len(row))
+            parts.append(np.hstack(row))
+    width = max(p.shape[1] for p in parts)
+    parts = [cv2.resize(p, (width, int(round(p.shape[0] * width / p.shape[1])))) for p in parts]
+    return np.vstack(parts)
+
+
 def figure_png(rows: list[dict[str, Any]]) -> bytes:
     """Bar charts: IoU per image per method, and the crops' height-from-width errors."""
     import matplotlib
@@ -156,10 +173,14 @@ def main(argv: list[str] | None = None) -> int:
         methods = tuple(m for m in args.methods.split(",") if m)
         args.out.mkdir(parents=True, exist_ok=True)
         rows: list[dict[str, Any]] = []
+        tiles: list[Any] = []
         for img in labels:
             frame = cv2.imread(str(args.real / img.path), cv2.IMREAD_COLOR)
             if frame is None:
                 raise InputError(f"{args.real / img.path}: unreadable image")
+            if (frame.shape[1], frame.shape[0]) != img.size_px:
+                raise InputError(f"{args.real / img.path}: image is {frame.shape[1]}x"
+                                 f"{frame.shape[0]}, its labels are for {img.size_px}")
             name = img.path.replace("/", "_").rsplit(".", 1)[0] + ".png"
             pred = None
             if seg is not None:
@@ -173,11 +194,15 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{img.path}: " + "  ".join(
                     f"{x['method']} IoU {x['iou']:.2f}" + (" JUG" if x["jug_taken"] else "")
                     for x in r), flush=True)
-            ok, buf = cv2.imencode(".png", overlay(frame, img, pred))
+            ov = overlay(frame, img, pred)
+            tiles.append(ov)
+            ok, buf = cv2.imencode(".png", ov)
             atomic_write_bytes(args.out / name, buf.tobytes())
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    ok, buf = cv2.imencode(".png", montage(tiles))
+    atomic_write_bytes(args.out / "real_segmentation_overlays.png", buf.tobytes())
     if not rows:
         print(f"wrote label overlays to {args.out}")
         return 0

@@ -31,6 +31,8 @@ DEMO_RECORDING = REPO / "recordings" / "demo"
 def _perception_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--masks", choices=("tracker", "gt"), default="tracker",
                    help="container masks: the tracker (default) or ground truth")  # fmt: skip
+    p.add_argument("--mask-refine", choices=("none", "guided", "grabcut"), default="none",
+                   help="refinement of LoDE's full-resolution masks at the container's edges")
     p.add_argument("--hands", choices=("auto", "openpose", "synthetic", "none"), default="auto")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-frames", type=int, default=None)
@@ -47,7 +49,7 @@ def _config(args: argparse.Namespace) -> Any:
     return PerceptionConfig(
         masks=args.masks, hands=args.hands, seed=args.seed, max_frames=args.max_frames,
         segmentation_weights=args.segmentation_weights, filling_weights=args.filling_weights,
-        filling_every=max(1, args.filling_every),
+        filling_every=max(1, args.filling_every), mask_refine=args.mask_refine,
     )  # fmt: skip
 
 

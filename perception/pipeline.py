@@ -78,6 +78,7 @@ class PerceptionConfig:
     fine_boxes: bool = True  # tracked boxes from the upsampled probability, not the 1/4 mask
     fine_container_only: bool = True  # ... of the container class (not container + jug)
     fine_threshold: float = 0.4  # of the full-resolution masks (chosen on a dev set, benchmarks)
+    mask_refine: str = "none"  # LoDE's masks: "none" | "guided" | "grabcut" (perception.refine)
     centroid_gate_px: float = 25.0  # reprojection gate of the box-centre triangulation
     holding_distance_m: float = 0.15  # a hand this close to the centroid holds it
     filling: bool = True
@@ -300,7 +301,7 @@ def _perceive(
         if more and due and _lode_candidates(tr, c, shape):
             clear = hands_clear_of_box(kp2d[f], boxes)
             cen = triangulate(p1, p2, box_centre_px(boxes[0]), box_centre_px(boxes[1]))
-            (m1, m2), s = masker.fine_masks(masks, scale, shape)
+            (m1, m2), s = masker.fine_masks(masks, scale, shape, (img1, img2))
             if m1 is not None and m2 is not None:
                 occ = hand_occluders(kp2d[f], m1.shape, s) if c.lode_occlusion else None
                 res = lode_mod.estimate(
@@ -349,6 +350,7 @@ class _Masker:
         self.fine_boxes = config.fine_boxes
         self.container_only = config.fine_container_only
         self.threshold = config.fine_threshold
+        self.refine = config.mask_refine
         self.shape = (rec.height_px, rec.width_px)
 
     def step(
@@ -386,13 +388,26 @@ class _Masker:
         )  # fmt: skip
 
     def fine_masks(
-        self, masks: list[NDArray[np.bool_] | None], scale: int, shape: tuple[int, int]
+        self, masks: list[NDArray[np.bool_] | None], scale: int, shape: tuple[int, int],
+        imgs: tuple[NDArray[np.uint8], NDArray[np.uint8]] | None = None,
     ) -> tuple[list[NDArray[np.bool_] | None], int]:
         """Full-resolution masks for LoDE: the segmenter's object probability upsampled
-        bilinearly and thresholded (``fine_threshold``) inside the dilated tracked mask."""
+        bilinearly and thresholded (``fine_threshold``) inside the dilated tracked mask;
+        with the frames ``imgs`` and ``mask_refine`` set, refined at the container's
+        edges instead (:func:`perception.refine.refine`, container probability)."""
         if self.mode == "gt" or scale == 1:
             return masks, scale
         import cv2
+
+        if imgs is not None and self.refine != "none" and self.container_only:
+            from perception.refine import refine
+
+            refined: list[NDArray[np.bool_] | None] = []
+            for v, m in enumerate(masks):
+                r = None if m is None else refine(self.refine, imgs[v], self._segs[v].probs,
+                                                  m, scale, self.threshold)
+                refined.append(r if r is not None and r.any() else None)
+            return refined, 1
 
         out: list[NDArray[np.bool_] | None] = []
         h, w = shape

@@ -66,6 +66,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--batch", type=int, default=12)
     p.add_argument("--patch", type=int, nargs=2, default=(96, 128), metavar=("H", "W"),
                    help="training patch size (low-res px), centred on the container 70%%")
+    p.add_argument("--init", type=Path, default=None,
+                   help="start from these segmentation weights (fine-tuning) instead of "
+                        "random initialisation")
     p.add_argument("--lr", type=float, default=4e-3)
     p.add_argument("--weight-power", type=float, default=0.25,
                    help="class weights = (1 / class frequency) ** this (0 = unweighted)")
@@ -224,6 +227,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     inv = np.clip((1.0 / np.maximum(freq, 1e-6)) ** args.weight_power, 1, 30)
     weights = torch.tensor(inv / inv[0], dtype=torch.float32)
     net = SegNet()
+    if args.init is not None:
+        net.load_state_dict(ContainerSegmenter.load(args.init).net.float().state_dict())
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=args.steps)
     gen = torch.Generator().manual_seed(args.seed)

@@ -1,0 +1,43 @@
+"""Domain randomisation of segmentation training patches (perception.segmentation_data)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perception.segmentation_data import PERSON, AugmentConfig, augment, room_background
+
+
+def _patch() -> tuple[np.ndarray, np.ndarray]:
+    img = np.full((96, 128, 3), 140, np.uint8)
+    lab = np.zeros((96, 128), np.uint8)
+    lab[30:70, 50:70] = 1
+    lab[20:60, 80:110] = 2
+    lab[60:96, 60:100][lab[60:96, 60:100] == 0] = PERSON
+    img[lab == 2] = (160, 80, 40)  # a blue jug
+    return img, lab
+
+
+def test_augment_is_seeded_and_keeps_the_classes() -> None:
+    img, lab = _patch()
+    a = [augment(img, lab, np.random.default_rng(7)) for _ in range(2)]
+    assert np.array_equal(a[0][0], a[1][0]) and np.array_equal(a[0][1], a[1][1])
+    for seed in range(20):
+        x, y = augment(img, lab, np.random.default_rng(seed))
+        assert x.shape == img.shape and x.dtype == np.uint8
+        assert set(np.unique(y)) <= {0, 1, 2}  # the person trains as background
+
+
+def test_no_geometry_change_keeps_labels_and_recolours_the_jug() -> None:
+    img, lab = _patch()
+    cfg = AugmentConfig(p_zoom=0.0, p_jug_recolour=1.0, p_jug_white=1.0, p_background=1.0)
+    x, y = augment(img, lab, np.random.default_rng(1), cfg)
+    assert np.array_equal(y, np.where(lab == PERSON, 0, lab))
+    jug = x[lab == 2].astype(float)
+    assert np.median(jug.mean(axis=1)) > 120  # white paper (CCM's jug), not blue
+    assert np.median(np.ptp(jug, axis=1)) < 60
+
+
+def test_room_background_is_a_picture() -> None:
+    bg = room_background(np.random.default_rng(0), 90, 160)
+    assert bg.shape == (90, 160, 3) and bg.min() >= 0 and bg.max() <= 1
+    assert bg.std() > 0.01
