@@ -18,7 +18,8 @@ def _args(out: Path, steps: int):  # type: ignore[no-untyped-def]
     p = argparse.ArgumentParser()
     add_arguments(p)
     return p.parse_args(["--out", str(out), "--recordings", str(REPO / "recordings" / "demo"),
-                         "--synth-scenes", "0", "--val-synth-scenes", "0", "--every", "10",
+                         "--synth-scenes", "0", "--dr-scenes", "0", "--val-synth-scenes", "0",
+                         "--every", "10",
                          "--steps", str(steps), "--batch", "4", "--patch", "48", "64",
                          "--no-progress"])  # fmt: skip
 
