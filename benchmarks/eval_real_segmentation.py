@@ -4,7 +4,7 @@ Scores the committed segmenter (or ``--weights``) on the real CCM frames and the
 real-container crops of ``../shared/corsmal/real/`` against the hand-drawn polygons
 of ``benchmarks/labels/real_segmentation.json``, for each refinement of the
 full-resolution mask (``--methods``, default all of :data:`perception.refine.REFINEMENTS`).
-See :mod:`perception.evaluate_real` for what is measured and the single-view
+See :mod:`pipeline.evaluate_real` for what is measured and the single-view
 assumption behind the dimensions. Writes ``real_segmentation.csv``, one overlay PNG per
 image (prediction of ``--overlay-method`` tinted red; labels: container green, jug blue),
 ``real_segmentation.png`` (figure) and prints the summary::
@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import cv2
 
-    from perception.evaluate_real import evaluate_image, load_labels, overlay, read_dimensions
+    from pipeline.evaluate_real import evaluate_image, load_labels, overlay, read_dimensions
     from replay.dataset import atomic_write_bytes
     from replay.errors import InputError
 

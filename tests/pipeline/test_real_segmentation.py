@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from perception.evaluate_real import crop_canvas, dims_from_ratio, evaluate_image, load_labels
+from pipeline.evaluate_real import crop_canvas, dims_from_ratio, evaluate_image, load_labels
 
 ROOT = Path(__file__).resolve().parents[2]
 REAL = ROOT.parent / "shared" / "corsmal" / "real"

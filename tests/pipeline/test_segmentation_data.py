@@ -1,10 +1,10 @@
-"""Domain randomisation of segmentation training patches (perception.segmentation_data)."""
+"""Domain randomisation of segmentation training patches (pipeline.training.segmentation_data)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from perception.segmentation_data import PERSON, AugmentConfig, augment, room_background
+from pipeline.training.segmentation_data import PERSON, AugmentConfig, augment, room_background
 
 
 def _patch() -> tuple[np.ndarray, np.ndarray]:

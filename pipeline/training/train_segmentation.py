@@ -1,14 +1,14 @@
 """Reproducible training of the container/jug segmentation network.
 
 Data: whole frames rendered by the recording generator itself from one CCM side view
-and one random camera per posed scene (:func:`perception.segmentation_data.dr_frames`,
+and one random camera per posed scene (:func:`pipeline.training.segmentation_data.dr_frames`,
 ``--dr-scenes``); optionally both CCM side views (``--synth-scenes``), wide views of our
 mini scene (``--n-mini``) and frames of synthetic CCM-style recordings on disk with their
 ground-truth container and jug masks (``--recordings DIR``, repeatable). The held-out
 set is ``--val-synth-scenes`` generator scenes of another seed in the CCM side views
 (the same set as before the domain randomisation, so the figures compare). A fraction
 ``--augment`` of the training patches is domain-randomised
-(:func:`perception.segmentation_data.augment`: jug and container looks, procedural
+(:func:`pipeline.training.segmentation_data.augment`: jug and container looks, procedural
 backgrounds and distractors, zoom, white balance, exposure, blur, noise, codec
 artefacts). Frames and labels are used at about 320 px wide (labels: a block is
 container/jug when a quarter of it is). Writes atomically the weights (default
@@ -17,7 +17,7 @@ loss, held-out IoU of container and jug) and ``<weights>.curves.png``.
 
 Seeded, deterministic (torch deterministic algorithms, fixed threads)::
 
-    python -m perception.segmentation_train --cache /tmp/seg_cache     # the committed weights
+    python -m pipeline.training.train_segmentation --cache /tmp/seg_cache  # committed weights
 """
 
 from __future__ import annotations
@@ -32,11 +32,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from perception.data_cache import cached_arrays
+import perception
+from pipeline.training.data_cache import cached_arrays
 from replay.dataset import atomic_write_bytes
 from replay.errors import InputError
 
-DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "models" / "segmentation.pt"
+DEFAULT_WEIGHTS = Path(perception.__file__).resolve().parent / "models" / "segmentation.pt"
 """Where the committed weights live (no torch import needed to know it)."""
 
 
@@ -48,10 +49,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "side views")
     p.add_argument("--dr-scenes", type=int, default=200,
                    help="scenes rendered with the generator from one CCM side view and one "
-                        "random camera (perception.segmentation_data.dr_frames)")
+                        "random camera (pipeline.training.segmentation_data.dr_frames)")
     p.add_argument("--augment", type=float, default=0.8,
                    help="fraction of training patches domain-randomised "
-                        "(perception.segmentation_data.augment); 0 = renders as they are")
+                        "(pipeline.training.segmentation_data.augment); 0 = renders as they are")
     p.add_argument("--frames-per-scene", type=int, default=4)
     p.add_argument("--val-synth-scenes", type=int, default=25)
     p.add_argument("--cache", type=Path, default=None,
@@ -99,8 +100,8 @@ def recording_frames(roots: Sequence[Path], every: int, scale: int, progress: bo
     recording under ``roots``."""
     from tqdm import tqdm
 
-    from perception.filling.dataset import read_video_bgr
     from perception.segmentation import downscale, scale_for
+    from pipeline.training.filling_dataset import read_video_bgr
     from replay.dataset import GroundTruth, list_recordings
 
     xs, ys = [], []
@@ -129,8 +130,8 @@ def mini_frames(n: int, seed: int, size: tuple[int, int], progress: bool
     """``n`` wide renders (h, w) of our mini scene with labels."""
     from tqdm import tqdm
 
-    from perception.filling.dataset import _plan
-    from perception.filling.render import MiniScene, SceneParams
+    from pipeline.training.filling_dataset import _plan
+    from pipeline.training.render import MiniScene, SceneParams
     from replay.containers import CONTAINERS
 
     rng = np.random.default_rng(seed)
@@ -184,9 +185,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     from torch import nn
     from tqdm import tqdm
 
-    from perception.filling.synth_source import synth_frames
     from perception.segmentation import SCALE, ContainerSegmenter, SegNet
-    from perception.segmentation_data import PERSON, augment, dr_frames
+    from pipeline.training.segmentation_data import PERSON, augment, dr_frames
+    from pipeline.training.synth_source import synth_frames
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(max(1, args.threads))
@@ -341,7 +342,7 @@ def _curves_png(history: list[dict[str, Any]]) -> bytes:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m perception.segmentation_train [ARGS]``."""
+    """``python -m pipeline.training.train_segmentation [ARGS]``."""
     parser = argparse.ArgumentParser(prog="segmentation_train",
                                      description=__doc__.split("\n")[0])
     add_arguments(parser)

@@ -274,7 +274,7 @@ def dr_frames(n_scenes: int, seed: int, frames_per_scene: int = 4, scale: int = 
     """Whole frames at 1/``scale`` of 1280×720, BGR (N, h, w, 3), and labels (N, h, w)
     0/1/2/3: per posed scene one CCM side view and one random view
     (:func:`random_camera`). Deterministic for a seed."""
-    from perception.filling.synth_source import FULL_H, FULL_W, _render_scenes
+    from pipeline.training.synth_source import FULL_H, FULL_W, _render_scenes
     from replay.containers import CONTAINERS
     from sim.synth.cameras import ccm_views
     from sim.synth.render import render_view
