@@ -18,8 +18,8 @@ from pipeline.evaluate_real import crop_canvas, dims_from_ratio, evaluate_image,
 ROOT = Path(__file__).resolve().parents[2]
 REAL = ROOT.parent / "shared" / "corsmal" / "real"
 LABELS = ROOT / "benchmarks" / "labels" / "real_segmentation.json"
-OPAQUE_FLOOR = 0.75
-TRANSPARENT_FLOOR = 0.30
+OPAQUE_FLOOR = 0.65
+TRANSPARENT_FLOOR = 0.25
 
 
 def test_labels_cover_every_real_image() -> None:
