@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from replay import schema
+from replay.estimates import Estimates
 from replay.log import RunLog
 from sim import robot_model as rm
 from sim.container_body import ContainerBody
@@ -49,6 +50,8 @@ class FrameLogger:
         self.min_distance = math.inf
         self.min_distance_now = math.inf
         self.hand_force_now = 0.0
+        self.link_forces_now = np.zeros(2 * len(_BOXES))
+        self.table_force_now = 0.0
         self.phase_step = 0
         self.commanded_width = rm.GRIPPER_STROKE_M
         self.effort = 0.0
@@ -86,20 +89,35 @@ class FrameLogger:
         self.log.log(schema.GRASP_TARGET, region.target_m.reshape(1, 3), frame=frame)
 
     def _forces(self) -> list[float]:
+        """CONTACT_FORCES row; also keeps the per-link table/hand forces of the same query."""
         sc = self.scene
-        by_body = sc.contact_forces_by_body()
+        contacts = sc.robot_contacts()
+        by_body: dict[int, float] = {}
+        per_link = np.zeros((2, len(_BOXES)))  # tables, hands × links (base = row index 0)
+        hand_bodies = {b for h in self.hands if h is not None for b in h.body_ids}
+        tables = set(sc.tables)
+        for link, other, force in contacts:
+            by_body[other] = by_body.get(other, 0.0) + force
+            if other in tables or other in hand_bodies:
+                per_link[0 if other in tables else 1, min(link + 1, len(_BOXES) - 1)] += force
+        self.link_forces_now = per_link.reshape(-1)
         hands = [
             sum(by_body.get(b, 0.0) for b in h.body_ids) if h is not None else 0.0
             for h in self.hands
         ]
         self.hand_force_now = hands[0] + hands[1]
         table = sum(by_body.get(t, 0.0) for t in sc.tables)
+        self.table_force_now = table
         return [by_body.get(sc.container, 0.0), hands[0], hands[1], table]
+
+    def _log_forces(self, step: int) -> None:
+        self.log.log(schema.CONTACT_FORCES, self._forces(), step=step)
+        self.log.log(schema.ROBOT_LINK_CONTACT_FORCES, self.link_forces_now, step=step)
 
     def step_forces(self, step: int, commanded_width_m: float, effort: float) -> None:
         """Per-step log of contact forces and the gripper (grasp and hold phases)."""
         self.commanded_width, self.effort = commanded_width_m, effort
-        self.log.log(schema.CONTACT_FORCES, self._forces(), step=step)
+        self._log_forces(step)
         self.log.log(
             schema.GRIPPER, [self.scene.gripper_width(), commanded_width_m, effort], step=step
         )
@@ -121,7 +139,7 @@ class FrameLogger:
         self.log.log(schema.ROBOT_JOINTS, sc.joint_angles(), step=step)
         self.log.log(schema.ROBOT_LINKS, sc.link_poses(), step=step)  # link frames
         if step != self._last_force_step:
-            self.log.log(schema.CONTACT_FORCES, self._forces(), step=step)
+            self._log_forces(step)
             self.log.log(
                 schema.GRIPPER, [sc.gripper_width(), self.commanded_width, self.effort], step=step
             )
@@ -131,6 +149,21 @@ class FrameLogger:
         self.log.log(schema.HAND_DISTANCE, dist, step=step)
         centroid, quat = self.body.centroid_pose()
         self.log.log(schema.SIM_CONTAINER_POSE, np.concatenate([centroid, quat]), step=step)
+
+    def tool_lowest_z(self) -> float:
+        """Lowest world z of the links that move with the tool (the wrist's last two links,
+        the gripper and its fingers; their boxes enclose the collision shapes), m."""
+        poses = self.link_box_poses()
+        low = math.inf
+        for i, box in enumerate(_BOXES):
+            if box.name not in ("wrist_2", "wrist_3", "gripper", "finger_left", "finger_right"):
+                continue
+            x, y, z, w = poses[i, 3:]
+            rot_row_z = np.array([2 * (x * z - y * w), 2 * (y * z + x * w),
+                                  1 - 2 * (x * x + y * y)])  # z row of the rotation
+            reach = float(np.abs(rot_row_z) @ np.asarray(box.half_size_m, dtype=np.float64))
+            low = min(low, float(poses[i, 2]) - reach)
+        return low
 
     def link_box_poses(self) -> FloatArray:
         """World poses (L, 7) of the box centres of the robot's links (link pose ∘ offset)."""
@@ -147,3 +180,27 @@ class FrameLogger:
         out = poses.copy()
         out[:, :3] += np.einsum("lij,lj->li", rot, _OFFSETS)
         return out
+
+
+def log_inputs(log: RunLog, est: Estimates) -> None:
+    """Log everything the simulator reads from ``est`` (schema.SIM_INPUTS), exactly, so the
+    run can be simulated again from its log (``replay.sim_inputs.inputs_from_episode``)."""
+    log.log_static(schema.SIM_INPUT_SOURCE, {"source": est.source,
+                                             "recording_id": est.recording_id,
+                                             "filling_class": est.filling_class})
+    log.log_static(schema.SIM_INPUT_PROPERTIES, [
+        est.width_top_m, est.width_bottom_m, est.width_max_m, est.height_m, est.volume_ml,
+        est.container_mass_kg, est.filling_mass_kg, est.mass_kg, est.frame_rate_hz,
+        float(est.n_frames)])
+    if len(est.shape_points_m):
+        log.log_static(schema.SIM_INPUT_SHAPE, est.shape_points_m)
+    profile = np.asarray(est.width_profile_m, dtype=np.float64).reshape(-1, 2)
+    if len(profile) and np.isfinite(profile).all():
+        log.log_static(schema.SIM_INPUT_PROFILE, np.stack(
+            [profile[:, 1], np.zeros(len(profile)), profile[:, 0]], axis=1))
+    poses = np.concatenate([est.centroid_m, est.orientation_xyzw], axis=1)
+    hands = [schema.entity(schema.SIM_INPUT_HAND_KEYPOINTS, side=s) for s in schema.SIDES]
+    for frame in range(est.n_frames):
+        log.log(schema.SIM_INPUT_CONTAINER_POSE, poses[frame], frame=frame)
+        for side, entity in enumerate(hands):
+            log.log(entity, est.hands_m[frame, side], frame=frame)
