@@ -1,6 +1,7 @@
 """Container segmentation on real images: mask IoU, jug confusion, silhouette dimensions.
 
-Scores the committed segmenter (or ``--weights``) on the real CCM frames and the
+Scores the committed segmenter (or ``--weights``, e.g. the domain-randomised
+``perception/models/segmentation_dr.pt``) on the real CCM frames and the
 real-container crops of ``../shared/corsmal/real/`` against the hand-drawn polygons
 of ``benchmarks/labels/real_segmentation.json``, for each refinement of the
 full-resolution mask (``--methods``, default all of :data:`perception.refine.REFINEMENTS`).

@@ -18,6 +18,8 @@ from pipeline.evaluate_real import crop_canvas, dims_from_ratio, evaluate_image,
 ROOT = Path(__file__).resolve().parents[2]
 REAL = ROOT.parent / "shared" / "corsmal" / "real"
 LABELS = ROOT / "benchmarks" / "labels" / "real_segmentation.json"
+DR_WEIGHTS = ROOT / "perception" / "models" / "segmentation_dr.pt"
+"""The domain-randomised segmenter (the default weights are trained on renders only)."""
 OPAQUE_FLOOR = 0.65
 TRANSPARENT_FLOOR = 0.25
 
@@ -46,7 +48,7 @@ def test_silhouette_dimensions_from_a_known_side() -> None:
 def test_real_ccm_frames_floor() -> None:
     from perception.segmentation import ContainerSegmenter
 
-    seg = ContainerSegmenter.load_default()
+    seg = ContainerSegmenter.load(DR_WEIGHTS)
     opaque, transparent = [], []
     for img in load_labels(LABELS):
         if img.is_crop:
