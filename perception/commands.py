@@ -26,6 +26,8 @@ def perception_args(p: argparse.ArgumentParser) -> None:
     """The vision baseline's options (shared by perceive, run, demo, evaluate)."""
     p.add_argument("--masks", choices=("tracker", "gt"), default="tracker",
                    help="container masks: the tracker (default) or ground truth")  # fmt: skip
+    p.add_argument("--mask-refine", choices=("none", "guided", "grabcut"), default="none",
+                   help="refinement of LoDE's full-resolution masks at the container's edges")
     p.add_argument("--hands", choices=("auto", "openpose", "synthetic", "none"), default="auto",
                    help="hand keypoints: OpenPose JSON beside the recording, the synthetic "
                         "ground truth, none; auto = OpenPose when present, else synthetic")
@@ -46,7 +48,7 @@ def perception_config(args: argparse.Namespace) -> Any:
     return PerceptionConfig(
         masks=args.masks, hands=args.hands, seed=args.seed, max_frames=args.max_frames,
         segmentation_weights=args.segmentation_weights, filling_weights=args.filling_weights,
-        filling_every=max(1, args.filling_every),
+        filling_every=max(1, args.filling_every), mask_refine=args.mask_refine,
     )  # fmt: skip
 
 
