@@ -23,6 +23,7 @@ from typing import Any
 
 from replay.cli import Command
 from replay.errors import InputError
+from replay.log.live import add_live_args, live_config
 
 REPO = Path(__file__).resolve().parents[1]
 DEMO_RECORDING = REPO / "recordings" / "demo"
@@ -68,6 +69,7 @@ def _perceive_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("recording", help="dataset folder, a video of the recording, or ROOT/C1/<stem>")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     _perception_args(p)
+    add_live_args(p)
 
 
 def _perceive_run(args: argparse.Namespace) -> int:
@@ -75,7 +77,7 @@ def _perceive_run(args: argparse.Namespace) -> int:
 
     formats = () if args.no_log else ("rrd", "mcap")
     res, path = perceive_to_dir(args.recording, args.out, _config(args), formats=formats,
-                                progress=not args.no_progress)  # fmt: skip
+                                progress=not args.no_progress, live=live_config(args))  # fmt: skip
     print(f"{res.estimates.recording_id}: {_summary(res.estimates)}")
     print(f"wrote {path}" + ("" if args.no_log else f" and {args.out}/perception.rrd/.mcap"))
     return 0
@@ -91,6 +93,7 @@ def _run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--no-safe-grasp", action="store_true", help="grasp at the centroid instead")
     _perception_args(p)
+    add_live_args(p)
 
 
 def true_mass_kg(rec: Any) -> float:
@@ -110,10 +113,11 @@ def true_mass_kg(rec: Any) -> float:
 
 def run_recording(
     recording: str | Path, out: Path, config: Any, safe_grasp: bool = True,
-    progress: bool = True, formats: tuple[str, ...] = ("rrd", "mcap"),
+    progress: bool = True, formats: tuple[str, ...] = ("rrd", "mcap"), live: Any = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Perceive + simulate one recording into ``out`` (run.rrd, run.mcap, estimates.npz,
-    scores.json); returns the scores document."""
+    scores.json); returns the scores document. ``live``: a
+    :class:`replay.log.live.LiveConfig` to watch the run while it is written."""
     from perception.perceive_log import perceive_to_dir
     from perception.recording import open_recording
     from replay.dataset import atomic_write_bytes
@@ -130,7 +134,7 @@ def run_recording(
     meta = {"source": "vision", "stage": "run", "safe_grasp": safe_grasp,
             "perception": {"masks": config.masks, "hands": config.hands}}  # fmt: skip
     with RunLog(out, stem="run", recording_id=rec.recording_id, metadata=meta,
-                seed=config.seed, formats=formats) as log:  # fmt: skip
+                seed=config.seed, formats=formats, live=live) as log:  # fmt: skip
         res, est_path = perceive_to_dir(recording, out, config, formats=formats,
                                         progress=progress, log=log)  # fmt: skip
         result = run_episode(res.estimates, mass if math.isfinite(mass) else 0.0, cfg, log)
@@ -148,7 +152,8 @@ def run_recording(
 def _run_run(args: argparse.Namespace) -> int:
     doc = run_recording(args.recording, args.out, _config(args), not args.no_safe_grasp,
                         progress=not args.no_progress,
-                        formats=() if args.no_log else ("rrd", "mcap"))  # fmt: skip
+                        formats=() if args.no_log else ("rrd", "mcap"),
+                        live=live_config(args))  # fmt: skip
     scores = ", ".join(f"{k} {v:.3f}" if v is not None else f"{k} n/a"
                        for k, v in doc["scores"].items())  # fmt: skip
     print(f"{doc['recording_id']}: {doc['outcome']}; {scores}")

@@ -26,6 +26,7 @@ from perception.recording import Recording, codec_for_log, open_recording
 from replay import schema
 from replay.containers import CONTAINERS, parse_ccm_name
 from replay.log import RunLog
+from replay.log.live import LiveConfig
 from replay.schema import SIDES, VIEWS, Mesh
 from replay.video_packets import iter_packets
 
@@ -173,11 +174,13 @@ def perceive_to_dir(
     stem: str = "perception",
     progress: bool = True,
     log: RunLog | None = None,
+    live: LiveConfig | None = None,
 ) -> tuple[PerceptionResult, Path]:
     """Perceive one recording, save ``estimates.npz`` in ``out_dir`` and log every stage.
 
     With ``log`` given, logs into it (and leaves it open) instead of opening
-    ``<out_dir>/<stem>.rrd/.mcap``. Returns (result, path of estimates.npz).
+    ``<out_dir>/<stem>.rrd/.mcap`` (streamed live too with ``live``). Returns (result,
+    path of estimates.npz).
     """
     c = config or PerceptionConfig()
     rec = open_recording(recording)
@@ -186,9 +189,9 @@ def perceive_to_dir(
     if log is None:
         meta = {"source": "vision", "config": _config_dict(c), "stage": "perception"}
         log = RunLog(out, stem=stem, recording_id=rec.recording_id, metadata=meta,
-                     seed=c.seed, formats=formats)  # fmt: skip
+                     seed=c.seed, formats=formats, live=live)  # fmt: skip
     try:
-        logger = _Logger(log, rec) if formats or not own else None
+        logger = _Logger(log, rec) if formats or not own or live is not None else None
         res = perceive(rec, c, on_frame=logger.frame if logger else None, progress=progress)
         if logger is not None:
             logger.finish(res)

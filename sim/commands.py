@@ -20,6 +20,7 @@ from typing import Any
 
 from replay.cli import Command
 from replay.errors import InputError
+from replay.log.live import add_live_args, live_config
 
 
 def _simulate_args(parser: argparse.ArgumentParser) -> None:
@@ -39,6 +40,7 @@ def _simulate_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--cache-dir", type=Path, default=None,
                         help="convex decomposition cache (default ~/.cache/handover)")
     parser.add_argument("--no-log", action="store_true", help="write only scores.json")
+    add_live_args(parser)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -123,7 +125,8 @@ def _simulate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     formats = () if args.no_log else ("rrd", "mcap")
     with RunLog(out, stem="run", recording_id=inputs.recording_id, metadata=metadata,
-                seed=int(args.seed), formats=formats) as log:  # fmt: skip
+                seed=int(args.seed), formats=formats,
+                live=live_config(args)) as log:  # fmt: skip
         result = run_episode(inputs.estimates, inputs.true_mass_kg, cfg, log)
     doc = {
         "recording_id": inputs.recording_id,

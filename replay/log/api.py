@@ -39,13 +39,16 @@ import weakref
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import replay
 from replay import schema
 from replay.errors import SchemaError
 from replay.log.validate import VIDEO_CODECS, checker, normalize
 from replay.schema import Entity, Event, Kind, Timeline
+
+if TYPE_CHECKING:
+    from replay.log.live import LiveConfig
 
 FORMATS: tuple[str, ...] = ("rrd", "mcap")
 FLUSH_EVERY_FRAMES = 30
@@ -118,7 +121,9 @@ class RunLog:
     ``metadata`` (config, parameters, source, ...) is merged into the static
     :data:`replay.schema.META_RUN` record with schema_version, run_id,
     recording_id, package_version, git_commit and seed. The Rerun recording id
-    is ``"<recording_id>/<run_id>"``; ``run_id`` defaults to ``stem``.
+    is ``"<recording_id>/<run_id>"``; ``run_id`` defaults to ``stem``. ``live``
+    (:class:`replay.log.live.LiveConfig`) also streams every row to a Rerun viewer
+    and/or serves it to Foxglove while it is written; the files are the same.
     """
 
     def __init__(
@@ -130,6 +135,7 @@ class RunLog:
         seed: int | None = None,
         formats: Sequence[str] = FORMATS,
         run_id: str | None = None,
+        live: LiveConfig | None = None,
     ) -> None:
         bad = [f for f in formats if f not in FORMATS]
         if bad:
@@ -165,6 +171,12 @@ class RunLog:
             **dict(metadata or {}),
         }
         normalize(schema.META_RUN, self.metadata)  # refuse bad metadata before any file exists
+        live_sinks: list[_Sink] = []
+        if live is not None and live.enabled:  # first: a live sink that cannot open leaves no file
+            from replay.log.live import open_live_sinks
+
+            rec_id = f"{recording_id}/{self.run_id}" if recording_id else self.run_id
+            live_sinks = open_live_sinks(live, rec_id)
         if formats:
             self.out_dir.mkdir(parents=True, exist_ok=True)
         try:
@@ -177,8 +189,9 @@ class RunLog:
                 from replay.log.mcap_sink import McapSink
 
                 self._sinks.append(McapSink(self.paths["mcap"], header))
+            self._sinks.extend(live_sinks)  # after the files' sinks; every sink gets the same rows
         except Exception:
-            _close_sinks(self._sinks)
+            _close_sinks(self._sinks + [k for k in live_sinks if k not in self._sinks])
             raise
         # Close on garbage collection, and at exit before rerun's own exit handler (registered
         # when the sink imported rerun; exit handlers run last-registered first).

@@ -156,11 +156,16 @@ class McapSink:
 
     wall_clock_flush = False  # chunks cut at sim-time marks: the bytes depend on the rows only
 
-    def __init__(self, path: Path, header: dict[str, str]) -> None:
+    def __init__(self, path: Path, header: dict[str, str], writer: Any = None) -> None:
+        """``writer`` replaces the file's :class:`~replay.log.mcap_wire.FastWriter` (a live
+        sink passes one with the same methods that publishes each message instead)."""
         self.path = path
-        self._file: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
-        self._writer = wire.FastWriter(self._file, chunk_size=CHUNK_SIZE,
-                                       compression=CompressionType.ZSTD, enable_data_crcs=True)
+        self._file: IO[bytes] | None = None
+        if writer is None:
+            self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
+            writer = wire.FastWriter(self._file, chunk_size=CHUNK_SIZE,
+                                     compression=CompressionType.ZSTD, enable_data_crcs=True)
+        self._writer = writer
         self._writer.start(profile="", library="handover-replay")
         self._writer.add_metadata(MCAP_METADATA_NAME, header)
         self._schemas: dict[str, int] = {}
@@ -193,10 +198,10 @@ class McapSink:
         else:
             schema_id = self._proto_schema(PROTO_OF_KIND[entity.kind])
             encoding = "protobuf"
-        channel = self._writer.register_channel(entity.topic, encoding, schema_id, metadata)
-        self._channels[entity.path] = channel
-        self._groups[channel] = GROUP_OF_KIND.get(entity.kind, LIGHT)
-        return channel
+        new: int = self._writer.register_channel(entity.topic, encoding, schema_id, metadata)
+        self._channels[entity.path] = new
+        self._groups[new] = GROUP_OF_KIND.get(entity.kind, LIGHT)
+        return new
 
     def _emit(self, channel: int, t_ns: int, data: bytes) -> None:
         seq = self._sequence.get(channel, 0)
@@ -267,7 +272,8 @@ class McapSink:
             self.flush()
             self._writer.finish()  # type: ignore[no-untyped-call]
         finally:
-            self._file.close()
+            if self._file is not None:
+                self._file.close()
 
     # -- encoding -----------------------------------------------------------------
     def _encode(self, entity: Entity, t_ns: int, value: object) -> bytes:  # noqa: C901

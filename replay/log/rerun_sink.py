@@ -16,6 +16,7 @@ VIDEO entities take their codec with ``log.log_static(video_entity, "av1")``
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -57,10 +58,16 @@ class RerunSink:
 
     wall_clock_flush = True  # Rerun's cost is per column batch: send few, large ones
 
-    def __init__(self, path: Path, recording_id: str) -> None:
+    def __init__(self, path: Path, recording_id: str,
+                 connect: Callable[[rr.RecordingStream], None] | None = None) -> None:  # fmt: skip
+        """``connect`` opens the stream's destination (default: save to ``path``); a live
+        sink passes one that spawns or connects to a viewer instead."""
         self.path = path
         self._rec = rr.RecordingStream(RRD_APP_ID, recording_id=recording_id, send_properties=False)
-        self._rec.save(str(path), default_blueprint=default_blueprint())
+        if connect is None:
+            self._rec.save(str(path), default_blueprint=default_blueprint())
+        else:
+            connect(self._rec)
         self._declared: set[str] = set()
         self._buffers: dict[str, tuple[Entity, list[int], list[int], list[Any]]] = {}
         self._link_boxes: tuple[np.ndarray, np.ndarray] | None = None

@@ -1,0 +1,274 @@
+"""Live sinks: watch a run in a Rerun viewer or in Foxglove while it is written.
+
+>>> cfg = LiveConfig(rerun_url="rerun+http://127.0.0.1:9876/proxy", foxglove_port=8765)
+>>> cfg.foxglove_address
+'ws://127.0.0.1:8765'
+
+A live sink receives exactly the rows the file sinks receive (RunLog hands
+every sink the same checked copy), and never touches the files:
+
+* :func:`live_rerun_sink` is a :class:`~replay.log.rerun_sink.RerunSink` on a
+  second ``RecordingStream`` (same recording id, same default blueprint) that
+  spawns a viewer or connects to a running one over gRPC instead of saving;
+* :func:`foxglove_sink` is a :class:`~replay.log.mcap_sink.McapSink` whose
+  writer publishes every message on a Foxglove WebSocket server (the Foxglove
+  SDK) instead of appending it to a file, so Foxglove gets the topics,
+  schemas and bytes of the ``.mcap``. Static messages (calibrations, meshes,
+  the robot's geometry) are sent again to each client that subscribes later.
+
+The Foxglove server has no authentication: whoever reaches its port sees the
+run (camera images, the scene, every measurement). It listens on 127.0.0.1
+unless ``host`` says otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from replay.errors import InputError
+
+try:  # the Protocol the SDK's server takes; only typing uses it
+    from foxglove.websocket import ServerListener as _ServerListener
+except ImportError:  # pragma: no cover - foxglove-sdk is a dependency
+    _ServerListener = object  # type: ignore[misc,assignment]
+
+if TYPE_CHECKING:
+    from replay.log.mcap_sink import McapSink
+    from replay.log.rerun_sink import RerunSink
+
+DEFAULT_FOXGLOVE_PORT = 8765
+DEFAULT_HOST = "127.0.0.1"
+SPAWN = "spawn"
+
+
+@dataclasses.dataclass(frozen=True)
+class LiveConfig:
+    """Where a run is streamed while it is written.
+
+    ``rerun_url``: ``None`` (no Rerun viewer), :data:`SPAWN` (spawn a viewer) or a
+    ``rerun+http://HOST:PORT/proxy`` URL of a running one. ``foxglove_port``: serve
+    the run to Foxglove on ``host:foxglove_port`` (``None``: no server; 0: any free
+    port).
+    """
+
+    rerun_url: str | None = None
+    foxglove_port: int | None = None
+    host: str = DEFAULT_HOST
+
+    @property
+    def enabled(self) -> bool:
+        """True when at least one live sink is asked for."""
+        return self.rerun_url is not None or self.foxglove_port is not None
+
+    @property
+    def foxglove_address(self) -> str:
+        """``ws://host:port`` of the Foxglove server."""
+        return f"ws://{self.host}:{self.foxglove_port}"
+
+
+def add_live_args(parser: argparse.ArgumentParser) -> None:
+    """The ``--live``, ``--connect``, ``--serve-foxglove`` and ``--host`` options."""
+    g = parser.add_argument_group("live viewing (the files written are the same)")
+    g.add_argument("--live", action="store_true",
+                   help="stream the run into a Rerun viewer while it is written (spawns one, "
+                        "or see --connect)")  # fmt: skip
+    g.add_argument("--connect", metavar="URL", default=None,
+                   help="with --live: a running viewer's gRPC proxy, e.g. "
+                        "rerun+http://127.0.0.1:9876/proxy (implies --live)")  # fmt: skip
+    g.add_argument("--serve-foxglove", metavar="PORT", nargs="?", type=int, default=None,
+                   const=DEFAULT_FOXGLOVE_PORT,
+                   help="serve the run to Foxglove over its WebSocket protocol "
+                        f"(default port {DEFAULT_FOXGLOVE_PORT}; no authentication)")
+    g.add_argument("--host", default=DEFAULT_HOST,
+                   help="address the Foxglove server listens on (default 127.0.0.1; anyone "
+                        "who reaches a wider one sees the run: images, scene, no auth)")
+
+
+def live_config(args: argparse.Namespace) -> LiveConfig | None:
+    """The :class:`LiveConfig` of parsed :func:`add_live_args` options (None: no live sink)."""
+    url = getattr(args, "connect", None)
+    live = bool(getattr(args, "live", False)) or url is not None
+    port = getattr(args, "serve_foxglove", None)
+    host = str(getattr(args, "host", DEFAULT_HOST))
+    if url is not None and not (url.startswith(("rerun://", "rerun+http://", "rerun+https://"))
+                                and url.rstrip("/").endswith("/proxy")):  # fmt: skip
+        raise InputError(f"--connect {url}: not a Rerun gRPC proxy URL; use "
+                         "rerun+http://HOST:PORT/proxy")  # fmt: skip
+    if port is not None and not 0 <= port <= 65535:
+        raise InputError(f"--serve-foxglove {port}: a port is 0..65535 (0 = any free port)")
+    if live and url is None and not _can_spawn_viewer():
+        raise InputError("--live: no display to spawn a Rerun viewer on; start one where "
+                         "there is (rerun) and pass --connect URL")  # fmt: skip
+    cfg = LiveConfig(rerun_url=(url or SPAWN) if live else None, foxglove_port=port, host=host)
+    return cfg if cfg.enabled else None
+
+
+def _can_spawn_viewer() -> bool:
+    return sys.platform != "linux" or bool(os.environ.get("DISPLAY")
+                                           or os.environ.get("WAYLAND_DISPLAY"))  # fmt: skip
+
+
+def open_live_sinks(config: LiveConfig, recording_id: str) -> list[Any]:
+    """The live sinks of ``config`` for a run whose Rerun recording id is ``recording_id``.
+
+    Raises :class:`~replay.errors.InputError` (one line) when a viewer cannot be
+    spawned (no display) or the Foxglove port cannot be bound."""
+    sinks: list[Any] = []
+    try:
+        if config.foxglove_port is not None:
+            sink = foxglove_sink(config.host, config.foxglove_port)
+            sinks.append(sink)
+            print(f"live: Foxglove WebSocket server on {sink.path.as_posix().replace(':/', '://')}"
+                  " (open it in Foxglove: Open connection → Foxglove WebSocket)",
+                  file=sys.stderr, flush=True)  # fmt: skip
+        if config.rerun_url is not None:
+            if config.rerun_url == SPAWN and not _can_spawn_viewer():
+                raise InputError("--live: no display to spawn a Rerun viewer on; start one "
+                                 "where there is (rerun) and pass --connect URL")  # fmt: skip
+            sinks.append(live_rerun_sink(recording_id, config.rerun_url))
+            where = "a spawned viewer" if config.rerun_url == SPAWN else config.rerun_url
+            print(f"live: streaming to Rerun ({where})", file=sys.stderr, flush=True)
+    except BaseException:
+        for sink in sinks:
+            sink.close()
+        raise
+    return sinks
+
+
+def live_rerun_sink(recording_id: str, url: str) -> RerunSink:
+    """A :class:`~replay.log.rerun_sink.RerunSink` sending the run's rows to a viewer
+    (:data:`SPAWN`: a spawned one; else a gRPC proxy URL), with the default blueprint."""
+    import rerun as rr
+
+    from replay.log.blueprint import default_blueprint
+    from replay.log.rerun_sink import RerunSink
+
+    def connect(rec: rr.RecordingStream) -> None:
+        if url == SPAWN:
+            rec.spawn(default_blueprint=default_blueprint())
+        else:
+            rec.connect_grpc(url, default_blueprint=default_blueprint())
+
+    return RerunSink(Path(url), recording_id, connect=connect)
+
+
+LINGER_S = 1.0
+"""At the end of a run with a Foxglove client, wait this long before stopping the server
+(the SDK drops what is still queued for a client when it stops)."""
+BACKLOG_MESSAGES = 1 << 16
+"""Messages buffered per Foxglove client (the SDK drops the oldest beyond it): a simulated
+second is ~2,000 messages sent at once."""
+
+
+class _FoxgloveWriter:
+    """The writer interface :class:`~replay.log.mcap_sink.McapSink` uses, publishing each
+    message on a Foxglove WebSocket server instead of writing MCAP records."""
+
+    def __init__(self, host: str, port: int) -> None:
+        import foxglove
+
+        self._foxglove = foxglove
+        self._context = foxglove.Context()
+        self._lock = threading.Lock()
+        self._schemas: list[Any] = []
+        self._channels: list[Any] = []
+        self._static: dict[int, list[bytes]] = {}
+        self._subscribed: set[int] = set()  # SDK channel ids a client subscribed to since
+        self._subscriptions: set[tuple[int, int]] = set()  # (client id, SDK channel id)
+        try:
+            self.server = foxglove.start_server(
+                name="handover-replay", host=host, port=port, context=self._context,
+                server_listener=_Listener(self), message_backlog_size=BACKLOG_MESSAGES)  # fmt: skip
+        except Exception as exc:  # noqa: BLE001 - the SDK raises its own error types
+            raise InputError(f"--serve-foxglove {port}: cannot listen on {host}:{port} "
+                             f"({exc}); pick another port") from None  # fmt: skip
+        self.port = int(self.server.port)
+
+    def start(self, profile: str, library: str) -> None:  # noqa: D102 - MCAP header: none here
+        pass
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:  # noqa: D102
+        pass
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        """Keep a schema for the channels that use it; returns its id."""
+        self._schemas.append(self._foxglove.Schema(name=name, encoding=encoding, data=data))
+        return len(self._schemas)
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: dict[str, str]) -> int:  # fmt: skip
+        """Advertise a channel to every client; returns its id."""
+        channel = self._foxglove.Channel(topic, message_encoding=message_encoding,
+                                         schema=self._schemas[schema_id - 1],
+                                         metadata=dict(metadata),
+                                         context=self._context)  # fmt: skip
+        self._channels.append(channel)
+        return len(self._channels) - 1
+
+    def add_message_fast(self, channel_id: int, t_ns: int, data: bytes, sequence: int) -> None:
+        """Publish one message (log time = sim time, as in the MCAP)."""
+        if t_ns == 0:  # static values are logged at time 0: sent again to later subscribers
+            self._static.setdefault(channel_id, []).append(data)
+        self._channels[channel_id].log(data, log_time=t_ns)
+
+    def end_chunk(self, compression: Any) -> None:
+        """At each flush: send the static messages of channels subscribed to since."""
+        with self._lock:
+            subscribed, self._subscribed = self._subscribed, set()
+        if not subscribed:
+            return
+        for index, channel in enumerate(self._channels):
+            if channel.id() in subscribed:
+                for data in self._static.get(index, ()):
+                    channel.log(data, log_time=0)
+
+    def finish(self) -> None:
+        """Let subscribed clients receive what is queued, close every channel, stop the server."""
+        with self._lock:
+            clients = bool(self._subscriptions)
+        if clients:  # the SDK drops a client's queue when the server stops
+            time.sleep(LINGER_S)
+        for channel in self._channels:
+            channel.close()
+        self.server.stop()
+
+    def subscribed(self, client_id: int, channel_id: int, on: bool) -> None:
+        """Called from the server's thread: a client (un)subscribed to SDK channel
+        ``channel_id``."""
+        with self._lock:
+            if on:
+                self._subscribed.add(channel_id)
+                self._subscriptions.add((client_id, channel_id))
+            else:
+                self._subscriptions.discard((client_id, channel_id))
+
+
+class _Listener(_ServerListener):
+    """Tells the writer when a client subscribes (it replays static messages then)."""
+
+    def __init__(self, writer: _FoxgloveWriter) -> None:
+        self._writer = writer
+
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        """A client subscribed to a channel."""
+        self._writer.subscribed(int(client.id), int(channel.id), True)
+
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        """A client unsubscribed from a channel (or left)."""
+        self._writer.subscribed(int(client.id), int(channel.id), False)
+
+
+def foxglove_sink(host: str, port: int) -> McapSink:
+    """A :class:`~replay.log.mcap_sink.McapSink` serving the run's MCAP messages to Foxglove
+    on ``host:port`` (0: a free port; the bound one is ``sink.path``'s port)."""
+    from replay.log.mcap_sink import McapSink
+
+    writer = _FoxgloveWriter(host, port)
+    return McapSink(Path(f"ws://{host}:{writer.port}"), {}, writer=writer)

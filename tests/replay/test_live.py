@@ -1,0 +1,202 @@
+"""Live viewing: ``--live --connect URL`` and ``--serve-foxglove`` stream a run while it
+is written, to real servers and clients on localhost, and never change the files.
+
+* a Rerun gRPC server (the pinned ``rerun`` CLI, headless: ``--serve-grpc --save``)
+  receives the run's rows during the run, the same content as the run's ``.rrd``;
+* a Foxglove WebSocket client (``websockets`` speaking the Foxglove WebSocket protocol:
+  advertise, subscribe, message data) receives the run's channels and messages
+  during the run, byte-identical to the ``.mcap``'s;
+* with either, the ``.mcap`` bytes are those of a run without them and the
+  ``.rrd`` content compares equal.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import signal
+import socket
+import struct
+import subprocess
+import sys
+import threading
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from replay.log import read_episode
+from tests.logcheck import rerun_cli
+from tests.replay.test_log_roundtrip import same
+
+HANDOVER = str(Path(sys.executable).parent / "handover")
+RUN = ["simulate", "scripted:low", "--estimates", "scripted"]
+SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+"""The Foxglove WebSocket protocol's names: the SDK (0.30) speaks ``foxglove.sdk.v1``, the
+renamed ``foxglove.websocket.v1`` (same messages: advertise, subscribe, message data)."""
+ENV = {**os.environ, "RERUN_ANALYTICS": "0"}
+ENV.pop("DISPLAY", None)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _simulate(out: Path, *extra: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([HANDOVER, *RUN, "--out", str(out), *extra], env=ENV, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+
+
+def _mcap_messages(path: Path) -> dict[str, list[tuple[int, bytes]]]:
+    out: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
+    with open(path, "rb") as fh:
+        for _, channel, message in make_reader(fh).iter_messages(log_time_order=False):
+            out[channel.topic].append((message.log_time, message.data))
+    return out
+
+
+def _assert_same_content(a: Path, b: Path, streamed: bool = False) -> None:
+    """Same rows in ``a`` and ``b`` (``streamed``: ``a`` was saved by a gRPC server, which
+    writes no footer)."""
+    ea = read_episode(a, include_heavy=True, allow_truncated=streamed)
+    eb = read_episode(b, include_heavy=True)
+    assert ea.metadata == eb.metadata
+    assert ea.channels.keys() == eb.channels.keys()
+    for path, ca in ea.channels.items():
+        cb = eb.channels[path]
+        assert ca.entity == cb.entity, path
+        assert same(ca.frames, cb.frames) and same(ca.times_ns, cb.times_ns), path
+        assert same(ca.values, cb.values), path
+
+
+@pytest.fixture(scope="module")
+def baseline(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The run without any live sink."""
+    out = tmp_path_factory.mktemp("plain")
+    proc = _simulate(out)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    return out
+
+
+def test_rerun_grpc_server_receives_the_run_while_it_is_written(
+        tmp_path: Path, baseline: Path) -> None:  # fmt: skip
+    port, saved = _free_port(), tmp_path / "received.rrd"
+    server = subprocess.Popen([rerun_cli(), "--serve-grpc", "--port", str(port), "--bind",
+                               "127.0.0.1", "--save", str(saved)], env=ENV,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 30
+        while True:  # wait until the server listens
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            assert time.monotonic() < deadline and server.poll() is None, "no gRPC server"
+            time.sleep(0.1)
+        header_size = saved.stat().st_size if saved.exists() else 0
+        run = _simulate(tmp_path / "live", "--connect", f"rerun+http://127.0.0.1:{port}/proxy")
+        grew_during_run = False
+        while run.poll() is None:
+            if saved.exists() and saved.stat().st_size > header_size + 1000:
+                grew_during_run = True
+            time.sleep(0.05)
+        _, err = run.communicate()
+        assert run.returncode == 0, err
+        assert "live: streaming to Rerun" in err
+        assert grew_during_run, "the gRPC server received nothing while the run was going on"
+    finally:
+        server.send_signal(signal.SIGINT)
+        try:
+            server.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()
+    _assert_same_content(saved, tmp_path / "live" / "run.rrd", streamed=True)  # the viewer's
+    assert (tmp_path / "live" / "run.mcap").read_bytes() == (baseline / "run.mcap").read_bytes()
+    _assert_same_content(tmp_path / "live" / "run.rrd", baseline / "run.rrd")
+
+
+async def _foxglove_client(port: int, run: subprocess.Popen[str]) -> dict[str, object]:
+    """Subscribe to every advertised channel; collect messages until the server closes."""
+    import websockets
+
+    channels: dict[int, dict[str, object]] = {}
+    topic_of_sub: dict[int, str] = {}
+    received: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
+    during_run = 0
+    async with websockets.connect(f"ws://127.0.0.1:{port}", max_size=None,
+                                  subprotocols=SUBPROTOCOLS) as ws:  # fmt: skip
+        assert ws.subprotocol in SUBPROTOCOLS
+        while True:
+            try:
+                msg = await asyncio.wait_for(ws.recv(), timeout=120)
+            except websockets.ConnectionClosed:
+                break
+            if isinstance(msg, str):
+                doc = json.loads(msg)
+                if doc["op"] == "advertise":
+                    subs = []
+                    for ch in doc["channels"]:
+                        channels[ch["id"]] = ch
+                        sub_id = len(topic_of_sub) + 1
+                        topic_of_sub[sub_id] = ch["topic"]
+                        subs.append({"id": sub_id, "channelId": ch["id"]})
+                    try:
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                    except websockets.ConnectionClosed:
+                        break
+            elif msg[0] == 0x01:  # message data: opcode, subscription id, log time, payload
+                sub_id, t_ns = struct.unpack_from("<IQ", msg, 1)
+                received[topic_of_sub[sub_id]].append((t_ns, bytes(msg[13:])))
+                if run.poll() is None:
+                    during_run += 1
+    return {"channels": channels, "received": received, "during_run": during_run}
+
+
+def test_foxglove_client_receives_the_run_while_it_is_written(
+        tmp_path: Path, baseline: Path) -> None:  # fmt: skip
+    run = _simulate(tmp_path / "live", "--serve-foxglove", "0")
+    assert run.stderr is not None
+    port = None
+    for line in run.stderr:  # the server says where it listens before the run starts
+        if "Foxglove WebSocket server on ws://127.0.0.1:" in line:
+            port = int(line.split("ws://127.0.0.1:")[1].split()[0])
+            break
+    assert port is not None, "no Foxglove server address printed"
+    rest: list[str] = []
+    drain = threading.Thread(target=lambda: rest.extend(run.stderr or ()), daemon=True)
+    drain.start()
+    got = asyncio.run(_foxglove_client(port, run))
+    assert run.wait(timeout=300) == 0, "".join(rest)
+    file = _mcap_messages(tmp_path / "live" / "run.mcap")
+    channels, received = got["channels"], got["received"]
+    assert isinstance(channels, dict) and isinstance(received, dict)
+    advertised = {ch["topic"]: ch for ch in channels.values()}
+    assert set(advertised) == set(file)  # every channel of the file, and no other
+    joints = advertised["/robot/joints"]
+    assert joints["encoding"] == "json" and joints["schemaName"] == "handover.Vector"
+    links = advertised["/world/sim/robot/links"]
+    assert links["encoding"] == "protobuf" and links["schemaName"] == "foxglove.FrameTransforms"
+    assert got["during_run"] > 100, "hardly anything arrived while the run was going on"
+    for topic, messages in received.items():  # each message is one of the file's, bytes and all
+        assert set(messages) <= set(file[topic]), topic
+    for topic in ("/robot/joints", "/world/sim/robot/links", "/sim/scores", "/events"):
+        assert sorted(set(received[topic])) == sorted(file[topic]), topic  # none lost
+    assert (tmp_path / "live" / "run.mcap").read_bytes() == (baseline / "run.mcap").read_bytes()
+    _assert_same_content(tmp_path / "live" / "run.rrd", baseline / "run.rrd")
+
+
+def test_live_refuses_bad_options(tmp_path: Path) -> None:
+    bad = subprocess.run([HANDOVER, *RUN, "--out", str(tmp_path / "a"), "--connect",
+                          "http://x:1"], env=ENV, capture_output=True, text=True)  # fmt: skip
+    assert bad.returncode == 2 and "rerun+http://HOST:PORT/proxy" in bad.stderr
+    assert "Traceback" not in bad.stderr and bad.stderr.count("error:") == 1, bad.stderr
+    spawn = subprocess.run([HANDOVER, *RUN, "--out", str(tmp_path / "b"), "--live"], env=ENV,
+                           capture_output=True, text=True)  # fmt: skip
+    assert spawn.returncode == 2 and "no display" in spawn.stderr, spawn.stderr
+    assert not (tmp_path / "b").exists()
