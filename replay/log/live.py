@@ -61,6 +61,7 @@ class LiveConfig:
     rerun_url: str | None = None
     foxglove_port: int | None = None
     host: str = DEFAULT_HOST
+    wait_for_client_s: float = 0.0
 
     @property
     def enabled(self) -> bool:
@@ -86,6 +87,9 @@ def add_live_args(parser: argparse.ArgumentParser) -> None:
                    const=DEFAULT_FOXGLOVE_PORT,
                    help="serve the run to Foxglove over its WebSocket protocol "
                         f"(default port {DEFAULT_FOXGLOVE_PORT}; no authentication)")
+    g.add_argument("--wait-for-client", metavar="SECONDS", type=float, default=0.0,
+                   help="with --serve-foxglove: wait up to SECONDS for a Foxglove client "
+                        "before the run starts (default 0: start at once)")
     g.add_argument("--host", default=DEFAULT_HOST,
                    help="address the Foxglove server listens on (default 127.0.0.1; anyone "
                         "who reaches a wider one sees the run: images, scene, no auth)")
@@ -106,7 +110,11 @@ def live_config(args: argparse.Namespace) -> LiveConfig | None:
     if live and url is None and not _can_spawn_viewer():
         raise InputError("--live: no display to spawn a Rerun viewer on; start one where "
                          "there is (rerun) and pass --connect URL")  # fmt: skip
-    cfg = LiveConfig(rerun_url=(url or SPAWN) if live else None, foxglove_port=port, host=host)
+    wait = float(getattr(args, "wait_for_client", 0.0) or 0.0)
+    if not 0 <= wait < float("inf"):
+        raise InputError(f"--wait-for-client {wait}: seconds, 0 or more")
+    cfg = LiveConfig(rerun_url=(url or SPAWN) if live else None, foxglove_port=port, host=host,
+                     wait_for_client_s=wait)  # fmt: skip
     return cfg if cfg.enabled else None
 
 
@@ -123,7 +131,7 @@ def open_live_sinks(config: LiveConfig, recording_id: str) -> list[Any]:
     sinks: list[Any] = []
     try:
         if config.foxglove_port is not None:
-            sink = foxglove_sink(config.host, config.foxglove_port)
+            sink = foxglove_sink(config.host, config.foxglove_port, config.wait_for_client_s)
             sinks.append(sink)
             print(f"live: Foxglove WebSocket server on {sink.path.as_posix().replace(':/', '://')}"
                   " (open it in Foxglove: Open connection → Foxglove WebSocket)",
@@ -171,8 +179,11 @@ class _FoxgloveWriter:
     """The writer interface :class:`~replay.log.mcap_sink.McapSink` uses, publishing each
     message on a Foxglove WebSocket server instead of writing MCAP records."""
 
-    def __init__(self, host: str, port: int) -> None:
+    def __init__(self, host: str, port: int, wait_for_client_s: float = 0.0) -> None:
         import foxglove
+
+        self._wait_s = wait_for_client_s
+        self._any_subscription = threading.Event()
 
         self._foxglove = foxglove
         self._context = foxglove.Context()
@@ -189,7 +200,7 @@ class _FoxgloveWriter:
         except Exception as exc:  # noqa: BLE001 - the SDK raises its own error types
             raise InputError(f"--serve-foxglove {port}: cannot listen on {host}:{port} "
                              f"({exc}); pick another port") from None  # fmt: skip
-        self.port = int(self.server.port)
+        self.host, self.port = host, int(self.server.port)
 
     def start(self, profile: str, library: str) -> None:  # noqa: D102 - MCAP header: none here
         pass
@@ -219,7 +230,14 @@ class _FoxgloveWriter:
         self._channels[channel_id].log(data, log_time=t_ns)
 
     def end_chunk(self, compression: Any) -> None:
-        """At each flush: send the static messages of channels subscribed to since."""
+        """At each flush: send the static messages of channels subscribed to since (the
+        first flush, with a channel advertised, waits for a client first)."""
+        if self._wait_s > 0 and self._channels:
+            if not self._any_subscription.is_set():
+                print(f"live: waiting up to {self._wait_s:g} s for a Foxglove client on "
+                      f"ws://{self.host}:{self.port}", file=sys.stderr, flush=True)  # fmt: skip
+            self._any_subscription.wait(self._wait_s)
+            self._wait_s = 0.0
         with self._lock:
             subscribed, self._subscribed = self._subscribed, set()
         if not subscribed:
@@ -244,6 +262,7 @@ class _FoxgloveWriter:
         ``channel_id``."""
         with self._lock:
             if on:
+                self._any_subscription.set()
                 self._subscribed.add(channel_id)
                 self._subscriptions.add((client_id, channel_id))
             else:
@@ -265,10 +284,11 @@ class _Listener(_ServerListener):
         self._writer.subscribed(int(client.id), int(channel.id), False)
 
 
-def foxglove_sink(host: str, port: int) -> McapSink:
+def foxglove_sink(host: str, port: int, wait_for_client_s: float = 0.0) -> McapSink:
     """A :class:`~replay.log.mcap_sink.McapSink` serving the run's MCAP messages to Foxglove
-    on ``host:port`` (0: a free port; the bound one is ``sink.path``'s port)."""
+    on ``host:port`` (0: a free port; the bound one is ``sink.path``'s port). Its first
+    flush waits up to ``wait_for_client_s`` for a client to subscribe."""
     from replay.log.mcap_sink import McapSink
 
-    writer = _FoxgloveWriter(host, port)
+    writer = _FoxgloveWriter(host, port, wait_for_client_s)
     return McapSink(Path(f"ws://{host}:{writer.port}"), {}, writer=writer)
