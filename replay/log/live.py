@@ -167,7 +167,7 @@ def live_rerun_sink(recording_id: str, url: str) -> RerunSink:
     return RerunSink(Path(url), recording_id, connect=connect)
 
 
-LINGER_S = 1.0
+LINGER_S = 0.5
 """At the end of a run with a Foxglove client, wait this long before stopping the server
 (the SDK drops what is still queued for a client when it stops)."""
 BACKLOG_MESSAGES = 1 << 16

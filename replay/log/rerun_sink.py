@@ -97,6 +97,10 @@ class RerunSink:
         self._rec.log(entity.path, _handover(entity=entity_to_json(entity)), static=True)
         if entity.kind is Kind.VECTOR and entity.fields:
             self._rec.log(entity.path, rr.SeriesLines(names=list(entity.fields)), static=True)
+        elif entity.kind is Kind.KEYPOINTS3D:  # 21 names per hand clutter the view: on hover
+            self._rec.log(entity.path, rr.Points3D.from_fields(show_labels=False), static=True)
+        elif entity.kind is Kind.POINTS2D:
+            self._rec.log(entity.path, rr.Points2D.from_fields(show_labels=False), static=True)
 
     def write_static(self, entity: Entity, value: object) -> None:
         """Log a static value (or a VIDEO entity's codec string)."""

@@ -207,3 +207,26 @@ def test_live_refuses_bad_options(tmp_path: Path) -> None:
                            capture_output=True, text=True)  # fmt: skip
     assert spawn.returncode == 2 and "no display" in spawn.stderr, spawn.stderr
     assert not (tmp_path / "b").exists()
+
+
+def test_keypoint_labels_are_off_by_default(tmp_path: Path) -> None:
+    """The viewer at a glance: 21 names per hand are shown on hover, not drawn."""
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+
+    from replay import schema
+    from replay.log import RunLog
+
+    with RunLog(tmp_path, recording_id="labels", formats=("rrd",)) as log:
+        hand3d = schema.entity(schema.HAND_KEYPOINTS, side="left")
+        hand2d = schema.entity(schema.HAND_KEYPOINTS_2D, view="view1", side="left")
+        log.log(hand3d, [[0.0, 0.0, 0.0]] * 21, frame=0)
+        log.log(hand2d, [[1.0, 2.0, 0.9]] * 21, frame=0)
+    shown: dict[str, list[object]] = {}
+    for chunk in RrdReader(tmp_path / "run.rrd").stream():
+        rb = chunk.to_record_batch()
+        for name, col in zip(rb.schema.names, rb.columns, strict=True):
+            if name.endswith(":show_labels") and chunk.is_static:
+                values = pa.array(col).flatten().to_pylist()
+                shown[chunk.entity_path.lstrip("/")] = values
+    assert shown == {hand3d.path: [False], hand2d.path: [False]}

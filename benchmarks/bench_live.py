@@ -1,0 +1,167 @@
+"""Benchmark: what live streaming costs a run (``--live --connect`` + ``--serve-foxglove``).
+
+Run:  nice -n 10 .venv/bin/python benchmarks/bench_live.py [--pairs 7]
+
+One process runs the scripted "low" handover (the episode of bench_sim.py: ≈ 10 s of
+simulated time, 2,400 physics steps, full logging to .rrd + .mcap) alternately without
+and with live sinks: a Rerun stream to a headless gRPC server started here (the pinned
+``rerun`` CLI, ``--serve-grpc``, localhost) and a Foxglove WebSocket server (the SDK)
+with one client subscribed to every channel (``websockets``, in another process). Pairs
+alternate plain, live, plain, live, ... so a change of the machine's load hits both
+alike; reported: median wall and CPU seconds (``time.process_time``: this process and
+its threads, the Rerun/Foxglove writer threads included; not the client's nor the
+server's) of each variant and the median
+of the per-pair ratios. Target: live ≤ 1.15 × plain (issue 13).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import shutil
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+from replay.log import RunLog
+from replay.log.live import LiveConfig
+from sim.episode import EpisodeConfig, run_episode
+from sim.scripted import scripted_case
+
+
+def run_once(out: Path, live: LiveConfig | None) -> tuple[float, float]:
+    """(wall s, CPU s) of one logged episode, with ``live`` sinks or none."""
+    case = scripted_case("low", n_frames=150)
+    cfg = EpisodeConfig(start_frame=120, cache_dir=out.parent / "cache")
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    with RunLog(out, recording_id=case.estimates.recording_id, live=live) as log:
+        result = run_episode(case.estimates, case.true_mass_kg, cfg, log)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    if result.outcome != "delivered":
+        raise SystemExit(f"benchmark episode ended {result.outcome}, expected delivered")
+    return wall, cpu
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _grpc_server(saved: Path) -> tuple[subprocess.Popen[bytes], str]:
+    rerun = str(Path(sys.executable).parent / "rerun")
+    port = _free_port()
+    proc = subprocess.Popen([rerun, "--serve-grpc", "--port", str(port), "--bind", "127.0.0.1",
+                             "--save", str(saved), "--server-memory-limit", "256MiB"],
+                            env={**os.environ, "RERUN_ANALYTICS": "0"},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.monotonic() + 30
+    while True:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return proc, f"rerun+http://127.0.0.1:{port}/proxy"
+        if time.monotonic() > deadline or proc.poll() is not None:
+            raise SystemExit("the rerun gRPC server did not start")
+        time.sleep(0.1)
+
+
+def _client(port: int, stop: threading.Event, counts: list[int]) -> None:
+    """A Foxglove WebSocket client subscribing to every channel until the server closes."""
+    import websockets
+
+    async def main() -> None:
+        for _ in range(200):  # the server starts with the run: retry until it listens
+            try:
+                ws = await websockets.connect(f"ws://127.0.0.1:{port}", max_size=None,
+                                              subprotocols=["foxglove.sdk.v1"])  # fmt: skip
+                break
+            except OSError:
+                await asyncio.sleep(0.02)
+        else:
+            return
+        n_sub = 0
+        async with ws:
+            while True:
+                try:
+                    msg = await ws.recv()
+                except websockets.ConnectionClosed:
+                    return
+                if isinstance(msg, str):
+                    doc = json.loads(msg)
+                    if doc["op"] == "advertise":
+                        subs = [{"id": n_sub + i + 1, "channelId": c["id"]}
+                                for i, c in enumerate(doc["channels"])]  # fmt: skip
+                        n_sub += len(subs)
+                        try:
+                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                        except websockets.ConnectionClosed:
+                            return
+                else:
+                    counts[0] += 1
+
+    asyncio.run(main())
+
+
+def main() -> None:
+    """Alternate plain and live runs; print the table for benchmarks/README.md."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--pairs", type=int, default=7)
+    ap.add_argument("--client", type=int, default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.client is not None:  # the Foxglove client, in its own process (its CPU is not
+        counts = [0]             # the run's)
+        _client(args.client, threading.Event(), counts)
+        print(counts[0])
+        return
+    tmp = Path(tempfile.mkdtemp(prefix="bench_live_"))
+    server, url = _grpc_server(tmp / "received.rrd")
+    plain: list[tuple[float, float]] = []
+    live: list[tuple[float, float]] = []
+    received: list[int] = []
+    try:
+        run_once(tmp / "warm", None)  # CoACD cache, imports
+        for k in range(args.pairs):
+            plain.append(run_once(tmp / f"plain{k}", None))
+            port = _free_port()
+            client = subprocess.Popen([sys.executable, __file__, "--client", str(port)],
+                                      stdout=subprocess.PIPE, text=True)  # fmt: skip
+            live.append(run_once(tmp / f"live{k}", LiveConfig(rerun_url=url, foxglove_port=port)))
+            out, _ = client.communicate(timeout=60)
+            received.append(int(out.strip() or 0))
+            print(f"pair {k}: plain {plain[-1][0]:.2f} s, live {live[-1][0]:.2f} s wall "
+                  f"(Foxglove client got {received[-1]} messages)", file=sys.stderr)
+    finally:
+        server.send_signal(signal.SIGINT)
+        try:
+            server.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            server.kill()
+        saved = (tmp / "received.rrd").stat().st_size if (tmp / "received.rrd").exists() else 0
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    def med(rows: list[tuple[float, float]], i: int) -> float:
+        return statistics.median(r[i] for r in rows)
+
+    wall_ratio = statistics.median(b[0] / a[0] for a, b in zip(plain, live, strict=True))
+    cpu_ratio = statistics.median(b[1] / a[1] for a, b in zip(plain, live, strict=True))
+    print(f"load average (1, 5, 15 min): {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print("| variant | wall s (median) | CPU s (median) |")
+    print("|---|---|---|")
+    print(f"| plain (rrd + mcap) | {med(plain, 0):.2f} | {med(plain, 1):.2f} |")
+    print(f"| + live (Rerun gRPC + Foxglove, 1 client) | {med(live, 0):.2f} | {med(live, 1):.2f} |")
+    print(f"| live / plain, median of {args.pairs} pairs | {wall_ratio:.3f} | {cpu_ratio:.3f} |")
+    print(f"Foxglove client: median {statistics.median(received):.0f} messages per run; "
+          f"Rerun server saved {saved / 1e6:.1f} MB over all runs")
+    print(f"target live/plain ≤ 1.15: {'met' if wall_ratio <= 1.15 else 'NOT met'} (wall)")
+
+
+if __name__ == "__main__":
+    main()
