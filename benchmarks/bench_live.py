@@ -30,15 +30,15 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-
-from replay.log import RunLog
-from replay.log.live import LiveConfig
-from sim.episode import EpisodeConfig, run_episode
-from sim.scripted import scripted_case
+from typing import Any
 
 
-def run_once(out: Path, live: LiveConfig | None) -> tuple[float, float]:
-    """(wall s, CPU s) of one logged episode, with ``live`` sinks or none."""
+def run_once(out: Path, live: Any) -> tuple[float, float]:
+    """(wall s, CPU s) of one logged episode, with ``live`` sinks (a LiveConfig) or none."""
+    from replay.log import RunLog
+    from sim.episode import EpisodeConfig, run_episode
+    from sim.scripted import scripted_case
+
     case = scripted_case("low", n_frames=150)
     cfg = EpisodeConfig(start_frame=120, cache_dir=out.parent / "cache")
     cpu0, wall0 = time.process_time(), time.perf_counter()
@@ -78,7 +78,7 @@ def _client(port: int, stop: threading.Event, counts: list[int]) -> None:
     import websockets
 
     async def main() -> None:
-        for _ in range(200):  # the server starts with the run: retry until it listens
+        for _ in range(1000):  # the server starts with the run: retry until it listens
             try:
                 ws = await websockets.connect(f"ws://127.0.0.1:{port}", max_size=None,
                                               subprotocols=["foxglove.sdk.v1"])  # fmt: skip
@@ -121,6 +121,8 @@ def main() -> None:
         _client(args.client, threading.Event(), counts)
         print(counts[0])
         return
+    from replay.log.live import LiveConfig
+
     tmp = Path(tempfile.mkdtemp(prefix="bench_live_"))
     server, url = _grpc_server(tmp / "received.rrd")
     plain: list[tuple[float, float]] = []

@@ -25,8 +25,10 @@ from typing import IO, Any
 
 import numpy as np
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.CompressedVideo_pb2 import CompressedVideo
+from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
@@ -96,6 +98,37 @@ _XYZ_FIELDS = [
     PackedElementField(name=n, offset=8 * i, type=PackedElementField.FLOAT64)
     for i, n in enumerate("xyz")
 ]
+
+
+RGBA = tuple[float, float, float, float]
+COLORS: tuple[tuple[str, RGBA], ...] = (
+    ("/gt/jug/", (1.0, 0.2, 0.8, 1.0)),          # ground-truth jug: magenta
+    ("/gt/container/", (0.0, 0.8, 1.0, 1.0)),    # ground-truth container: cyan
+    ("/gt/hands/", (0.9, 0.9, 0.9, 1.0)),        # ground-truth hands: white
+    ("/container/", (0.1, 0.9, 0.2, 1.0)),       # tracked container (mask, box): green
+    ("keypoints_raw", (1.0, 0.6, 0.1, 1.0)),     # triangulated hands: orange
+    ("/sim/hands/", (0.3, 0.5, 1.0, 1.0)),       # the simulated hands: blue
+    ("/sim/container/", (0.6, 0.8, 1.0, 0.7)),   # simulated container mesh: light blue
+    ("/perception/container/", (0.1, 0.9, 0.2, 0.7)),  # LoDE mesh: green
+    ("/hands/", (1.0, 0.85, 0.1, 1.0)),          # filtered / 2D hand keypoints: yellow
+)
+"""Foxglove colour (r, g, b, a in 0..1) of an entity: the first pattern its path contains."""
+DEFAULT_COLOR: RGBA = (0.8, 0.8, 0.8, 1.0)
+ARM_COLOR: RGBA = (0.62, 0.66, 0.72, 1.0)
+GRIPPER_COLOR: RGBA = (0.25, 0.25, 0.3, 1.0)
+ROBOT_SCENE_SUFFIX = "/scene"
+"""Companion topic of ROBOT_LINKS: one SceneUpdate (at t = 0) of a cube per link, each
+frame-locked to its link's frame, so Foxglove's 3D panel moves the boxes with the link
+FrameTransforms (readers skip companion channels)."""
+
+
+def color_of(path: str) -> RGBA:
+    """The colour an entity is drawn with in Foxglove (see :data:`COLORS`)."""
+    return next((c for key, c in COLORS if key in path), DEFAULT_COLOR)
+
+
+def _color_bytes(rgba: RGBA) -> bytes:
+    return b"".join(wire.double(i + 1, v) for i, v in enumerate(rgba))
 
 
 _Pending = tuple[int, int, int, Entity | None, object]
@@ -223,6 +256,38 @@ class McapSink:
             self._companion_transform(entity, w)
         self._channel(entity, extra)
         self.write(entity, 0, 0, value)
+        if entity.path == schema.ROBOT_LINK_GEOMETRY.path:
+            self._robot_scene(value)
+
+    def _robot_scene(self, geometry: object) -> None:
+        """The arm as Foxglove scene primitives: a cube per link of ROBOT_LINK_GEOMETRY,
+        frame-locked to the link frames ROBOT_LINKS' FrameTransforms pose."""
+        try:
+            links = list(geometry["links"])  # type: ignore[index]
+            boxes = [(str(k.get("name", i)), [float(v) for v in k["half_size_m"]],
+                      [float(v) for v in k.get("offset_m", (0.0, 0.0, 0.0))])
+                     for i, k in enumerate(links)]  # fmt: skip
+        except (KeyError, TypeError, ValueError):
+            return  # not the geometry we know how to draw: the record is still logged
+        links_path = schema.ROBOT_LINKS.path
+        entities = []
+        for i, (name, half, offset) in enumerate(boxes):
+            rgba = GRIPPER_COLOR if ("gripper" in name or "finger" in name) else ARM_COLOR
+            cube = CubePrimitive(
+                pose=Pose(position=Vector3(x=offset[0], y=offset[1], z=offset[2]),
+                          orientation=Quaternion(w=1.0)),
+                size=Vector3(x=2 * half[0], y=2 * half[1], z=2 * half[2]),
+                color=Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]),
+            )  # fmt: skip
+            entities.append(SceneEntity(timestamp=_stamp(0), frame_id=f"{links_path}/{i:02d}",
+                                        id=f"{links_path}/{name}", frame_locked=True,
+                                        cubes=[cube]))  # fmt: skip
+        schema_id = self._proto_schema(SceneUpdate)
+        channel = self._writer.register_channel(
+            "/" + links_path + ROBOT_SCENE_SUFFIX, "protobuf", schema_id,
+            {COMPANION_KEY: links_path})  # fmt: skip
+        self._groups[channel] = BULK
+        self._emit(channel, 0, SceneUpdate(entities=entities).SerializeToString())
 
     def _companion_transform(self, entity: Entity, w: np.ndarray) -> None:
         companion = Entity(entity.path + "/world_from_camera", Kind.POSE, schema.Timeline.STATIC,
@@ -307,7 +372,7 @@ class McapSink:
         if kind is Kind.KEYPOINTS3D:
             return _keypoints3d(path, t_ns, np.asarray(value))
         if kind is Kind.POINTS2D:
-            return _points2d(t_ns, np.asarray(value))
+            return _points2d(path, t_ns, np.asarray(value))
         if kind is Kind.RECORD:
             return dumps(value).encode()
         stamp = _stamp(t_ns)
@@ -345,6 +410,7 @@ class McapSink:
                 pose=Pose(orientation=Quaternion(w=1.0)),
                 points=[Point3(x=a, y=b, z=c) for a, b, c in v.tolist()],
                 indices=np.asarray(value.triangles).reshape(-1).tolist(),
+                color=Color(**dict(zip("rgba", color_of(path), strict=True))),
             )
             msg = SceneUpdate(entities=[SceneEntity(timestamp=stamp, frame_id=frame_id_of(path),
                                                     id=path, frame_locked=True,
@@ -373,6 +439,7 @@ def _keypoints3d(path: str, t_ns: int, arr: np.ndarray) -> bytes:
     bones = bones[ok[bones].all(axis=1)] if len(bones) else bones
     line = (wire.enum(1, _LINE_LIST) + wire.field(2, wire.IDENTITY_POSE) + wire.double(3, 0.004)
             + wire.repeated_point3(5, np.where(ok[:, None], arr, 0.0))
+            + wire.field(6, _color_bytes(color_of(path)))
             + wire.packed_fixed32(8, bones.reshape(-1)))  # fmt: skip
     entity = (wire.field(1, wire.timestamp(t_ns)) + wire.field(2, frame_id_of(path).encode())
               + wire.field(3, path.encode()) + b"\x28\x01" + wire.field(6, _values_kv(arr))
@@ -380,12 +447,13 @@ def _keypoints3d(path: str, t_ns: int, arr: np.ndarray) -> bytes:
     return wire.field(2, entity)
 
 
-def _points2d(t_ns: int, arr: np.ndarray) -> bytes:
+def _points2d(path: str, t_ns: int, arr: np.ndarray) -> bytes:
     """ImageAnnotations: detected keypoints as POINTS, the exact (x, y, conf) array in metadata."""
     ok = ~np.isnan(arr[:, :2]).any(axis=1)
     ts = wire.timestamp(t_ns)
     ann = (wire.field(1, ts) + wire.enum(2, PointsAnnotation.POINTS)
-           + wire.repeated_point2(3, arr[ok, :2]) + wire.double(7, 4.0))  # fmt: skip
+           + wire.repeated_point2(3, arr[ok, :2]) + wire.field(4, _color_bytes(color_of(path)))
+           + wire.double(7, 4.0))  # fmt: skip
     return wire.field(2, ann) + wire.field(4, _values_kv(arr)) + wire.field(5, ts)
 
 
@@ -407,6 +475,8 @@ def _encode_array(entity: Entity, stamp: Timestamp, arr: np.ndarray) -> Any:
         corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
     else:  # POLYGON2D
         corners = [(x, y) for x, y in arr.tolist()]
+    r, g, b, a = color_of(path)
     ann = PointsAnnotation(timestamp=stamp, type=PointsAnnotation.LINE_LOOP, thickness=2.0,
-                           points=[Point2(x=x, y=y) for x, y in corners])  # fmt: skip
+                           points=[Point2(x=x, y=y) for x, y in corners],
+                           outline_color=Color(r=r, g=g, b=b, a=a))  # fmt: skip
     return ImageAnnotations(points=[ann])
