@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from replay.cli import Command
+from replay.commands._batch import progress_wanted
 from replay.log.live import add_live_args, live_config
 
 
@@ -26,14 +27,17 @@ def perception_args(p: argparse.ArgumentParser) -> None:
     """The vision baseline's options (shared by perceive, run, demo, evaluate)."""
     p.add_argument("--masks", choices=("tracker", "gt"), default="tracker",
                    help="container masks: the tracker (default) or ground truth")  # fmt: skip
-    p.add_argument("--hands", choices=("auto", "openpose", "synthetic", "none"), default="auto")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-frames", type=int, default=None)
+    p.add_argument("--hands", choices=("auto", "openpose", "synthetic", "none"), default="auto",
+                   help="hand keypoints: OpenPose JSON beside the recording, the synthetic "
+                        "ground truth, none; auto = OpenPose when present, else synthetic")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run's random numbers")
+    p.add_argument("--max-frames", type=int, default=None,
+                   help="perceive only the first N frames (default: all)")
     p.add_argument("--segmentation-weights", default=None, help="segmenter .pt (default: ours)")
     p.add_argument("--filling-weights", default=None, help="filling classifier .pt")
     p.add_argument("--filling-every", type=int, default=1, help="classify every N-th frame")
     p.add_argument("--no-log", action="store_true", help="write estimates only, no .rrd/.mcap")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def perception_config(args: argparse.Namespace) -> Any:
@@ -70,10 +74,13 @@ def _perceive_args(p: argparse.ArgumentParser) -> None:
 
 def _perceive_run(args: argparse.Namespace) -> int:
     from perception.perceive_log import perceive_to_dir
+    from replay.files import output_dir
+
+    output_dir(args.out, "--out")
 
     formats = () if args.no_log else ("rrd", "mcap")
     res, path = perceive_to_dir(args.recording, args.out, perception_config(args), formats=formats,
-                                progress=not args.no_progress,
+                                progress=progress_wanted(args.no_progress),
                                 live=live_config(args))  # fmt: skip
     print(f"{res.estimates.recording_id}: {summary(res.estimates)}")
     print(f"wrote {path}" + ("" if args.no_log else f" and {args.out}/perception.rrd/.mcap"))
@@ -86,16 +93,16 @@ PERCEIVE = Command("perceive", "estimate container, hands and filling from a ste
 
 # -- lode -------------------------------------------------------------------------
 def _lode_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("image1", type=Path)
-    p.add_argument("image2", type=Path)
+    p.add_argument("image1", type=Path, help="image of view 1 (PNG/JPEG) holding the container")
+    p.add_argument("image2", type=Path, help="image of view 2 at the same instant")
     p.add_argument("--calib1", type=Path, required=True, help="CCM pickle or JSON of view 1")
-    p.add_argument("--calib2", type=Path, required=True)
+    p.add_argument("--calib2", type=Path, required=True, help="CCM pickle or JSON of view 2")
     p.add_argument("--mask1", type=Path, help="binary PNG mask of the container in view 1")
-    p.add_argument("--mask2", type=Path)
+    p.add_argument("--mask2", type=Path, help="binary PNG mask of the container in view 2")
     p.add_argument("--occluder1", type=Path,
                    help="binary PNG of what hides the container in view 1 (a hand): unknown, "
                         "not background, for LoDE")
-    p.add_argument("--occluder2", type=Path)
+    p.add_argument("--occluder2", type=Path, help="the same for view 2")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
 

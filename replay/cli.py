@@ -56,6 +56,19 @@ class Command:
     run: Callable[[argparse.Namespace], int]
 
 
+class DefaultsHelpFormatter(argparse.HelpFormatter):
+    """Every option's help ends with its default, unless the help already says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if text == argparse.SUPPRESS:
+            return text
+        if ("default" in text or action.default in (None, False, argparse.SUPPRESS)
+                or not action.option_strings):
+            return text
+        return f"{text} (default: %(default)s)".lstrip()
+
+
 def _available() -> dict[str, str]:
     found = {}
     for ep in entry_points(group=ENTRY_POINT_GROUP):
@@ -75,8 +88,17 @@ def _load(target: str) -> Command:
     return command
 
 
+def _describe(target: str) -> str:
+    """The one-line help of a command (its light module is imported; no heavy import)."""
+    try:
+        return _load(target).help.splitlines()[0]
+    except Exception:  # noqa: BLE001 - a broken plug-in must not break --help
+        return "(unavailable: its package does not import)"
+
+
 def _usage(commands: dict[str, str]) -> str:
-    names = "\n".join(f"  {name}" for name in commands)
+    width = max([len(n) for n in commands] + [8])
+    names = "\n".join(f"  {name:<{width}}  {_describe(t)}" for name, t in commands.items())
     return (
         "usage: handover COMMAND [ARGS...]\n\n"
         "Replay, re-score and debug human-to-robot handovers.\n\n"
@@ -113,7 +135,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         command = _load(commands[name])
-        parser = argparse.ArgumentParser(prog=f"handover {name}", description=command.help)
+        parser = argparse.ArgumentParser(prog=f"handover {name}", description=command.help,
+                                         formatter_class=DefaultsHelpFormatter)
         command.add_arguments(parser)
         namespace = parser.parse_args(rest)
         return int(command.run(namespace))
