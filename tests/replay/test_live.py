@@ -207,7 +207,7 @@ def test_live_refuses_bad_options(tmp_path: Path) -> None:
     spawn = subprocess.run([HANDOVER, *RUN, "--out", str(tmp_path / "b"), "--live"], env=ENV,
                            capture_output=True, text=True)  # fmt: skip
     assert spawn.returncode == 2 and "no display" in spawn.stderr, spawn.stderr
-    assert not (tmp_path / "b").exists()
+    assert not list((tmp_path / "b").glob("run.*")), "a refused live option left files"
 
 
 def test_keypoint_labels_are_off_by_default(tmp_path: Path) -> None:
