@@ -106,7 +106,7 @@ def _screenshot(log: Path, frame: int, out: Path) -> None:
                 raise SystemExit("the viewer never showed the blueprint's views")
             time.sleep(0.5)
         client.set_time("frame", sequence=frame, play_state="paused", recording=store)
-        time.sleep(6.0)  # the software renderer decodes and draws the frame
+        time.sleep(12.0)  # the software renderer decodes and draws the frame (loaded machine)
         client.save_screenshot(str(out))
     finally:
         client.quit()
