@@ -20,6 +20,7 @@ from typing import Any
 
 from replay.cli import Command
 from replay.commands._batch import progress_wanted
+from replay.log.live import add_live_args, live_config
 
 
 def perception_args(p: argparse.ArgumentParser) -> None:
@@ -70,6 +71,7 @@ def _perceive_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("recording", help="dataset folder, a video of the recording, or ROOT/C1/<stem>")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     perception_args(p)
+    add_live_args(p)
 
 
 def _perceive_run(args: argparse.Namespace) -> int:
@@ -80,7 +82,8 @@ def _perceive_run(args: argparse.Namespace) -> int:
 
     formats = () if args.no_log else ("rrd", "mcap")
     res, path = perceive_to_dir(args.recording, args.out, perception_config(args), formats=formats,
-                                progress=progress_wanted(args.no_progress))  # fmt: skip
+                                progress=progress_wanted(args.no_progress),
+                                live=live_config(args))  # fmt: skip
     print(f"{res.estimates.recording_id}: {summary(res.estimates)}")
     print(f"wrote {path}" + ("" if args.no_log else f" and {args.out}/perception.rrd/.mcap"))
     return 0
