@@ -19,6 +19,7 @@ from perception.commands import perception_args, perception_config
 from replay.cli import Command
 from replay.commands._batch import progress_wanted
 from replay.errors import InputError
+from replay.log.live import add_live_args, live_config
 
 
 # -- run / demo -----------------------------------------------------------------
@@ -31,6 +32,7 @@ def _run_args(p: argparse.ArgumentParser) -> None:
                    help="registered estimator (handover.estimators): vision (default), oracle, "
                         "csv:FILE, npz:FILE, or yours")  # fmt: skip
     perception_args(p)
+    add_live_args(p)
 
 
 def _run_run(args: argparse.Namespace) -> int:
@@ -42,7 +44,7 @@ def _run_run(args: argparse.Namespace) -> int:
     doc = run_recording(args.recording, args.out, perception_config(args),
                         not args.no_safe_grasp, progress=progress_wanted(args.no_progress),
                         formats=() if args.no_log else ("rrd", "mcap"),
-                        estimator=args.estimator)  # fmt: skip
+                        estimator=args.estimator, live=live_config(args))  # fmt: skip
     scores = ", ".join(f"{k} {v:.3f}" if v is not None else f"{k} n/a"
                        for k, v in doc["scores"].items())  # fmt: skip
     print(f"{doc['recording_id']}: {doc['outcome']}; {scores}")

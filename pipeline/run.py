@@ -31,11 +31,13 @@ def true_mass_kg(rec: Any) -> float:
 def run_recording(
     recording: str | Path, out: Path, config: Any, safe_grasp: bool = True,
     progress: bool = True, formats: tuple[str, ...] = ("rrd", "mcap"), estimator: str = "vision",
+    live: Any = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Estimate (``estimator``, a registered name; ``config`` the PerceptionConfig of the
     vision baseline) + simulate one recording into ``out`` (run.rrd, run.mcap with the
     estimator's stages and the simulation, estimates.npz, scores.json); returns the scores
-    document."""
+    document. ``live``: a :class:`replay.log.live.LiveConfig` to watch the run while it is
+    written."""
     from perception.recording import open_recording
     from replay.dataset import atomic_write_bytes
     from replay.errors import InputError
@@ -59,7 +61,7 @@ def run_recording(
     meta = {"source": impl.source, "stage": "run", "safe_grasp": safe_grasp,
             "perception": {"masks": config.masks, "hands": config.hands}}  # fmt: skip
     with RunLog(out, stem="run", recording_id=rec.recording_id, metadata=meta,
-                seed=config.seed, formats=formats) as log:  # fmt: skip
+                seed=config.seed, formats=formats, live=live) as log:  # fmt: skip
         est = impl.estimate(recording, log)
         if est.recording_id and est.recording_id != rec.recording_id:
             raise InputError(f"--estimator {estimator}: estimates of {est.recording_id}, "
