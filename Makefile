@@ -14,6 +14,11 @@ $(BIN)/.installed: pyproject.toml
 	$(BIN)/pip install --quiet -e '.[all,dev]'
 	touch $@
 
+# The MediaPipe hand models (Apache-2.0): extracted from the pinned mediapipe wheel,
+# sha256-checked, cached in ~/.cache/handover/models (no-op when already there).
+models: $(BIN)/.installed
+	$(BIN)/python -m perception.hand_models
+
 $(CORE)/bin/.installed: pyproject.toml
 	rm -rf $(CORE)
 	$(PYTHON) -m venv $(CORE)
@@ -21,13 +26,13 @@ $(CORE)/bin/.installed: pyproject.toml
 	$(CORE)/bin/pip install --quiet -e .
 	touch $@
 
-.PHONY: install demo test lint system-deps core-check
-install: $(BIN)/.installed
+.PHONY: install models demo test lint system-deps core-check
+install: $(BIN)/.installed models
 
 system-deps:
 	bash .ci/system-deps.sh
 
-demo: $(BIN)/.installed
+demo: $(BIN)/.installed models
 	$(BIN)/handover demo
 
 lint: $(BIN)/.installed
@@ -38,5 +43,5 @@ lint: $(BIN)/.installed
 core-check: $(CORE)/bin/.installed $(BIN)/.installed
 	$(CORE)/bin/python tests/replay/core_only.py --reference $(BIN)/handover
 
-test: lint system-deps core-check
+test: lint system-deps core-check models
 	$(BIN)/python -m pytest -n 2 --durations=15
