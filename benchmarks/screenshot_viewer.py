@@ -42,7 +42,8 @@ def main() -> int:
     ap.add_argument("log", nargs="?", type=Path, default=Path("out/demo/run.rrd"))
     ap.add_argument("--frame", type=int, default=300, help="video frame to show (default 300)")
     ap.add_argument("--out", type=Path, default=Path("docs/viewer.png"))
-    ap.add_argument("--size", default="1600x900", help="Xvfb screen WxH (default 1600x900; the viewer opens at its own size)")
+    ap.add_argument("--size", default="1600x900",
+                    help="Xvfb screen WxH (default 1600x900; the viewer opens at its own size)")
     args = ap.parse_args()
     if not args.log.exists():
         print(f"{args.log}: no such log; run 'make demo' first", file=sys.stderr)

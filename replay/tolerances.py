@@ -40,7 +40,7 @@ from typing import Any
 
 from replay.errors import InputError
 
-UNITS: tuple[str, ...] = ("_m", "_rad", "_n", "_kg", "_ml", "_s", "_1", "px")
+UNITS: tuple[str, ...] = ("_m", "_rad", "_n", "_kg", "_ml", "_s", "_hz", "_1", "px")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +58,7 @@ DEFAULT_UNIT_TOLERANCES: Mapping[str, Tolerance] = {
     "_kg": Tolerance(1e-6, 1e-5),
     "_ml": Tolerance(1e-3, 1e-5),
     "_s": Tolerance(1e-6, 1e-6),
+    "_hz": Tolerance(1e-6, 1e-6),
     "_1": Tolerance(1e-6, 1e-5),
     "px": Tolerance(1e-2, 1e-5),
 }

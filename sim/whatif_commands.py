@@ -83,9 +83,9 @@ def _branch(args: argparse.Namespace) -> int:
     return 0
 
 
-RESIMULATE = Command("resimulate", "Simulate a logged run again from its log alone.",
+RESIMULATE = Command("resimulate", "simulate a logged run again from its log alone",
                      _resimulate_args, _resimulate)  # fmt: skip
-BRANCH = Command("branch", "Branch a logged run at a frame and continue it with changes.",
+BRANCH = Command("branch", "branch a logged run at a frame and continue it with changes",
                  _branch_args, _branch)  # fmt: skip
 
 
@@ -126,5 +126,5 @@ def _sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-SWEEP = Command("sweep", "Branch a logged run at a frame once per value of a parameter.",
+SWEEP = Command("sweep", "branch a logged run at a frame once per value of a parameter",
                 _sweep_args, _sweep)  # fmt: skip

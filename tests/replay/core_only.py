@@ -22,9 +22,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 GOLDEN = sorted((REPO / "recordings" / "golden").glob("*.mcap"))
 HEAVY = ("torch", "pybullet", "coacd", "filterpy", "trimesh", "cv2", "scipy")
-VERBS = ("calibrate-gripper", "compare", "demo", "diagnose", "evaluate", "import-estimates",
-         "inspect", "lode", "perceive", "rescore", "run", "simulate", "synth", "train-filling",
-         "view")  # fmt: skip
+VERBS = ("branch", "calibrate-gripper", "compare", "demo", "diagnose", "evaluate",
+         "import-estimates", "inspect", "lode", "perceive", "rescore", "resimulate", "run",
+         "simulate", "sweep", "synth", "train-filling", "view")  # fmt: skip
 
 
 def _run(exe: Path, *args: object) -> subprocess.CompletedProcess[str]:
@@ -48,7 +48,10 @@ def main(argv: list[str] | None = None) -> int:
     present = [m for m in HEAVY if importlib.util.find_spec(m) is not None]
     _check(not present, f"none of {', '.join(HEAVY)} installed (found: {present or 'none'})")
     help_text = _run(exe, "--help").stdout
-    _check(all(f"  {v}\n" in help_text for v in VERBS), "handover --help lists every verb")
+    listed = {line.split()[0] for line in help_text.splitlines() if line.startswith("  ")
+              and line.strip()}  # fmt: skip
+    _check(set(VERBS) <= listed, f"handover --help lists every verb (missing: "
+                                 f"{sorted(set(VERBS) - listed) or 'none'})")
     _check(len(GOLDEN) >= 5, f"{len(GOLDEN)} golden logs found")
     outputs = {}
     for verb in ("rescore", "diagnose"):

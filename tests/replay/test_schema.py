@@ -12,7 +12,7 @@ from replay.log.mcap_sink import JSON_SCHEMA_NAME, PROTO_OF_KIND
 from replay.log.read_rrd import COMPONENT_OF_KIND
 from replay.log.validate import ARRAY_COLUMNS
 
-UNIT = re.compile(r"_(m|rad|n|kg|ml|s|1)$")
+UNIT = re.compile(r"_(m|rad|n|kg|ml|s|hz|1)$")
 
 
 def test_paths_unique_and_lowercase() -> None:
