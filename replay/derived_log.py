@@ -21,10 +21,10 @@ from pathlib import Path
 from typing import Any
 
 from replay import schema
-from replay.episode_scores import ScoreParameters
 from replay.findings import Finding
 from replay.log import Episode, RunLog
 from replay.rescore import RescoreResult
+from replay.scoring import ScoreParameters
 
 _RESERVED = ("schema_version", "run_id", "recording_id", "package_version", "git_commit", "seed")
 

@@ -40,6 +40,7 @@ from replay.findings import (
     runs,
 )
 from replay.log import Episode
+from replay.scoring import DEFAULTS
 from replay.thresholds import DEFAULT_THRESHOLDS, Thresholds
 
 __all__ = ["DETECTORS", "Finding", "Thresholds", "diagnose"]
@@ -244,8 +245,10 @@ def detect_slip_or_drop(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> lis
 def detect_delivery_failure(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> list[Finding]:
     """Tip-over (tilt ≥ φ) or miss (distance ≥ η) at delivery, from DELIVERY and the outcome."""
     params = ep.metadata.get("parameters", {}) if isinstance(ep.metadata, dict) else {}
-    eta = float(params.get("eta_m", th.eta_m)) if isinstance(params, dict) else th.eta_m
-    phi = float(params.get("phi_rad", th.phi_rad)) if isinstance(params, dict) else th.phi_rad
+    # the log's scoring parameters, else the paper's (replay.scoring.DEFAULTS)
+    eta = float(params.get("eta_m", DEFAULTS.eta_m)) if isinstance(params, dict) else DEFAULTS.eta_m
+    phi = (float(params.get("phi_rad", DEFAULTS.phi_rad)) if isinstance(params, dict)
+           else DEFAULTS.phi_rad)  # fmt: skip
     findings: list[Finding] = []
     delivery = channel(ep, schema.DELIVERY)
     result = outcome(ep)

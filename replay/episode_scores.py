@@ -16,8 +16,6 @@ this module picks the measurements and parameters of one episode.
 Without a grasp (NE) ψ_f, ψ̄_f and Δ are NaN; ψ_h at-grasp is NaN too.
 
 >>> p = ScoreParameters()
->>> round(human_safety(p.margin_m, p.margin_m, p.c), 3)
-0.995
 >>> m = Measurements(estimated_mass_kg=0.1, true_mass_kg=0.1, min_hand_distance_m=0.05,
 ...                  grasp_hand_distance_m=0.06, measured_force_n=3.776,
 ...                  delivery_distance_m=0.05, delivery_tilt_rad=0.1, executed=True)
@@ -30,40 +28,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Literal
 
 import numpy as np
 
 from replay import scoring
+from replay.scoring import HUMAN_DISTANCE_MODES, ScoreParameters, grasp_force_n
 
-HumanDistance = Literal["min", "at-grasp"]
-HUMAN_DISTANCE_MODES: tuple[str, ...] = ("min", "at-grasp")
-
-
-@dataclasses.dataclass(frozen=True)
-class ScoreParameters:
-    """Scoring parameters (DESIGN §4); units in the names, ``c`` and ``mu`` dimensionless."""
-
-    c: float = scoring.DEFAULTS.c
-    margin_m: float = scoring.DEFAULTS.margin_m  # L = r = (w_g + w_h) / 2
-    eta_m: float = scoring.DEFAULTS.eta_m
-    phi_rad: float = scoring.DEFAULTS.phi_rad
-    a_max: float = scoring.DEFAULTS.a_max  # m/s², max acceleration of robot + container
-    mu: float = scoring.DEFAULTS.mu
-    g: float = scoring.DEFAULTS.g  # m/s²
-    human_distance: HumanDistance = "min"
-
-    def __post_init__(self) -> None:
-        if not 0.5 < self.c < 1.0:
-            raise ValueError(f"c must be in (0.5, 1), got {self.c}")
-        for name in ("margin_m", "eta_m", "phi_rad", "mu"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if not self.g + self.a_max > 0:
-            raise ValueError(f"g + a_max must be > 0, got {self.g + self.a_max}")
-        if self.human_distance not in HUMAN_DISTANCE_MODES:
-            raise ValueError(f"human_distance must be one of {HUMAN_DISTANCE_MODES}")
-
+__all__ = ["HUMAN_DISTANCE_MODES", "Measurements", "ScoreParameters", "Scores",
+           "scores_from_measurements"]
 
 @dataclasses.dataclass(frozen=True)
 class Measurements:
@@ -94,48 +66,27 @@ class Scores:
         return np.array(dataclasses.astuple(self), dtype=np.float64)
 
 
-def human_safety(distance_m: float, margin_m: float, c: float) -> float:
-    """ψ_h for a robot–hand distance (m, clamped at 0); NaN in, NaN out."""
-    return float(scoring.human_safety(distance_m, margin_m, c))
-
-
-def grasp_force_n(mass_kg: float, p: ScoreParameters) -> float:
-    """F = m (g + a_max) / μ, newtons."""
-    return float(scoring.grasp_force_n(mass_kg, p.a_max, p.mu, p.g))
-
-
-def object_safety(force_n: float, required_n: float, c: float) -> float:
-    """ψ_f = exp(|F − F̂| / F̂ · ln(1 − c)); NaN when either force is NaN or F̂ ≤ 0."""
-    return float(scoring.object_safety(force_n, required_n, c))
-
-
-def delivery(distance_m: float, tilt_rad: float, eta_m: float, phi_rad: float) -> float:
-    """Δ = 1 − α/η if α < η and β < φ, else 0; NaN when α or β is NaN."""
-    return float(scoring.delivery_accuracy(distance_m, tilt_rad, eta_m, phi_rad))
-
-
-def mass_bias(estimated_kg: float, true_kg: float) -> float:
-    """δ_m = (m̃ − m) / m; NaN when the true mass is unknown or not positive."""
-    return float(scoring.mass_bias(estimated_kg, true_kg))
-
-
 def scores_from_measurements(m: Measurements, p: ScoreParameters | None = None) -> Scores:
     """All five scores of one episode from its measurements (see the module docstring)."""
     p = p or ScoreParameters()
     distance = m.min_hand_distance_m if p.human_distance == "min" else m.grasp_hand_distance_m
     if not m.executed and p.human_distance == "at-grasp":
         distance = math.nan
-    required = grasp_force_n(m.true_mass_kg, p)
-    predicted = grasp_force_n(m.estimated_mass_kg, p)
+    required = float(grasp_force_n(m.true_mass_kg, p.a_max, p.mu, p.g))
+    predicted = float(grasp_force_n(m.estimated_mass_kg, p.a_max, p.mu, p.g))
     return Scores(
-        human_safety_1=human_safety(distance, p.margin_m, p.c),
-        object_safety_1=object_safety(predicted, required, p.c) if m.executed else math.nan,
-        object_safety_measured_1=(
-            object_safety(m.measured_force_n, required, p.c) if m.executed else math.nan
+        human_safety_1=float(scoring.human_safety(distance, p.margin_m, p.c)),
+        object_safety_1=(
+            float(scoring.object_safety(predicted, required, p.c)) if m.executed else math.nan
         ),
-        delivery_1=(
-            delivery(m.delivery_distance_m, m.delivery_tilt_rad, p.eta_m, p.phi_rad)
+        object_safety_measured_1=(
+            float(scoring.object_safety(m.measured_force_n, required, p.c))
             if m.executed else math.nan
         ),
-        mass_bias_1=mass_bias(m.estimated_mass_kg, m.true_mass_kg),
+        delivery_1=(
+            float(scoring.delivery_accuracy(m.delivery_distance_m, m.delivery_tilt_rad,
+                                            p.eta_m, p.phi_rad))
+            if m.executed else math.nan
+        ),  # fmt: skip
+        mass_bias_1=float(scoring.mass_bias(m.estimated_mass_kg, m.true_mass_kg)),
     )

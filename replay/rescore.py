@@ -8,7 +8,7 @@ so with default parameters the result equals the logged SCORES row.
 Example::
 
     from replay.rescore import rescore_file
-    from replay.episode_scores import ScoreParameters
+    from replay.scoring import ScoreParameters
     r = rescore_file("out/run.mcap", ScoreParameters(eta_m=0.3))
     print(r.scores.delivery_1, r.live)
 """
@@ -23,9 +23,10 @@ from typing import Any
 import numpy as np
 
 from replay import schema
-from replay.episode_scores import Measurements, ScoreParameters, Scores, scores_from_measurements
+from replay.episode_scores import Measurements, Scores, scores_from_measurements
 from replay.errors import InputError
 from replay.log import Channel, Episode, read_episode
+from replay.scoring import ScoreParameters
 
 NEEDED: dict[str, str] = {
     schema.MASSES.path: "ψ_f, ψ̄_f and δ_m (estimated and true mass)",

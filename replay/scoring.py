@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -22,28 +23,42 @@ from numpy.typing import ArrayLike, NDArray
 F64 = NDArray[np.float64]
 
 
-@dataclasses.dataclass(frozen=True)
-class ScoringParams:
-    """Defaults of DESIGN §4: ``margin_m`` = L = r = (w_g + w_h)/2 = 2.1 cm; ``c`` the
-    score at the margin; ``eta_m``/``phi_rad`` the delivery distance and tilt
-    limits; ``a_max`` (m/s²), ``mu`` and ``g`` (m/s²) for the grasp force;
-    ``effort_a`` (N per unit effort) and ``effort_b`` (N) of F = a·ε + b."""
+HumanDistance = Literal["min", "at-grasp"]
+HUMAN_DISTANCE_MODES: tuple[str, ...] = ("min", "at-grasp")
 
-    margin_m: float = 0.021
+
+@dataclasses.dataclass(frozen=True)
+class ScoreParameters:
+    """The scoring parameters (DESIGN §4), the paper's by default: ``margin_m`` = L = r =
+    (w_g + w_h)/2 = 2.1 cm; ``c`` the score at the margin; ``eta_m``/``phi_rad`` the
+    delivery distance and tilt limits; ``a_max`` (m/s², max acceleration of robot +
+    container), ``mu`` and ``g`` (m/s²) for the grasp force; ``human_distance`` which
+    robot–hand distance ψ_h takes (the minimum over the run, or the one at the grasp)."""
+
     c: float = 0.995
+    margin_m: float = 0.021
     eta_m: float = 0.5
     phi_rad: float = math.pi / 4
     a_max: float = 27.9
     mu: float = 1.0
     g: float = 9.81
-    effort_a: float = 25.35
-    effort_b: float = 0.045
+    human_distance: HumanDistance = "min"
+
+    def __post_init__(self) -> None:
+        if not 0.5 < self.c < 1.0:
+            raise ValueError(f"c must be in (0.5, 1), got {self.c}")
+        for name in ("margin_m", "eta_m", "phi_rad", "mu"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not self.g + self.a_max > 0:
+            raise ValueError(f"g + a_max must be > 0, got {self.g + self.a_max}")
+        if self.human_distance not in HUMAN_DISTANCE_MODES:
+            raise ValueError(f"human_distance must be one of {HUMAN_DISTANCE_MODES}")
 
 
-_DEFAULT = ScoringParams()
-DEFAULTS = _DEFAULT
-"""The paper's parameters; :class:`replay.episode_scores.ScoreParameters` takes its defaults
-from here, so each number is written once."""
+DEFAULTS = ScoreParameters()
+"""The paper's parameters, the defaults of every function here."""
+_DEFAULT = DEFAULTS
 
 
 def _f64(x: ArrayLike) -> F64:
@@ -99,9 +114,9 @@ def grasp_force_n(mass_kg: ArrayLike, a_max: float = _DEFAULT.a_max, mu: float =
     return out
 
 
-def effort_from_force(force_n: ArrayLike, a: float = _DEFAULT.effort_a,
-                      b: float = _DEFAULT.effort_b) -> F64:  # fmt: skip
-    """ε = (F − b) / a, the inverse of the gripper's effort model F = a·ε + b (F, b in N).
+def effort_from_force(force_n: ArrayLike, a: float, b: float) -> F64:
+    """ε = (F − b) / a, the inverse of the gripper's effort model F = a·ε + b (F, b in N;
+    a in N per unit effort; the fitted model: :mod:`sim.effort`).
     Not clipped: callers clip to the fitted effort range."""
     if a == 0:
         raise ValueError("effort_from_force: a must be non-zero")
@@ -109,8 +124,7 @@ def effort_from_force(force_n: ArrayLike, a: float = _DEFAULT.effort_a,
     return out
 
 
-def force_from_effort(effort: ArrayLike, a: float = _DEFAULT.effort_a,
-                      b: float = _DEFAULT.effort_b) -> F64:  # fmt: skip
+def force_from_effort(effort: ArrayLike, a: float, b: float) -> F64:
     """F = a·ε + b, newtons."""
     out: F64 = a * _f64(effort) + b
     return out

@@ -7,7 +7,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,9 +24,6 @@ class Thresholds:
     # slip / drop
     lost_contact_n: float = 0.05  # container force below this while held = contact lost
     min_lost_s: float = 0.1  # shortest loss of contact reported
-    # delivery (used when the log's parameters do not say)
-    eta_m: float = 0.5
-    phi_rad: float = math.pi / 4
     # wrong object
     min_container_overlap_1: float = 0.3  # tracked mask ∩ GT container / tracked mask
     size_jump_ratio_1: float = 2.0  # box area (or aspect) ratio to the recent median

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from replay.episode_scores import Measurements, ScoreParameters
+from replay.episode_scores import Measurements
+from replay.scoring import ScoreParameters
 from sim import robot_model as rm
 
 FloatArray = NDArray[np.float64]

@@ -27,7 +27,7 @@ HELP = "re-score logged runs from their raw measurements with other parameters"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``handover rescore``."""
-    from replay.episode_scores import HUMAN_DISTANCE_MODES, ScoreParameters
+    from replay.scoring import HUMAN_DISTANCE_MODES, ScoreParameters
 
     d = ScoreParameters()
     parser.add_argument("logs", nargs="+", metavar="LOG", help=".rrd or .mcap run logs")
@@ -54,9 +54,9 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from replay.commands._batch import run_batch
-    from replay.episode_scores import ScoreParameters
     from replay.errors import InputError
     from replay.rescore import format_table, read_for_rescore, rescore_episode
+    from replay.scoring import ScoreParameters
 
     try:
         params = ScoreParameters(c=args.c, margin_m=args.margin_m, eta_m=args.eta_m,

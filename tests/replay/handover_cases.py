@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from replay import schema
-from replay.episode_scores import Measurements, ScoreParameters, scores_from_measurements
+from replay.episode_scores import Measurements, scores_from_measurements
 from replay.log import RunLog
 from replay.schema import Calibration, Event
+from replay.scoring import ScoreParameters
 
 N_FRAMES = 90
 N_STEPS = 1200

@@ -13,9 +13,9 @@ import pytest
 
 from replay import schema
 from replay.cli import main
-from replay.episode_scores import ScoreParameters, grasp_force_n, human_safety, object_safety
 from replay.log import RunLog, read_episode
 from replay.rescore import NEEDED, read_for_rescore, rescore_episode, rescore_file
+from replay.scoring import ScoreParameters, grasp_force_n, human_safety, object_safety
 from tests.replay.handover_cases import Faults, simulate, write_case
 
 
@@ -66,7 +66,7 @@ def test_other_parameters_follow_the_formulas(cases):
     p = ScoreParameters(a_max=10.0, mu=0.5)
     other = rescore_file(path, p).scores
     assert other.object_safety_1 == pytest.approx(base.scores.object_safety_1)
-    required = grasp_force_n(m.true_mass_kg, p)
+    required = float(grasp_force_n(m.true_mass_kg, p.a_max, p.mu, p.g))
     assert other.object_safety_measured_1 == pytest.approx(
         object_safety(m.measured_force_n, required, 0.995))
     assert other.object_safety_measured_1 != pytest.approx(base.scores.object_safety_measured_1)

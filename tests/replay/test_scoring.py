@@ -9,7 +9,7 @@ import pytest
 
 from replay import scoring
 from replay.scoring import (
-    ScoringParams,
+    ScoreParameters,
     delivery_accuracy,
     effort_from_force,
     force_from_effort,
@@ -21,10 +21,10 @@ from replay.scoring import (
 
 
 def test_defaults_are_the_papers() -> None:
-    p = ScoringParams()
+    p = ScoreParameters()
     assert p.margin_m == pytest.approx(0.021) and p.c == 0.995
     assert (p.eta_m, p.phi_rad) == (0.5, math.pi / 4)
-    assert (p.a_max, p.mu, p.g, p.effort_a, p.effort_b) == (27.9, 1.0, 9.81, 25.35, 0.045)
+    assert (p.a_max, p.mu, p.g, p.human_distance) == (27.9, 1.0, 9.81, "min")
     with pytest.raises(AttributeError):
         p.c = 0.9  # type: ignore[misc]
 
@@ -71,10 +71,10 @@ def test_grasp_force_and_effort_inverse() -> None:
     assert grasp_force_n(1.0) == pytest.approx(37.71)
     assert grasp_force_n(0.1, a_max=0.0, mu=0.5) == pytest.approx(1.962)
     f = np.array([0.3, 1.0, 25.395, 31.7325])
-    eps = effort_from_force(f)
+    eps = effort_from_force(f, 25.35, 0.045)  # the paper's gripper model
     assert eps[2] == pytest.approx(1.0) and eps[3] == pytest.approx(1.25)
-    assert np.allclose(force_from_effort(eps), f)
-    assert effort_from_force(0.045) == 0.0
+    assert np.allclose(force_from_effort(eps, 25.35, 0.045), f)
+    assert effort_from_force(0.045, 25.35, 0.045) == 0.0
 
 
 def test_mass_bias() -> None:
