@@ -27,9 +27,11 @@ import dataclasses
 import numpy as np
 from numpy.typing import NDArray
 
+from replay.schema import FRAME_RATE_HZ
+
 FloatArray = NDArray[np.float64]
 
-DT_S = 1.0 / 30.0
+DT_S = 1.0 / FRAME_RATE_HZ
 Q_VAR = 0.007
 R_VAR = 0.05
 CHI2_GATE_3DOF = 16.27  # p = 0.001

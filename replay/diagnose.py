@@ -31,6 +31,7 @@ from replay.diagnose_perception import (
 from replay.findings import (
     Finding,
     channel,
+    column,
     events,
     grasp_frame,
     last_frame,
@@ -50,8 +51,7 @@ def _hand_contact_after(ep: Episode, frame: int, th: Thresholds) -> dict[str, An
     """First robot–hand contact at or after ``frame``: from forces, distance or events."""
     forces = channel(ep, schema.CONTACT_FORCES)
     if forces is not None and len(forces.frames):
-        vals = np.asarray(forces.values, dtype=np.float64)
-        hand = np.nanmax(vals[:, 1:3], axis=1)
+        hand = np.nanmax(column(forces, "left_hand_n", "right_hand_n"), axis=1)
         hit = np.flatnonzero((np.asarray(forces.frames) >= frame) & (hand > th.contact_n))
         if hit.size:
             i = int(hit[0])
@@ -62,7 +62,7 @@ def _hand_contact_after(ep: Episode, frame: int, th: Thresholds) -> dict[str, An
             return {"frame": f, "source": "events:hand_contact"}
     dist = channel(ep, schema.HAND_DISTANCE)
     if dist is not None and len(dist.frames):
-        d = np.asarray(dist.values, dtype=np.float64)[:, 2]
+        d = column(dist, "min_m")
         hit = np.flatnonzero((np.asarray(dist.frames) >= frame) & (d <= th.contact_distance_m))
         if hit.size:
             i = int(hit[0])
@@ -84,7 +84,7 @@ def detect_target_switching(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) ->
     target = channel(ep, schema.GRASP_TARGET)
     switches: list[tuple[int, dict[str, Any]]] = []
     if interval is not None and len(interval.frames) > 1:
-        v = np.asarray(interval.values, dtype=np.float64)
+        v = column(interval, "z_min_m", "z_max_m", "n_parts_1")
         frames = np.asarray(interval.frames)
         valid = np.flatnonzero(~np.isnan(v[:, 0]))
         for a, b in zip(valid[:-1], valid[1:], strict=True):
@@ -125,9 +125,9 @@ def detect_no_safe_region(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> l
     findings: list[Finding] = []
     held_back = outcome(ep) == "not_executed"
     if interval is not None and len(interval.frames):
-        v = np.asarray(interval.values, dtype=np.float64)
+        lo, hi = column(interval, "z_min_m", "z_max_m").T
         frames = np.asarray(interval.frames)
-        missing = np.isnan(v[:, 0]) | np.isnan(v[:, 1])
+        missing = np.isnan(lo) | np.isnan(hi)
         for a, b in runs(missing, th.min_run_frames):
             final = b == len(frames) - 1
             n = b - a + 1
@@ -161,7 +161,7 @@ def detect_not_executed(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> lis
     for _, _, ev in events(ep, "outcome"):
         reason = ev.detail.get("reason", reason)
     dist = channel(ep, schema.HAND_DISTANCE)
-    min_d = (float(np.nanmin(np.asarray(dist.values, np.float64)[:, 2]))
+    min_d = (float(np.nanmin(column(dist, "min_m")))
              if dist is not None and len(dist.frames) else None)
     return [Finding(
         "not_executed", start, last_frame(ep), "error",
@@ -218,7 +218,7 @@ def detect_slip_or_drop(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> lis
     if start is not None and forces is not None and len(forces.frames):
         t = np.asarray(forces.times_ns)
         held = (t >= start) & (t < (end if end is not None else t[-1] + 1))
-        lost = held & (np.asarray(forces.values, np.float64)[:, 0] < th.lost_contact_n)
+        lost = held & (column(forces, "container_n") < th.lost_contact_n)
         last_held = int(np.flatnonzero(held)[-1]) if held.any() else -1
         for a, b in runs(lost):
             span_ns = int(t[min(b + 1, len(t) - 1)]) - int(t[a])

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from replay.errors import InputError
-from replay.schema import FILLING_CLASSES, N_HAND_KEYPOINTS
+from replay.schema import FILLING_CLASSES, FRAME_RATE_HZ, N_HAND_KEYPOINTS
 
 FloatArray = NDArray[np.float64]
 
@@ -75,7 +75,7 @@ class Estimates:
     container_mass_kg: float
     filling_mass_kg: float
     mass_kg: float
-    frame_rate_hz: float = 30.0
+    frame_rate_hz: float = float(FRAME_RATE_HZ)
     extra: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:

@@ -117,6 +117,18 @@ def channel(ep: Episode, template: schema.Entity, **names: str) -> Channel | Non
     return ep.channels.get(path)
 
 
+def column(ch: Channel, *fields: str) -> NDArray[np.float64]:
+    """The values of ``fields`` of a vector channel by name (``schema`` field names), float64
+    ``(T,)`` for one field, ``(T, len(fields))`` for several; KeyError for an unknown one."""
+    names = ch.entity.fields
+    missing = [f for f in fields if f not in names]
+    if missing:
+        raise KeyError(f"{ch.path}: no field {missing[0]!r} (fields: {', '.join(names)})")
+    values = np.asarray(ch.values, dtype=np.float64).reshape(len(ch), len(names))
+    idx = [names.index(f) for f in fields]
+    return values[:, idx[0]] if len(idx) == 1 else values[:, idx]
+
+
 def events(ep: Episode, name: str | None = None) -> list[tuple[int, int, schema.Event]]:
     """``(frame, t_ns, event)`` of the EVENTS entity, optionally only those named ``name``."""
     ch = ep.channels.get(schema.EVENTS.path)

@@ -161,7 +161,8 @@ def _simulate(
     q_min_bottom = float(np.min(est.shape_points_m[:, 2]))
     dt_frame = 1.0 / schema.FRAME_RATE_HZ
     frame = 0
-    max_frames = track.n_frames + int((cfg.deliver_timeout_s + 4 * cfg.settle_s + 3) * 30)
+    budget_s = cfg.deliver_timeout_s + 4 * cfg.settle_s + 3
+    max_frames = track.n_frames + int(budget_s * schema.FRAME_RATE_HZ)
     flog.phase(st.step, st.phase)
     while frame < max_frames and st.phase != "done":
         pf = min(frame, track.n_frames - 1)
@@ -350,7 +351,7 @@ def _after_frame(
         near = len(st.waypoints) == 1 and np.linalg.norm(tcp - st.waypoints[0]) < 0.015
         still = float(np.linalg.norm(tcp - prev)) < 0.0005
         done_moving = near and still
-        timeout = (st.step - flog.phase_step) > cfg.deliver_timeout_s * 240
+        timeout = (st.step - flog.phase_step) > cfg.deliver_timeout_s * schema.PHYSICS_RATE_HZ
         if st.phase == "deliver" and (done_moving or timeout):
             scene.command_gripper(rm.GRIPPER_STROKE_M, 20.0)
             flog.commanded_width = rm.GRIPPER_STROKE_M
@@ -359,11 +360,11 @@ def _after_frame(
             flog.phase(st.step, "release")
     elif st.phase == "release":
         scene.command_gripper(rm.GRIPPER_STROKE_M, 20.0)
-        if not st.waypoints and (st.step - flog.phase_step) >= cfg.open_s * 240:
+        if not st.waypoints and (st.step - flog.phase_step) >= cfg.open_s * schema.PHYSICS_RATE_HZ:
             # back out along the tool axis (towards the robot, +y) and up
             tcp, _ = scene.tcp_pose()
             st.waypoints = [tcp + np.array([0.0, 0.12, 0.03])]
-        if (st.step - flog.phase_step) >= (cfg.settle_s + 1.0) * 240:
+        if (st.step - flog.phase_step) >= (cfg.settle_s + 1.0) * schema.PHYSICS_RATE_HZ:
             _measure_delivery(st, scene, cfg, body, flog, q_bottom)
 
 

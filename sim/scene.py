@@ -24,13 +24,14 @@ import numpy as np
 import pybullet as p
 from numpy.typing import NDArray
 
+from replay.schema import PHYSICS_RATE_HZ
 from sim import kinematics as kin
 from sim import robot_model as rm
 from sim.hand_body import HandBody
 
 FloatArray = NDArray[np.float64]
 
-DT_S = 1.0 / 240.0
+DT_S = 1.0 / PHYSICS_RATE_HZ
 TABLE_TOP_Z_M = 0.0
 TABLE_HEIGHT_M = 0.625
 ROBOT_BASE_M = (0.0, 0.75, TABLE_TOP_Z_M)

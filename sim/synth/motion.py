@@ -30,6 +30,7 @@ from scipy.interpolate import PchipInterpolator
 from scipy.spatial.transform import Rotation
 
 from replay.container_shape import container_shape
+from replay.schema import FRAME_RATE_HZ
 from sim.hand_pose import grip_pose, open_pose
 
 FloatArray = NDArray[np.float64]
@@ -201,7 +202,7 @@ def build_motion(p: ScriptParams) -> Motion:
     t_reach_jug, t_lift, t_pour0, t_pour1, t_back, t_release, t_reach_c, t_grip, t_ho0, t_ho1 = tt
     pours = p.filling != "none" and p.level > 0
     rng = np.random.default_rng(p.tremor_seed)
-    time_s = f / 30.0
+    time_s = f / FRAME_RATE_HZ
     sign = -1.0 if p.container_hand == "left" else 1.0
     jug_side = "right" if p.container_hand == "left" else "left"
 

@@ -22,9 +22,10 @@ from numpy.typing import NDArray
 
 from replay.calibration import CameraCalibration, write_calibration_json, write_ccm_pickle
 from replay.dataset import RecordingPaths, atomic_write_bytes
+from replay.schema import FRAME_RATE_HZ
 
-FPS = 30
-KEYINT = 30
+FPS = FRAME_RATE_HZ
+KEYINT = FRAME_RATE_HZ  # a key frame every second
 AV1_CRF = 40
 
 
