@@ -42,7 +42,7 @@ def bench_scene(cid: str, filling: str, level: float, size: tuple[int, int], fra
     from sim.synth.cameras import ccm_views
     from sim.synth.motion import build_motion, sample_params
     from sim.synth.render import _render, render_background, render_view
-    from sim.synth.scene import build_scene, pose_scene
+    from sim.synth.scene import build_render_scene, pose_scene
     from sim.synth.writer import VideoWriter
 
     rng = np.random.default_rng(0)
@@ -53,7 +53,7 @@ def bench_scene(cid: str, filling: str, level: float, size: tuple[int, int], fra
     client = p.connect(p.DIRECT)
     static = p.connect(p.DIRECT)
     try:
-        bodies = build_scene(client, shape, motion, 0, rng, static_client=static)
+        bodies = build_render_scene(client, shape, motion, 0, rng, static_client=static)
         backgrounds = [render_background(bodies, cam, 0) for cam in cams]
         picks = np.linspace(motion.params.timing[2], motion.params.timing[3], frames) * 209
         t_render = 0.0

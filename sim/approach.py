@@ -78,7 +78,7 @@ def approach_target(
             st.too_wide = False
     if goal is None:
         st.stage = "pre"
-        st.goal = None
+        st.goal_m = None
         return t + cfg.hold_standoff_m * u
     # the person is still bringing the container: keep the stand-off until it settles
     lag = min(pf, 10)  # over 1/3 s: robust to frame-to-frame estimate noise
@@ -96,7 +96,7 @@ def approach_target(
             st.outcome = "unreachable"
         return t + cfg.hold_standoff_m * u
     st.out_of_reach = 0
-    st.goal = goal
+    st.goal_m = goal
     pre = goal + cfg.standoff_m * u
     if st.stage == "pre":
         if float(np.linalg.norm(tcp - pre)) < 0.02:
@@ -115,20 +115,20 @@ def start_grasp(
     width = width_at_height(float(goal[2]), t, est.shape_points_m, est.width_profile_m)
     if not math.isfinite(width):
         width = float(est.width_max_m)
-    st.commanded_width = max(width - cfg.tighter_m, 0.0)
-    st.predicted_force = float(grasp_force_n(float(est.mass_kg)))
+    st.commanded_width_m = max(width - cfg.tighter_m, 0.0)
+    st.predicted_force_n = float(grasp_force_n(float(est.mass_kg)))
     model: EffortModel = flog.effort_model
     st.effort = cfg.effort_override if cfg.effort_override is not None else model.effort_for(
-        st.predicted_force
+        st.predicted_force_n
     )
-    st.grasp_dist = flog.min_distance_now
+    st.grasp_hand_distance_m = flog.min_distance_now
     # first GRASP_FORCES row marks the grasp time (measured force follows after the hold)
     flog.log.log(schema.GRASP_FORCES,
-                 [st.predicted_force, float(grasp_force_n(flog.true_mass)), math.nan, st.effort],
+                 [st.predicted_force_n, float(grasp_force_n(flog.true_mass)), math.nan, st.effort],
                  step=st.step)  # fmt: skip
-    flog.commanded_width, flog.effort = st.commanded_width, st.effort
-    flog.log.event("grasp", step=st.step, width_m=width, commanded_width_m=st.commanded_width,
-                   effort_n=st.effort, predicted_force_n=st.predicted_force)  # fmt: skip
+    flog.commanded_width, flog.effort = st.commanded_width_m, st.effort
+    flog.log.event("grasp", step=st.step, width_m=width, commanded_width_m=st.commanded_width_m,
+                   effort_n=st.effort, predicted_force_n=st.predicted_force_n)  # fmt: skip
     st.events.append("grasp")
     st.phase, st.phase_frames = "grasp", 0
     flog.phase(st.step, "grasp")

@@ -30,7 +30,7 @@ CYLINDER_MASS_KG = 0.01
 
 
 @dataclasses.dataclass(frozen=True)
-class Calibration:
+class GripperCalibration:
     """Fitted F = a·ε + b (N) with R², and the measured points."""
 
     a: float
@@ -103,7 +103,7 @@ def fit_line(x: FloatArray, y: FloatArray) -> tuple[float, float, float]:
 
 
 def calibrate(n_efforts: int = 25, solver_iterations: int = 150, progress: bool = False
-              ) -> Calibration:  # fmt: skip
+              ) -> GripperCalibration:  # fmt: skip
     """Run the sweep of ``n_efforts`` efforts evenly over EFFORT_RANGE and fit the line."""
     efforts = np.linspace(EFFORT_RANGE[0], EFFORT_RANGE[1], n_efforts)
     it = efforts
@@ -113,10 +113,10 @@ def calibrate(n_efforts: int = 25, solver_iterations: int = 150, progress: bool 
         it = tqdm(efforts, desc="calibrate-gripper", unit="effort")
     forces = np.array([measure_force(float(e), solver_iterations) for e in it])
     a, b, r2 = fit_line(efforts, forces)
-    return Calibration(a, b, r2, efforts, forces, solver_iterations)
+    return GripperCalibration(a, b, r2, efforts, forces, solver_iterations)
 
 
-def write_calibration(cal: Calibration, path: Path) -> Path:
+def write_calibration(cal: GripperCalibration, path: Path) -> Path:
     """Write the JSON (atomically) and a PNG plot beside it; returns the PNG path."""
     atomic_write_bytes(path, (json.dumps(cal.to_json(), indent=1) + "\n").encode())
     import matplotlib

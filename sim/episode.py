@@ -61,16 +61,17 @@ def _finish(
     meas = Measurements(
         estimated_mass_kg=float(est.mass_kg),
         true_mass_kg=float(true_mass),
-        measured_force_n=st.measured_force,
-        min_hand_distance_m=st.min_dist if math.isfinite(st.min_dist) else math.nan,
-        grasp_hand_distance_m=st.grasp_dist,
-        delivery_distance_m=st.alpha,
-        delivery_tilt_rad=st.beta,
+        measured_force_n=st.measured_force_n,
+        min_hand_distance_m=(st.min_hand_distance_m if math.isfinite(st.min_hand_distance_m)
+                             else math.nan),
+        grasp_hand_distance_m=st.grasp_hand_distance_m,
+        delivery_distance_m=st.delivery_distance_m,
+        delivery_tilt_rad=st.delivery_tilt_rad,
         executed=executed,
     )
     result = scores_from_measurements(meas, cfg.score_params)
     scores = {k: float(v) for k, v in dataclasses.asdict(result).items()}
-    log.log(schema.DELIVERY, [st.alpha, st.beta], step=st.step)
+    log.log(schema.DELIVERY, [st.delivery_distance_m, st.delivery_tilt_rad], step=st.step)
     log.log(schema.SCORES, result.as_array(), step=st.step)
     log.log(schema.OUTCOME, st.outcome, step=st.step)
     detail: dict[str, object] = {"outcome": st.outcome}
@@ -199,16 +200,16 @@ def _simulate(
             cap = min(cfg.max_speed_m_s, math.sqrt(2 * cfg.max_accel_m_s2 * 0.7 * dist))
             if n > cap:
                 want *= cap / n
-            dv = want - st.velocity
+            dv = want - st.velocity_m_s
             n = float(np.linalg.norm(dv))
             if n > cfg.max_accel_m_s2 * dt_frame:
                 dv *= cfg.max_accel_m_s2 * dt_frame / n
-            st.velocity = st.velocity + dv
-            if float(np.linalg.norm(st.velocity)) > 1e-6:
-                q_next, residual = scene.ik_with_residual(tcp + st.velocity * dt_frame, q_cmd)
+            st.velocity_m_s = st.velocity_m_s + dv
+            if float(np.linalg.norm(st.velocity_m_s)) > 1e-6:
+                q_next, residual = scene.ik_with_residual(tcp + st.velocity_m_s * dt_frame, q_cmd)
                 _watch_ik(st, flog, residual)
         else:
-            st.velocity = np.zeros(3)
+            st.velocity_m_s = np.zeros(3)
         qdot = (q_next - q_cmd) / dt_frame
         for k in range(SPF):
             scene.command_arm(q_cmd + (q_next - q_cmd) * (k + 1) / SPF, qdot)
@@ -216,7 +217,7 @@ def _simulate(
         q_cmd = q_next
         frame += 1
         _after_frame(st, scene, cfg, body, flog, frame, q_min_bottom)
-    if st.phase not in ("approach", "done") and math.isnan(st.alpha):
+    if st.phase not in ("approach", "done") and math.isnan(st.delivery_distance_m):
         # ran out of time after the grasp: measure where the container is now
         _measure_delivery(st, scene, cfg, body, flog, q_min_bottom)
     if not st.outcome:
@@ -224,7 +225,7 @@ def _simulate(
     flog.frame_state(st.step, force=True)
     if st.phase != "done":
         flog.phase(st.step, "done")
-    st.min_dist = min(st.min_dist, flog.min_distance)
+    st.min_hand_distance_m = min(st.min_hand_distance_m, flog.min_distance)
     return _finish(log, st, est, true_mass, cfg)
 
 
@@ -242,7 +243,7 @@ def _watch_ik(st: State, flog: FrameLogger, residual_m: float) -> None:
         return
     st.ik_bad_frames += 1
     if st.ik_bad_frames == IK_STREAK_FRAMES:
-        toward_goal = st.phase == "approach" and st.goal is not None
+        toward_goal = st.phase == "approach" and st.goal_m is not None
         flog.log.event("ik_residual", step=st.step, level="warn", residual_m=residual_m,
                        phase=st.phase, toward_grasp=toward_goal)  # fmt: skip
         st.events.append("ik_residual")
@@ -254,11 +255,11 @@ def _physics_step(
     model: EffortModel, cons: int, flog: FrameLogger, tcp: FloatArray, q_bottom: float,
 ) -> None:  # fmt: skip
     if st.phase in ("grasp", "hold"):
-        scene.command_gripper(st.commanded_width, FORCE_PER_EFFORT_N * st.effort)
+        scene.command_gripper(st.commanded_width_m, FORCE_PER_EFFORT_N * st.effort)
     scene.step()
     st.step += 1
     if st.phase == "grasp":
-        flog.step_forces(st.step, st.commanded_width, st.effort)
+        flog.step_forces(st.step, st.commanded_width_m, st.effort)
         if st.step - flog.phase_step >= cfg.close_steps:
             scene.enable_container_table()
             p.removeConstraint(cons, physicsClientId=scene.client)
@@ -269,12 +270,12 @@ def _physics_step(
             st.phase = "hold"
             flog.phase(st.step, "hold")
     elif st.phase == "hold":
-        flog.step_forces(st.step, st.commanded_width, st.effort)
+        flog.step_forces(st.step, st.commanded_width_m, st.effort)
         if st.step - flog.phase_step >= cfg.hold_steps:
-            st.measured_force = scene.normal_force(scene.container)
+            st.measured_force_n = scene.normal_force(scene.container)
             required = float(grasp_force_n(flog.true_mass))
             flog.log.log(schema.GRASP_FORCES,
-                         [st.predicted_force, required, st.measured_force, st.effort],
+                         [st.predicted_force_n, required, st.measured_force_n, st.effort],
                          step=st.step)  # fmt: skip
             _check_slip(st, scene, body, flog)
             if not st.dropped:
@@ -376,19 +377,20 @@ def _measure_delivery(
     zaxis = _rot_z(quat)
     bottom = centroid + zaxis * q_bottom
     target = np.asarray(scene.config.delivery_target_m)
-    st.alpha = float(np.linalg.norm(bottom - target))
-    st.beta = float(math.acos(max(-1.0, min(1.0, float(zaxis[2])))))
+    st.delivery_distance_m = float(np.linalg.norm(bottom - target))
+    st.delivery_tilt_rad = float(math.acos(max(-1.0, min(1.0, float(zaxis[2])))))
     prm = cfg.score_params
     if not st.outcome:
-        if st.beta >= prm.phi_rad:
+        if st.delivery_tilt_rad >= prm.phi_rad:
             st.outcome = "tipped_over"
-            flog.log.event("tip_over", step=st.step, level="error", tilt_rad=st.beta)
+            flog.log.event("tip_over", step=st.step, level="error", tilt_rad=st.delivery_tilt_rad)
             st.events.append("tip_over")
-        elif st.alpha >= prm.eta_m:
+        elif st.delivery_distance_m >= prm.eta_m:
             st.outcome = "missed"
         else:
             st.outcome = "delivered"
-            flog.log.event("delivered", step=st.step, distance_m=st.alpha, tilt_rad=st.beta)
+            flog.log.event("delivered", step=st.step, distance_m=st.delivery_distance_m,
+                           tilt_rad=st.delivery_tilt_rad)
             st.events.append("delivered")
     st.phase = "done"
     flog.phase(st.step, "done")

@@ -65,29 +65,29 @@ class State:
     stage: str = "pre"
     step: int = 0
     events: list[str] = dataclasses.field(default_factory=list)
-    goal: FloatArray | None = None
+    goal_m: FloatArray | None = None
     prev_part: tuple[int, float] | None = None
     had_region: bool | None = None
     out_of_reach: int = 0
     ik_bad_frames: int = 0  # consecutive frames whose IK residual exceeded IK_RESIDUAL_WARN_M
     ik_worst_m: float = 0.0  # largest IK residual of the run, m
     ik_blocked_grasp: bool = False  # a streak happened on the way to a grasp goal
-    min_dist: float = math.inf
-    grasp_dist: float = math.nan
-    measured_force: float = math.nan
-    predicted_force: float = math.nan
+    min_hand_distance_m: float = math.inf
+    grasp_hand_distance_m: float = math.nan
+    measured_force_n: float = math.nan
+    predicted_force_n: float = math.nan
     effort: float = math.nan
-    commanded_width: float = rm.GRIPPER_STROKE_M
+    commanded_width_m: float = rm.GRIPPER_STROKE_M
     rel_pos: FloatArray | None = None
     slipped: bool = False
     dropped: bool = False
     no_contact_frames: int = 0
     waypoints: list[FloatArray] = dataclasses.field(default_factory=list)
     phase_frames: int = 0
-    alpha: float = math.nan
-    beta: float = math.nan
+    delivery_distance_m: float = math.nan
+    delivery_tilt_rad: float = math.nan
     outcome: str = ""
     hand_touched: bool = False
     too_wide: bool = False
-    velocity: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    velocity_m_s: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(3))
     prev_tcp: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(3))

@@ -81,7 +81,7 @@ def _render_scenes(n_scenes: int, seed: int, frames_per_scene: int, containers: 
 
     from replay.container_shape import container_shape, surface_points
     from sim.synth.motion import build_motion, sample_params
-    from sim.synth.scene import build_scene, pose_scene
+    from sim.synth.scene import build_render_scene, pose_scene
 
     with tempfile.TemporaryDirectory(prefix="handover_synthsrc_") as tmp:
         plan = list(_scenes(n_scenes, seed, containers))
@@ -93,7 +93,7 @@ def _render_scenes(n_scenes: int, seed: int, frames_per_scene: int, containers: 
                 params = sample_params(cid, scenario, ft, lv, n_frames, rng)
                 motion = build_motion(params)
                 shape = container_shape(cid)
-                bodies = build_scene(client, shape, motion, int(rng.integers(2)), rng,
+                bodies = build_render_scene(client, shape, motion, int(rng.integers(2)), rng,
                                      Path(tmp) / f"s{cid}")
                 pts = surface_points(shape)
                 for f in sorted(rng.choice(n_frames, frames_per_scene, replace=False)):

@@ -184,7 +184,7 @@ def generate_recording(
 
     from sim.synth.cameras import ccm_views
     from sim.synth.render import render_background, render_view
-    from sim.synth.scene import build_scene, pose_scene
+    from sim.synth.scene import build_render_scene, pose_scene
     from sim.synth.writer import VideoWriter, write_calibrations, write_sidecar
 
     root = Path(root)
@@ -205,7 +205,7 @@ def generate_recording(
     static_client = p.connect(p.DIRECT)
     writers: list[VideoWriter] = []
     try:
-        bodies = build_scene(
+        bodies = build_render_scene(
             client, shape, motion, spec.background, rng, static_client=static_client
         )
         backgrounds = [render_background(bodies, cam, spec.lighting) for cam in cams]

@@ -183,7 +183,7 @@ def _static_set(
     return shirt, skin
 
 
-def build_scene(
+def build_render_scene(
     client: int,
     shape: ContainerShape,
     motion: Motion,

@@ -209,7 +209,7 @@ def test_an_arm_that_cannot_follow_its_path_is_logged_once_per_streak(tmp_path: 
         for frame, r in enumerate([0.02] * 8 + [0.001] + [0.03] * IK_STREAK_FRAMES):
             st.step = 8 * frame
             if frame == 9:
-                st.goal = np.zeros(3)  # the second streak is on the way to a grasp
+                st.goal_m = np.zeros(3)  # the second streak is on the way to a grasp
             _watch_ik(st, flog, r)
     assert st.events == ["ik_residual", "ik_residual"] and st.ik_worst_m == 0.03
     assert st.ik_blocked_grasp

@@ -283,7 +283,7 @@ def test_one_pass_and_composited_renders_are_identical() -> None:
     from sim.synth.cameras import ccm_views
     from sim.synth.motion import build_motion, sample_params
     from sim.synth.render import render_background, render_view
-    from sim.synth.scene import build_scene, pose_scene
+    from sim.synth.scene import build_render_scene, pose_scene
 
     motion = build_motion(sample_params("C5", 1, "water", 0.9, 60, np.random.default_rng(0)))
     shape = container_shape("C5")
@@ -291,8 +291,8 @@ def test_one_pass_and_composited_renders_are_identical() -> None:
     cam = ccm_views(256, 144)[0]
     clients = [pb.connect(pb.DIRECT) for _ in range(3)]
     try:
-        one = build_scene(clients[0], shape, motion, 0, np.random.default_rng(1))
-        two = build_scene(clients[1], shape, motion, 0, np.random.default_rng(1),
+        one = build_render_scene(clients[0], shape, motion, 0, np.random.default_rng(1))
+        two = build_render_scene(clients[1], shape, motion, 0, np.random.default_rng(1),
                           static_client=clients[2])  # fmt: skip
         bg = render_background(two, cam, 0)
         for f in (0, 25, 40):
