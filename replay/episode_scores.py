@@ -32,10 +32,16 @@ import math
 import numpy as np
 
 from replay import scoring
-from replay.scoring import HUMAN_DISTANCE_MODES, ScoreParameters, grasp_force_n
+from replay.scoring import (
+    HUMAN_DISTANCE_MODES,
+    PARAMETER_RANGES,
+    PARAMETER_UNITS,
+    ScoreParameters,
+    grasp_force_n,
+)
 
-__all__ = ["HUMAN_DISTANCE_MODES", "Measurements", "ScoreParameters", "Scores",
-           "scores_from_measurements"]
+__all__ = ["HUMAN_DISTANCE_MODES", "PARAMETER_RANGES", "PARAMETER_UNITS", "Measurements",
+           "ScoreParameters", "Scores", "scores_from_measurements"]
 
 @dataclasses.dataclass(frozen=True)
 class Measurements:

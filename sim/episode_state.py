@@ -88,6 +88,7 @@ class State:
     delivery_tilt_rad: float = math.nan
     outcome: str = ""
     hand_touched: bool = False
+    contact_stop: bool = False  # the delivery descent touched a table: hold the arm there
     too_wide: bool = False
     velocity_m_s: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(3))
     prev_tcp: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(3))
