@@ -47,8 +47,10 @@ def main(argv: list[str] | None = None) -> int:
     exe = Path(sys.executable).with_name("handover")
     present = [m for m in HEAVY if importlib.util.find_spec(m) is not None]
     _check(not present, f"none of {', '.join(HEAVY)} installed (found: {present or 'none'})")
-    help_text = _run(exe, "--help").stdout
-    _check(all(f"  {v}\n" in help_text for v in VERBS), "handover --help lists every verb")
+    listed = {line.split()[0] for line in _run(exe, "--help").stdout.splitlines()
+              if line.startswith("  ") and line.strip()}  # fmt: skip
+    _check(set(VERBS) <= listed, f"handover --help lists every verb (missing: "
+                                 f"{sorted(set(VERBS) - listed) or 'none'})")  # fmt: skip
     _check(len(GOLDEN) >= 5, f"{len(GOLDEN)} golden logs found")
     outputs = {}
     for verb in ("rescore", "diagnose"):
