@@ -128,6 +128,10 @@ def resolve_target(recording: str, estimator: str, seed: int = 0) -> SimulateTar
     except (KeyError, TypeError, ValueError):
         raise InputError(f"{rec.annotations_csv}: {rec.recording_id} has no mass_kg") from None
     impl = load_estimator(estimator, EstimatorOptions(seed=seed, progress=sys.stderr.isatty()))
+    if impl.source == "oracle" and not rec.ground_truth.exists():  # say it before any log opens
+        from replay.estimator import oracle_without_ground_truth
+
+        raise InputError(oracle_without_ground_truth(rec, recording))
     start = row.get("handover_start_frame", 0)
     start_frame = int(start) if isinstance(start, int | float) and math.isfinite(start) else 0
     return SimulateTarget(impl, true_mass, max(start_frame, 0), rec.recording_id)
@@ -152,7 +156,6 @@ def _estimate(target: SimulateTarget, recording: str, log: Any) -> Any:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from replay.dataset import atomic_write_bytes
     from replay.files import output_dir
     from replay.log import RunLog
 
@@ -189,9 +192,17 @@ def _simulate(args: argparse.Namespace) -> int:
                 seed=int(args.seed), formats=formats) as log:  # fmt: skip
         estimates = _estimate(inputs, recording, log)
         result = run_episode(estimates, inputs.true_mass_kg, cfg, log)
+    write_scores(out, inputs.recording_id, estimates.source, cfg, result)
+    return 0
+
+
+def write_scores(out: Path, recording_id: str, source: str, cfg: Any, result: Any) -> None:
+    """Write ``out/scores.json`` of an episode result and print its one-line summary."""
+    from replay.dataset import atomic_write_bytes
+
     doc = {
-        "recording_id": inputs.recording_id,
-        "source": estimates.source,
+        "recording_id": recording_id,
+        "source": source,
         "safe_grasp": cfg.safe_grasp,
         "outcome": result.outcome,
         "scores": {k: (None if math.isnan(v) else v) for k, v in result.scores.items()},
@@ -203,10 +214,9 @@ def _simulate(args: argparse.Namespace) -> int:
     }  # fmt: skip
     atomic_write_bytes(out / "scores.json", (json.dumps(doc, indent=1) + "\n").encode())
     s = result.scores
-    print(f"{inputs.recording_id}: {result.outcome}  psi_h={s['human_safety_1']:.3f} "
+    print(f"{recording_id}: {result.outcome}  psi_h={s['human_safety_1']:.3f} "
           f"psi_f={s['object_safety_1']:.3f} psi_f_measured={s['object_safety_measured_1']:.3f} "
           f"delivery={s['delivery_1']:.3f}  -> {out}")  # fmt: skip
-    return 0
 
 
 def _calibrate_args(parser: argparse.ArgumentParser) -> None:
