@@ -22,10 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from replay.episode_scores import ScoreParameters
 from replay.errors import InputError
 from replay.estimates import Estimates
 from replay.log import RunLog, read_episode
+from replay.scoring import ScoreParameters
 from replay.sim_inputs import SimInputs, inputs_from_episode
 from sim.episode_state import EpisodeConfig, EpisodeResult
 

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from replay.cli import main
-from replay.episode_scores import ScoreParameters
 from replay.files import atomic_write_bytes, default_file_mode, output_dir, unique_stems
+from replay.scoring import ScoreParameters
 from tests.replay.handover_cases import Faults, write_case
 
 

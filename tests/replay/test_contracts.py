@@ -95,7 +95,7 @@ def test_every_entity_path_is_unique_and_lowercase() -> None:
     for e in schema.concrete_entities():
         if e.kind is schema.Kind.VECTOR:
             assert e.fields and all(f.rsplit("_", 1)[-1] in
-                                    {"m", "rad", "n", "kg", "ml", "s", "1"} for f in e.fields)
+                                    {"m", "rad", "n", "kg", "ml", "s", "hz", "1"} for f in e.fields)
 
 
 def test_dataset_layout_and_resolution(tmp_path: Path) -> None:
