@@ -31,6 +31,7 @@ BUILTIN_COMMANDS: dict[str, str] = {
     "compare": "replay.commands.compare:COMMAND",
     "view": "replay.commands.view:COMMAND",
     "inspect": "replay.commands.inspect:COMMAND",
+    "report": "replay.commands.report:COMMAND",
 }
 
 

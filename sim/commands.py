@@ -93,37 +93,47 @@ def resolve_inputs(recording: str, estimates: str) -> SimulateInputs:
     return SimulateInputs(est, true_mass, max(start_frame, 0), rec.recording_id)
 
 
-def _simulate(args: argparse.Namespace) -> int:
+def simulate_to_dir(
+    inputs: SimulateInputs,
+    out: Path,
+    safe_grasp: bool = True,
+    seed: int = 0,
+    formats: tuple[str, ...] = ("rrd", "mcap"),
+    solver_iterations: int | None = None,
+    effort_model: Path | None = None,
+    cache_dir: Path | None = None,
+    extra_metadata: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Simulate one handover into ``out`` (run.rrd, run.mcap, scores.json); returns the
+    scores document. ``extra_metadata`` is merged into the log's ``meta/run`` record."""
     from replay.dataset import atomic_write_bytes
     from replay.log import RunLog
+    from sim.effort import load_effort_model
     from sim.episode import EpisodeConfig, run_episode
 
-    inputs = resolve_inputs(str(args.recording), str(args.estimates))
     cfg = EpisodeConfig(
-        safe_grasp=not args.no_safe_grasp,
-        seed=int(args.seed),
+        safe_grasp=safe_grasp,
+        seed=int(seed),
         start_frame=inputs.start_frame,
         effort_override=inputs.effort_override,
-        effort_model_path=args.effort_model,
-        cache_dir=args.cache_dir,
-        **({"solver_iterations": args.solver_iterations} if args.solver_iterations else {}),
+        effort_model_path=effort_model,
+        cache_dir=cache_dir,
+        **({"solver_iterations": solver_iterations} if solver_iterations else {}),
     )
     config = {k: (str(v) if isinstance(v, Path) else v)
               for k, v in dataclasses.asdict(cfg).items()}  # fmt: skip
-    from sim.effort import load_effort_model
-
-    model = load_effort_model(args.effort_model)
+    model = load_effort_model(effort_model)
     metadata = {
         "config": config,
         "source": inputs.estimates.source,
         "command": "simulate",
         "effort_model": {"a": model.a, "b": model.b, "r2": model.r2, "source": model.source},
         "true_mass_kg": inputs.true_mass_kg,
+        **(extra_metadata or {}),
     }
-    out = Path(args.out)
-    formats = () if args.no_log else ("rrd", "mcap")
+    out = Path(out)
     with RunLog(out, stem="run", recording_id=inputs.recording_id, metadata=metadata,
-                seed=int(args.seed), formats=formats) as log:  # fmt: skip
+                seed=int(seed), formats=formats) as log:  # fmt: skip
         result = run_episode(inputs.estimates, inputs.true_mass_kg, cfg, log)
     doc = {
         "recording_id": inputs.recording_id,
@@ -138,8 +148,20 @@ def _simulate(args: argparse.Namespace) -> int:
         "seed": cfg.seed,
     }  # fmt: skip
     atomic_write_bytes(out / "scores.json", (json.dumps(doc, indent=1) + "\n").encode())
-    s = result.scores
-    print(f"{inputs.recording_id}: {result.outcome}  psi_h={s['human_safety_1']:.3f} "
+    return doc
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    inputs = resolve_inputs(str(args.recording), str(args.estimates))
+    out = Path(args.out)
+    doc = simulate_to_dir(
+        inputs, out, safe_grasp=not args.no_safe_grasp, seed=int(args.seed),
+        formats=() if args.no_log else ("rrd", "mcap"),
+        solver_iterations=args.solver_iterations, effort_model=args.effort_model,
+        cache_dir=args.cache_dir,
+    )  # fmt: skip
+    s = {k: (math.nan if v is None else v) for k, v in doc["scores"].items()}
+    print(f"{inputs.recording_id}: {doc['outcome']}  psi_h={s['human_safety_1']:.3f} "
           f"psi_f={s['object_safety_1']:.3f} psi_f_measured={s['object_safety_measured_1']:.3f} "
           f"delivery={s['delivery_1']:.3f}  -> {out}")  # fmt: skip
     return 0

@@ -1,0 +1,1 @@
+"""Orchestration at the top of the layering: perception + simulation over datasets."""

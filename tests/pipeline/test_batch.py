@@ -1,0 +1,186 @@
+"""``handover batch``: runs, resume after SIGKILL, failures, bad input, Ray = local.
+
+The batches run the oracle estimator (exact estimates from the ground truth: no
+perception, so a run costs one simulation) on two or three of the committed sample
+recordings; one test runs the vision estimator on one recording.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from pipeline.batch import BatchConfig, run_batch
+from replay.cli import main
+from replay.results_table import COLUMNS
+from tests.pipeline.conftest import make_dataset, without_view
+
+REPO = Path(__file__).resolve().parents[2]
+HANDOVER = [sys.executable, "-m", "replay.cli"]
+
+
+def table(results: Path) -> list[dict[str, object]]:
+    """The results table as rows, the view command made relative to the results folder."""
+    rows = pq.read_table(results / "results.parquet").to_pylist()
+    for r in rows:
+        r["view_command"] = str(r["view_command"]).replace(str(results), "RESULTS")
+    return rows
+
+
+def test_batch_writes_one_folder_per_run_and_the_table(sample_dataset: Path, tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "res"
+    code = main(["batch", str(sample_dataset), "--out", str(out), "--estimator", "oracle",
+                 "--workers", "2", "--filter", "C[45]/*", "--no-progress"])
+    assert code == 0, capsys.readouterr().err
+    runs = sorted(p.parent.relative_to(out).as_posix() for p in out.glob("runs/*/*/*/*/DONE.json"))
+    assert runs == ["runs/oracle/nosg/C4/s0_fi0_fu0_b0_l0", "runs/oracle/nosg/C5/s1_fi2_fu2_b0_l0",
+                    "runs/oracle/sg/C4/s0_fi0_fu0_b0_l0", "runs/oracle/sg/C5/s1_fi2_fu2_b0_l0"]
+    for run in runs:
+        names = {p.name for p in (out / run).iterdir()}
+        assert {"run.rrd", "run.mcap", "scores.json", "DONE.json"} <= names
+    assert not (out / ".partial").exists()
+    rows = table(out)
+    assert [r["run"] for r in rows] == runs
+    assert list(rows[0]) == list(COLUMNS)
+    by = {(r["container_id"], r["configuration"]): r for r in rows}
+    demo = by[("C4", "SG")]
+    assert demo["outcome"] == "delivered" and demo["filling"] == "empty" and demo["scenario"] == 1
+    assert demo["live_scores_match"] is True  # re-scored from the log = the live scores
+    assert 0.0 < demo["delta"] <= 1.0 and demo["est_capacity_ml"] == 296.0
+    assert by[("C5", "No-SG")]["scenario"] == 2 and by[("C5", "No-SG")]["filling"] == "rice90"
+    for r in rows:
+        if r["first_finding_frame"] is not None:
+            assert r["view_command"].endswith(f"--frame {r['first_finding_frame']}")
+    # a second call finds everything finished and runs nothing
+    summary = run_batch(BatchConfig(dataset=sample_dataset, out=out, estimators=("oracle",),
+                                    filter="C[45]/*", progress=False))
+    assert summary.skipped_runs == 4 and summary.done_runs == 0
+    assert table(out) == rows
+
+
+def _batch_cmd(dataset: Path, out: Path) -> list[str]:
+    return [*HANDOVER, "batch", str(dataset), "--out", str(out), "--estimator", "oracle",
+            "--workers", "2", "--filter", "C[456]/*", "--no-progress", "--tasks-per-worker", "2"]
+
+
+def test_killed_batch_resumes_to_the_same_table_and_report(sample_dataset: Path,
+                                                           tmp_path: Path) -> None:
+    """At least 5 real SIGKILLs of the batch's process group at random moments, then a
+    resume: the same results table and report as an uninterrupted batch."""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    ref, killed = tmp_path / "ref", tmp_path / "killed"
+    subprocess.run(_batch_cmd(sample_dataset, ref), check=True, env=env, cwd=REPO,
+                   capture_output=True, timeout=600)  # fmt: skip
+    rng = random.Random(12)
+    kills = 0
+    for _ in range(40):
+        proc = subprocess.Popen(_batch_cmd(sample_dataset, killed), env=env, cwd=REPO,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                start_new_session=True)  # fmt: skip
+        time.sleep(rng.uniform(0.5, 4.0))
+        if proc.poll() is not None:
+            break  # finished before the kill
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        kills += 1
+        for p in killed.rglob("*"):  # never a half-written file outside the scratch folder
+            if ".partial" not in p.parts and p.is_file():
+                assert not p.name.endswith((".tmp", ".partial")), p
+        if kills >= 5 and len(list(killed.glob("runs/*/*/*/*/DONE.json"))) >= 2:
+            break
+    assert kills >= 5
+    subprocess.run(_batch_cmd(sample_dataset, killed), check=True, env=env, cwd=REPO,
+                   capture_output=True, timeout=600)  # fmt: skip
+    assert table(killed) == table(ref)
+    for res in (ref, killed):
+        assert main(["report", str(res), "--out", str(res / "report"), "--no-progress"]) == 0
+    for name in ("counts.csv", "challenge.csv", "estimator_table.csv", "heatmaps.csv",
+                 "paper_comparison.csv", "scatter_sg_nosg.csv"):
+        assert (killed / "report" / name).read_text() == (ref / "report" / name).read_text()
+
+
+def test_failing_recording_is_recorded_and_the_batch_goes_on(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]
+                                                              ) -> None:
+    ds = without_view(make_dataset(tmp_path / "ds", ("demo", "no_region")), "C3", 2)
+    out = tmp_path / "res"
+    code = main(["batch", str(ds), "--out", str(out), "--estimator", "oracle",
+                 "--safe-grasp", "on", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "C3/s0_fi1_fu1_b0_l0: view 2 video" in err and "Traceback" not in err
+    rows = {r["recording_id"]: r for r in table(out)}
+    assert rows["C3/s0_fi1_fu1_b0_l0"]["outcome"] == "failed"
+    assert "view 2 video" in rows["C3/s0_fi1_fu1_b0_l0"]["reason"]
+    assert rows["C4/s0_fi0_fu0_b0_l0"]["outcome"] == "delivered"
+
+
+@pytest.mark.parametrize("case", ["no_recordings", "unknown_estimator", "ray_address",
+                                  "other_version"])
+def test_bad_input_one_line_exit_2_nothing_lost(case: str, sample_dataset: Path,
+                                                tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "keep.txt").write_text("finished work")
+    args = ["batch", str(sample_dataset), "--out", str(out), "--estimator", "oracle",
+            "--no-progress"]
+    if case == "no_recordings":
+        (tmp_path / "empty").mkdir()
+        args[1] = str(tmp_path / "empty")
+    elif case == "unknown_estimator":
+        args[5] = "telepathy"
+    elif case == "ray_address":
+        (out / "keep.txt").unlink()
+        args += ["--executor", "ray", "--address", "127.0.0.1:9", "--filter", "C4/*"]
+    else:
+        (out / "batch.json").write_text(json.dumps({"format": "handover-batch",
+                                                    "format_version": 0}))
+    code = main(args)
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and err.startswith("handover batch: error:"), err
+    expected = {"no_recordings": "no recordings found", "unknown_estimator": "unknown estimator",
+                "ray_address": "no Ray head answers", "other_version": "another version"}[case]
+    assert expected in err
+    if case != "ray_address":
+        assert (out / "keep.txt").read_text() == "finished work"
+    assert not list(out.glob("runs/*/*/*/*/DONE.json"))
+
+
+def test_ray_executor_gives_the_local_table(sample_dataset: Path, tmp_path: Path) -> None:
+    """The same batch on a local Ray instance with 2 CPUs: identical results table."""
+    pytest.importorskip("ray")
+    common = {"dataset": sample_dataset, "estimators": ("oracle",), "filter": "C[46]/*",
+              "seed": 3, "progress": False, "workers": 2}
+    run_batch(BatchConfig(out=tmp_path / "local", **common))  # type: ignore[arg-type]
+    run_batch(BatchConfig(out=tmp_path / "ray", executor="ray", **common))  # type: ignore[arg-type]
+    local, ray = table(tmp_path / "local"), table(tmp_path / "ray")
+    assert len(local) == 4 and all(r["seed"] == 3 for r in local)
+    assert ray == local
+
+
+@pytest.mark.slow
+def test_vision_estimator_perceives_once_and_simulates_twice(sample_dataset: Path,
+                                                             tmp_path: Path) -> None:
+    out = tmp_path / "res"
+    s = run_batch(BatchConfig(dataset=sample_dataset, out=out, filter="C4/*", progress=False))
+    assert s.done_runs == 2 and s.failed_runs == 0
+    pdir = out / "perception" / "vision" / "C4" / "s0_fi0_fu0_b0_l0"
+    assert {"estimates.npz", "perception.mcap", "perception.rrd", "DONE.json"} <= {
+        p.name for p in pdir.iterdir()}
+    rows = table(out)
+    assert {r["configuration"] for r in rows} == {"SG", "No-SG"}
+    assert all(r["perception_mcap"] == "perception/vision/C4/s0_fi0_fu0_b0_l0/perception.mcap"
+               for r in rows)
+    assert all(r["est_filling"] for r in rows)

@@ -1,0 +1,161 @@
+"""``handover report`` and the results table, from a small batch's logs alone.
+
+The batch (oracle estimates, three sample recordings, SG and No-SG) is simulated once
+per session by :func:`small_batch`; everything after that reads only its logs. The page
+is opened in a real headless Chromium (Debian package, installed by ``make test`` via
+.ci/system-deps.sh): no console error, every image decoded.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from replay.cli import main
+from replay.episode_scores import ScoreParameters
+from replay.report.build import build_report, parse_sweep
+from replay.report.challenge import challenge_scores, type1, type2, type3, weighted_f1
+from replay.results_table import build_rows
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="session")
+def small_batch(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished batch (oracle, C4 demo, C6 disjoint regions, C3 no region, both configs)."""
+    from tests.pipeline.conftest import make_dataset
+
+    base = tmp_path_factory.mktemp("small_batch")
+    ds = make_dataset(base / "ds", ("demo", "disjoint_regions", "no_region"))
+    out = base / "res"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    subprocess.run([sys.executable, "-m", "replay.cli", "batch", str(ds), "--out", str(out),
+                    "--estimator", "oracle", "--workers", "2", "--no-progress"],
+                   check=True, env=env, cwd=REPO, capture_output=True, timeout=900)  # fmt: skip
+    return out
+
+
+def test_challenge_formulas() -> None:
+    assert type1([100.0, math.nan], [100.0, 50.0]) == pytest.approx(0.5)  # NaN = not estimated
+    assert type1([150.0], [100.0]) == pytest.approx(math.exp(-0.5))
+    assert type2([0.0, 250.0, 80.0], [0.0, 100.0, 100.0]) == pytest.approx((1 + 0 + 0.8) / 3)
+    assert type3([0.0, 2.0, 110.0], [0.0, 0.0, 100.0]) == pytest.approx(
+        (1 + math.exp(-2) + math.exp(-0.1)) / 3)
+    # support-weighted F1: class a (2 true) F1 = 2/3, class b (1 true) F1 = 2/3
+    assert weighted_f1(["a", "a", "b"], ["a", "b", "b"]) == pytest.approx(2 / 3)
+    exact = [{"est_filling": "rice50", "true_filling": "rice50", "est_capacity_ml": 100.0,
+              "true_capacity_ml": 100.0, "est_width_top_m": 0.08, "true_width_top_m": 0.08,
+              "est_width_bottom_m": 0.05, "true_width_bottom_m": 0.05, "est_height_m": 0.1,
+              "true_height_m": 0.1, "est_container_mass_kg": 0.01,
+              "true_container_mass_kg": 0.01, "est_filling_mass_kg": 0.0425,
+              "true_filling_mass_kg": 0.0425, "psi_f": 1.0, "delta": 1.0}]
+    assert challenge_scores(exact)["score"] == pytest.approx(1.0)
+
+
+def test_results_table_rescored_with_other_parameters(small_batch: Path) -> None:
+    rows = build_rows(small_batch)
+    assert len(rows) == 6
+    assert all(r["live_scores_match"] for r in rows if r["outcome"] != "failed")
+    held = [r for r in rows if r["outcome"] == "not_executed"]
+    assert held and all(r["psi_f"] is None and r["finding_not_executed"] is not None
+                        for r in held)  # fmt: skip
+    strict = build_rows(small_batch, ScoreParameters(eta_m=0.01))
+    for a, b in zip(rows, strict, strict=True):
+        assert a["run"] == b["run"]
+        if a["outcome"] == "delivered":
+            assert b["delta"] < a["delta"]
+
+
+def test_report_files_and_sweep(small_batch: Path, tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    code = main(["report", str(small_batch), "--out", str(out), "--sweep", "c=0.9:0.999:4",
+                 "--no-progress"])
+    assert code == 0
+    for name in ("report.html", "results.csv", "results.parquet", "heatmap_oracle_SG.png",
+                 "heatmap_oracle_No-SG.png", "scatter_sg_nosg_oracle.png", "counts.png",
+                 "counts.csv", "challenge.csv", "estimator_table.csv", "sweep_c.png",
+                 "sweep_c.csv", "paper_comparison.csv", "heatmaps.csv"):
+        assert (out / name).stat().st_size > 0, name
+    sweep = list(csv.DictReader((out / "sweep_c.csv").open()))
+    assert sorted({float(r["value"]) for r in sweep}) == [0.9, 0.933, 0.966, 0.999]
+    counts = {r["series"]: r for r in csv.DictReader((out / "counts.csv").open())}
+    assert int(counts["oracle SG"]["runs"]) == 3
+    table = list(csv.DictReader((out / "estimator_table.csv").open()))
+    assert any(r["psi_f"] == "NE" for r in table)  # the no-region recording is held back
+    challenge = next(csv.DictReader((out / "challenge.csv").open()))
+    assert float(challenge["s3"]) == pytest.approx(1.0)  # oracle capacity is exact
+    page = (out / "report.html").read_text()
+    assert "The paper's findings" in page and "12/112" in page and "35/112" in page
+
+
+def test_report_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "nothing").mkdir()
+    assert main(["report", str(tmp_path / "nothing"), "--out", str(tmp_path / "r")]) == 2
+    assert "not a batch results folder" in capsys.readouterr().err
+    with pytest.raises(Exception, match="NAME=START:STOP:N"):
+        parse_sweep("q=1:2:3")
+
+
+def test_report_from_another_version(small_batch: Path, tmp_path: Path,
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    old = tmp_path / "old"
+    shutil.copytree(small_batch, old, symlinks=True)
+    doc = json.loads((old / "batch.json").read_text())
+    (old / "batch.json").write_text(json.dumps({**doc, "schema_version": "0.1"}))
+    assert main(["report", str(old), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "another version" in err
+
+
+CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--no-first-run")
+CHECK = """<script>
+window.__errors = [];
+window.addEventListener('error', e => window.__errors.push(String(e.message || e.type)), true);
+const origError = console.error;
+console.error = (...a) => { window.__errors.push(a.join(' ')); origError(...a); };
+window.addEventListener('load', () => {
+  const imgs = Array.from(document.images);
+  const out = document.createElement('pre');
+  out.id = 'check';
+  out.textContent = JSON.stringify({n: imgs.length,
+    decoded: imgs.filter(i => i.complete && i.naturalWidth > 0).length,
+    widths: imgs.map(i => i.naturalWidth), errors: window.__errors});
+  document.body.appendChild(out);
+});
+</script>"""
+
+
+def test_report_page_in_headless_chromium(small_batch: Path, tmp_path: Path) -> None:
+    """The page loads without console errors and every figure is decoded (naturalWidth>0)."""
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("no chromium (make test installs it with .ci/system-deps.sh)")
+    out = tmp_path / "report"
+    page = build_report(small_batch, out)
+    probe = out / "probe.html"  # the page with a checking script put first into <head>
+    probe.write_text(page.read_text().replace("<head>", "<head>" + CHECK, 1))
+    proc = subprocess.run(
+        [chromium, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}",
+         "--enable-logging=stderr", "--v=0", "--virtual-time-budget=10000", "--dump-dom",
+         probe.as_uri()],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    dom = proc.stdout
+    start = dom.index('<pre id="check">') + len('<pre id="check">')
+    check = json.loads(dom[start:dom.index("</pre>", start)].replace("&quot;", '"'))
+    assert check["n"] >= 4 and check["decoded"] == check["n"], check
+    assert min(check["widths"]) > 100
+    assert check["errors"] == []
+    console_errors = [ln for ln in proc.stderr.splitlines()
+                      if "CONSOLE" in ln and ("ERROR" in ln or "Uncaught" in ln)]  # fmt: skip
+    assert console_errors == []
