@@ -25,7 +25,7 @@ from replay.results_table import COLUMNS
 from tests.pipeline.conftest import make_dataset, without_view
 
 REPO = Path(__file__).resolve().parents[2]
-HANDOVER = [sys.executable, "-m", "replay.cli"]
+HANDOVER = [sys.executable, "-c", "import sys; from replay.cli import main; sys.exit(main())"]
 
 
 def table(results: Path) -> list[dict[str, object]]:

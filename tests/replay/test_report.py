@@ -26,6 +26,7 @@ from replay.report.challenge import challenge_scores, type1, type2, type3, weigh
 from replay.results_table import build_rows
 
 REPO = Path(__file__).resolve().parents[2]
+HANDOVER = [sys.executable, "-c", "import sys; from replay.cli import main; sys.exit(main())"]
 
 
 @pytest.fixture(scope="session")
@@ -37,7 +38,7 @@ def small_batch(tmp_path_factory: pytest.TempPathFactory) -> Path:
     ds = make_dataset(base / "ds", ("demo", "disjoint_regions", "no_region"))
     out = base / "res"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    subprocess.run([sys.executable, "-m", "replay.cli", "batch", str(ds), "--out", str(out),
+    subprocess.run([*HANDOVER, "batch", str(ds), "--out", str(out),
                     "--estimator", "oracle", "--workers", "2", "--no-progress"],
                    check=True, env=env, cwd=REPO, capture_output=True, timeout=900)  # fmt: skip
     return out
