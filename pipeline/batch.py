@@ -69,7 +69,7 @@ class BatchConfig:
     estimators: tuple[str, ...] = ("vision",)
     safe_grasp: str = "both"  # on | off | both
     seed: int = 0
-    filter: str | None = None  # glob over recording ids, e.g. "C1/*" or "*/s0_*"
+    filter: tuple[str, ...] = ()  # globs over recording ids, e.g. "C1/*" or "*/s0_*" (any)
     tasks_per_worker: int = 8  # a worker process is replaced after this many tasks
     retry_failed: bool = False
     formats: tuple[str, ...] = ("rrd", "mcap")
@@ -177,18 +177,21 @@ def _recordings_with_views(root: Path) -> list[RecordingPaths]:
     return [found[k] for k in sorted(found)]
 
 
-def plan_recordings(dataset: Path, pattern: str | None) -> list[RecordingPaths]:
-    """The recordings of a batch (sorted ids), filtered by a glob; InputError when none."""
+def plan_recordings(dataset: Path, patterns: Sequence[str] | str | None
+                    ) -> list[RecordingPaths]:  # fmt: skip
+    """The recordings of a batch (sorted ids) matching any of the globs; InputError when
+    none."""
     if not Path(dataset).is_dir():
         raise InputError(f"{dataset}: dataset folder not found")
     recs = _recordings_with_views(dataset)
     if not recs:
         raise InputError(f"{dataset}: no recordings found (expected <container>/rgb/*_c1.mp4); "
                          "generate some with 'handover synth --paper --out DIR'")  # fmt: skip
-    if pattern:
-        recs = [r for r in recs if fnmatch.fnmatch(r.recording_id, pattern)]
+    pats = [patterns] if isinstance(patterns, str) else list(patterns or ())
+    if pats:
+        recs = [r for r in recs if any(fnmatch.fnmatch(r.recording_id, p) for p in pats)]
         if not recs:
-            raise InputError(f"{dataset}: no recording id matches --filter {pattern!r}")
+            raise InputError(f"{dataset}: no recording id matches --filter {' '.join(pats)}")
     return recs
 
 
@@ -398,8 +401,10 @@ def run_batch(cfg: BatchConfig, executor: Any = None,
     shutil.rmtree(scratch, ignore_errors=True)  # leftovers of a killed batch: never finished
     summary = BatchSummary()
     tasks = plan_tasks(dataclasses.replace(cfg, out=out), recs, summary, scratch)
-    # the costliest first (perception before re-simulations) keeps the workers busy at the end
-    tasks.sort(key=lambda t: (t.estimates_npz is not None, t.recording_id, t.estimator))
+    # the costliest first (perception before re-simulations) keeps the workers busy at the end;
+    # containers interleaved, so a partial batch already covers every container
+    tasks.sort(key=lambda t: (t.estimates_npz is not None, t.recording_id.split("/")[-1],
+                              t.recording_id, t.estimator))
     todo_runs = sum(len(t.runs) for t in tasks)
     bar = _progress(cfg, summary.planned_runs, summary.skipped_runs + summary.failed_runs)
     own = executor is None

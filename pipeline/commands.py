@@ -34,8 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--safe-grasp", choices=("on", "off", "both"), default="both",
                    help="configurations: safe grasp on (sg), off (nosg) or both")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--filter", default=None, metavar="GLOB",
-                   help="recording ids to run, e.g. 'C1/*' or '*/s1_*'")
+    p.add_argument("--filter", nargs="+", default=[], metavar="GLOB",
+                   help="recording ids to run (any glob matches), e.g. 'C1/*' '*/s1_*'")
     p.add_argument("--tasks-per-worker", type=int, default=8,
                    help="replace a worker process after this many tasks (flat memory)")
     p.add_argument("--retry-failed", action="store_true", help="run failed runs again")
@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = BatchConfig(
         dataset=args.dataset, out=args.out, workers=args.workers, executor=args.executor,
         address=args.address, estimators=tuple(args.estimator), safe_grasp=args.safe_grasp,
-        seed=args.seed, filter=args.filter, tasks_per_worker=args.tasks_per_worker,
+        seed=args.seed, filter=tuple(args.filter), tasks_per_worker=args.tasks_per_worker,
         retry_failed=args.retry_failed, progress=not args.no_progress,
     )  # fmt: skip
     s = run_batch(cfg)

@@ -154,9 +154,8 @@ def run_row(
     ep = read_episode(log)
     _check_version(ep)
     meta = ep.metadata
-    batch = meta.get("batch") if isinstance(meta.get("batch"), dict) else {}
-    pkey = str(batch.get("perception", "")) or key.replace("runs/", "perception/", 1).replace(
-        f"/{key.split('/')[2]}/", "/", 1)
+    parts = key.split("/")  # runs/<estimator>/<config>/<C>/<stem> -> perception/<estimator>/..
+    pkey = "/".join(["perception", parts[1], *parts[3:]])
     pfolder = results / pkey
     cache = perception_cache if perception_cache is not None else {}
     if pkey not in cache:
@@ -167,8 +166,8 @@ def run_row(
     perception = cache[pkey]
     r = rescore_episode(ep, params)
     findings: list[Finding] = diagnose(merge_episodes(ep, perception))
-    est = meta.get("estimates") if isinstance(meta.get("estimates"), dict) else {}
-    ann = meta.get("annotation") if isinstance(meta.get("annotation"), dict) else {}
+    est: dict[str, Any] = meta["estimates"] if isinstance(meta.get("estimates"), dict) else {}
+    ann: dict[str, Any] = meta["annotation"] if isinstance(meta.get("annotation"), dict) else {}
     row.update(
         seed=meta.get("seed"), outcome=r.outcome, reason="",
         executed=bool(r.measurements.executed), case=ann.get("case") or None,
@@ -221,14 +220,22 @@ def build_rows(results: Path, params: ScoreParameters | None = None,
         raise InputError(f"{results}: no finished runs yet; run 'handover batch' first")
     params = params or ScoreParameters()
     cache: dict[str, Episode | None] = {}
-    items: Any = folders
+    # the configurations of one recording one after the other: its perception log is read once
+    def recording_first(i: int) -> tuple[str, ...]:
+        est, cfg, container, stem = folders[i].parts[-4:]
+        return est, container, stem, cfg
+
+    order: Any = sorted(range(len(folders)), key=recording_first)
     if progress and len(folders) > 1:
         import sys
 
         from tqdm import tqdm
 
-        items = tqdm(folders, desc="results", unit="run", file=sys.stderr, leave=False)
-    return [run_row(results, f, params, cache) for f in items]
+        order = tqdm(order, desc="results", unit="run", file=sys.stderr, leave=False)
+    rows: list[dict[str, Any] | None] = [None] * len(folders)
+    for i in order:
+        rows[i] = run_row(results, folders[i], params, cache)
+    return [r for r in rows if r is not None]
 
 
 def check_batch_version(results: Path) -> None:

@@ -71,7 +71,7 @@ def parse_sweep(text: str) -> Sweep:
     values = tuple(round(float(v), 12) for v in np.linspace(start, stop, n))
     try:
         for v in values:
-            ScoreParameters(**{name: v})
+            dataclasses.replace(ScoreParameters(), **{name: v})  # type: ignore[arg-type]
     except ValueError as exc:
         raise InputError(f"--sweep {text}: {exc}") from None
     return Sweep(name, values)
@@ -172,7 +172,7 @@ def sweep_points(rows: Sequence[Mapping[str, Any]], params: ScoreParameters, swe
     re-scored from each run's measurements (NE runs count in ψ_h only)."""
     points = []
     for value in sweep.values:
-        p = dataclasses.replace(params, **{sweep.param: value})
+        p = dataclasses.replace(params, **{sweep.param: value})  # type: ignore[arg-type]
         per: dict[tuple[str, str], list[Any]] = {}
         for r in rows:
             m = r.get("_measurements")
@@ -305,7 +305,7 @@ def build_report(results: Path, out: Path, params: ScoreParameters | None = None
         sub = [r for r in rows if r["estimator"] == est and r["configuration"] == cfg]
         png = figures.heatmaps(sub, f"{est}, {cfg}", out / f"heatmap_{est}_{cfg}.png")
         files["figures"].append(png)
-        for scenario in sorted({r.get("scenario") for r in sub if r.get("scenario")}):
+        for scenario in sorted({int(r["scenario"]) for r in sub if r.get("scenario")}):
             sc = [r for r in sub if r.get("scenario") == scenario]
             for metric, _ in figures.HEATMAP_METRICS:
                 values, marks = figures.grid(sc, metric)

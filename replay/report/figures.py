@@ -66,7 +66,8 @@ def heatmaps(rows: Sequence[Mapping[str, Any]], title: str, path: Path) -> Path:
         for b, (metric, label) in enumerate(HEATMAP_METRICS):
             ax = axes[a][b]
             values, marks = grid(sub, metric)
-            im = ax.imshow(np.ma.masked_invalid(values), vmin=0.0, vmax=1.0, cmap="viridis",
+            im = ax.imshow(np.ma.masked_invalid(values), vmin=0.0, vmax=1.0,  # type: ignore[no-untyped-call]
+                           cmap="viridis",
                            aspect="auto")  # fmt: skip
             for i in range(len(CONTAINER_IDS)):
                 for j in range(len(FILLINGS)):

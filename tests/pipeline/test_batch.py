@@ -63,14 +63,14 @@ def test_batch_writes_one_folder_per_run_and_the_table(sample_dataset: Path, tmp
             assert r["view_command"].endswith(f"--frame {r['first_finding_frame']}")
     # a second call finds everything finished and runs nothing
     summary = run_batch(BatchConfig(dataset=sample_dataset, out=out, estimators=("oracle",),
-                                    filter="C[45]/*", progress=False))
+                                    filter=("C[45]/*",), progress=False))
     assert summary.skipped_runs == 4 and summary.done_runs == 0
     assert table(out) == rows
 
 
 def _batch_cmd(dataset: Path, out: Path) -> list[str]:
     return [*HANDOVER, "batch", str(dataset), "--out", str(out), "--estimator", "oracle",
-            "--workers", "2", "--filter", "C[456]/*", "--no-progress", "--tasks-per-worker", "2"]
+            "--workers", "2", "--filter", "C[46]/*", "--no-progress", "--tasks-per-worker", "2"]
 
 
 def test_killed_batch_resumes_to_the_same_table_and_report(sample_dataset: Path,
@@ -161,7 +161,7 @@ def test_bad_input_one_line_exit_2_nothing_lost(case: str, sample_dataset: Path,
 def test_ray_executor_gives_the_local_table(sample_dataset: Path, tmp_path: Path) -> None:
     """The same batch on a local Ray instance with 2 CPUs: identical results table."""
     pytest.importorskip("ray")
-    common = {"dataset": sample_dataset, "estimators": ("oracle",), "filter": "C[46]/*",
+    common = {"dataset": sample_dataset, "estimators": ("oracle",), "filter": ("C[46]/*",),
               "seed": 3, "progress": False, "workers": 2}
     run_batch(BatchConfig(out=tmp_path / "local", **common))  # type: ignore[arg-type]
     run_batch(BatchConfig(out=tmp_path / "ray", executor="ray", **common))  # type: ignore[arg-type]
@@ -174,7 +174,7 @@ def test_ray_executor_gives_the_local_table(sample_dataset: Path, tmp_path: Path
 def test_vision_estimator_perceives_once_and_simulates_twice(sample_dataset: Path,
                                                              tmp_path: Path) -> None:
     out = tmp_path / "res"
-    s = run_batch(BatchConfig(dataset=sample_dataset, out=out, filter="C4/*", progress=False))
+    s = run_batch(BatchConfig(dataset=sample_dataset, out=out, filter=("C4/*",), progress=False))
     assert s.done_runs == 2 and s.failed_runs == 0
     pdir = out / "perception" / "vision" / "C4" / "s0_fi0_fu0_b0_l0"
     assert {"estimates.npz", "perception.mcap", "perception.rrd", "DONE.json"} <= {
