@@ -55,7 +55,8 @@ def time_batch(dataset: Path, ids: tuple[str, ...], workers: int, executor: str,
     runs = s.done_runs + s.failed_runs
     return {"workers": workers, "executor": executor, "wall_s": wall, "runs": runs,
             "failed": s.failed_runs, "runs_per_min": 60.0 * runs / wall,
-            "task_s_sum": sum(s.task_seconds),
+            "task_s_sum": sum(s.task_seconds), "task_cpu_s_sum": sum(s.task_cpu_s),
+            "cpu_s_per_recording": sum(s.task_cpu_s) / max(len(ids), 1),
             "worker_peak_rss_mb": max(s.worker_peak_rss_mb.values(), default=0.0),
             "n_worker_processes": len(s.worker_peak_rss_mb)}  # fmt: skip
 
@@ -136,6 +137,8 @@ def main() -> int:
     if best:
         per_recording_s = best["wall_s"] / len(ids)
         doc["extrapolated_112_min"] = 112 * per_recording_s / 60.0
+        doc["extrapolated_112_min_2_free_cores"] = (
+            112 * best["cpu_s_per_recording"] / min(2, max(args.workers)) / 60.0)
     if args.report_from is not None:
         tmp = Path(tempfile.mkdtemp(prefix="bench-report-"))
         try:

@@ -109,12 +109,13 @@ class FolderResult:
 
 @dataclasses.dataclass(frozen=True)
 class TaskResult:
-    """What a worker returns: the folders, wall seconds and the worker's peak RSS."""
+    """What a worker returns: the folders, wall and CPU seconds, the worker's peak RSS."""
 
     folders: tuple[FolderResult, ...]
     seconds: float
     peak_rss_mb: float
     pid: int
+    cpu_s: float = 0.0
 
 
 @dataclasses.dataclass
@@ -129,6 +130,7 @@ class BatchSummary:
     failures: list[tuple[str, str]] = dataclasses.field(default_factory=list)
     wall_s: float = 0.0
     task_seconds: list[float] = dataclasses.field(default_factory=list)
+    task_cpu_s: list[float] = dataclasses.field(default_factory=list)
     worker_peak_rss_mb: dict[int, float] = dataclasses.field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
@@ -225,6 +227,12 @@ def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process and its threads so far (user + system)."""
+    u = resource.getrusage(resource.RUSAGE_SELF)
+    return u.ru_utime + u.ru_stime
+
+
 def run_task(task: Task) -> TaskResult:
     """Estimate one recording (unless given) and simulate each of its configurations.
 
@@ -232,7 +240,7 @@ def run_task(task: Task) -> TaskResult:
     never raises for a failing recording: the folder comes back ``failed`` with
     a one-line reason.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), _cpu_s()
     folders: list[FolderResult] = []
     rec_path = Path(task.dataset_root) / task.recording_id
     with tempfile.TemporaryDirectory(prefix="handover-batch-") as tmp_name:
@@ -259,7 +267,7 @@ def run_task(task: Task) -> TaskResult:
             folders += [FolderResult(key, "failed", f"estimates failed: {reason}", {}, "run")
                         for _, key in task.runs]  # fmt: skip
             return TaskResult(tuple(folders), time.perf_counter() - t0, _peak_rss_mb(),
-                              os.getpid())  # fmt: skip
+                              os.getpid(), _cpu_s() - c0)  # fmt: skip
         npz = pdir / "estimates.npz"
         for configuration, key in task.runs:
             rdir = tmp / configuration
@@ -282,7 +290,8 @@ def run_task(task: Task) -> TaskResult:
                 folders.append(FolderResult(key, "ok", "", _read_files(rdir), "run"))
             except Exception as exc:
                 folders.append(FolderResult(key, "failed", one_line(exc), {}, "run"))
-    return TaskResult(tuple(folders), time.perf_counter() - t0, _peak_rss_mb(), os.getpid())
+    return TaskResult(tuple(folders), time.perf_counter() - t0, _peak_rss_mb(), os.getpid(),
+                      _cpu_s() - c0)
 
 
 # -- the driver -------------------------------------------------------------------
@@ -439,6 +448,7 @@ def run_batch(cfg: BatchConfig, executor: Any = None,
 def _install(out: Path, scratch: Path, result: TaskResult, summary: BatchSummary,
              bar: Any) -> None:  # fmt: skip
     summary.task_seconds.append(result.seconds)
+    summary.task_cpu_s.append(result.cpu_s)
     pid = result.pid
     summary.worker_peak_rss_mb[pid] = max(summary.worker_peak_rss_mb.get(pid, 0.0),
                                           result.peak_rss_mb)  # fmt: skip
