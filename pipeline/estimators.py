@@ -60,8 +60,8 @@ def estimate(name: str, recording: Path, out_dir: Path, seed: int,
                                row)  # fmt: skip
         est.save(out_dir / "estimates.npz")
         return est
+    from perception.perceive import PerceptionConfig
     from perception.perceive_log import perceive_to_dir
-    from perception.pipeline import PerceptionConfig
 
     if name == "vision":
         res, _ = perceive_to_dir(recording, out_dir, PerceptionConfig(seed=seed),

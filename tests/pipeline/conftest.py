@@ -1,5 +1,5 @@
-"""A dataset root holding several of the committed sample recordings (symlinked), and
-a finished small batch shared by the tests of one session."""
+"""The tiny stereo recording of the perception tests, for the pipeline's runs; a dataset
+root holding several of the committed sample recordings (symlinked) for the batches."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ import shutil
 from pathlib import Path
 
 import pytest
+
+from tests.perception.conftest import tiny_recording  # noqa: F401
 
 REPO = Path(__file__).resolve().parents[2]
 SAMPLES = ("demo", "clear_region", "disjoint_regions", "jug_crossing", "no_region")
