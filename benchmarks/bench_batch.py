@@ -108,7 +108,7 @@ def time_report(results: Path, out: Path) -> dict[str, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dataset", type=Path, required=True)
-    ap.add_argument("--recordings", type=int, default=4)
+    ap.add_argument("--recordings", type=int, default=4, help="0: time the report only")
     ap.add_argument("--estimator", default="vision")
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--ray", action="store_true", help="also on a local Ray instance")
@@ -117,13 +117,13 @@ def main() -> int:
     ap.add_argument("--json", type=Path, default=None, help="write the figures here")
     args = ap.parse_args()
     doc: dict[str, object] = {"load_before": os.getloadavg()}
-    ids = subset(args.dataset, args.recordings)
+    ids = subset(args.dataset, args.recordings) if args.recordings else ()
     doc["recordings"] = list(ids)
     batches = []
-    for w in args.workers:
+    for w in args.workers if ids else []:
         batches.append(time_batch(args.dataset, ids, w, "local", args.estimator))
         print(json.dumps(batches[-1]), flush=True)
-    if args.ray:
+    if args.ray and ids:
         batches.append(time_batch(args.dataset, ids, max(args.workers), "ray", args.estimator))
         print(json.dumps(batches[-1]), flush=True)
     doc["batches"] = batches

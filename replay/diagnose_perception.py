@@ -56,17 +56,23 @@ def _rasterise(polys: list[F64]) -> list[NDArray[np.bool_]]:
     ys = lo[1] + (np.arange(ny) + 0.5) * step
     out = []
     for p in polys:
-        inside = np.zeros((ny, nx), dtype=bool)
+        # even-odd rule, all edges at once: a cell is inside when an odd number of edges
+        # cross its row to the right of its centre
         x0, y0 = p[:, 0], p[:, 1]
         x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-        for ax, ay, bx, by in zip(x0, y0, x1, y1, strict=True):
-            if ay == by:
-                continue
-            crosses = (ys >= min(ay, by)) & (ys < max(ay, by))
-            if not crosses.any():
-                continue
-            x_at = ax + (ys[crosses] - ay) * (bx - ax) / (by - ay)
-            inside[crosses] ^= xs[None, :] < x_at[:, None]
+        keep = y0 != y1
+        x0, y0, x1, y1 = x0[keep], y0[keep], x1[keep], y1[keep]
+        lo_y, hi_y = np.minimum(y0, y1), np.maximum(y0, y1)
+        crosses = (ys[None, :] >= lo_y[:, None]) & (ys[None, :] < hi_y[:, None])  # (E, ny)
+        e, r = np.nonzero(crosses)
+        x_at = x0[e] + (ys[r] - y0[e]) * (x1[e] - x0[e]) / (y1[e] - y0[e])
+        count = np.zeros((ny, nx), dtype=np.int32)
+        # per crossing: cells of that row with a centre left of the crossing
+        first_right = np.searchsorted(xs, x_at, side="left")  # xs < x_at below this index
+        np.add.at(count, (r, np.zeros_like(r)), 1)
+        hit = first_right < nx
+        np.add.at(count, (r[hit], first_right[hit]), -1)
+        inside = (np.cumsum(count, axis=1) % 2).astype(bool)
         out.append(inside)
     return out
 
