@@ -35,6 +35,8 @@ from replay.findings import KINDS, Finding
 from replay.log import Episode, read_episode
 
 MARKER = "DONE.json"
+PERCEPTION_ONLY: tuple[str, ...] = ("wrong_object", "hand_pose")
+"""Detectors of :data:`replay.diagnose.DETECTORS` that read perception entities only."""
 CONFIG_LABELS: dict[str, str] = {"sg": "SG", "nosg": "No-SG"}
 SCORE_FIELDS: tuple[tuple[str, str], ...] = (
     ("psi_h", "human_safety_1"), ("psi_f", "object_safety_1"),
@@ -133,11 +135,12 @@ def _log_path(folder: Path) -> Path | None:
 
 def run_row(
     results: Path, folder: Path, params: ScoreParameters,
-    perception_cache: dict[str, Episode | None] | None = None,
+    perception_cache: dict[str, Any] | None = None,
 ) -> dict[str, Any]:  # fmt: skip
     """One table row from one finished run folder (see the module docstring)."""
-    from replay.diagnose import diagnose
+    from replay.diagnose import DETECTORS
     from replay.rescore import rescore_episode
+    from replay.thresholds import DEFAULT_THRESHOLDS
 
     results = Path(results)
     key = folder.relative_to(results).as_posix()
@@ -165,7 +168,18 @@ def run_row(
         cache[pkey] = read_episode(plog) if plog is not None else None
     perception = cache[pkey]
     r = rescore_episode(ep, params)
-    findings: list[Finding] = diagnose(merge_episodes(ep, perception))
+    merged = merge_episodes(ep, perception)
+    findings: list[Finding] = []
+    for name, detect in DETECTORS.items():
+        if name in PERCEPTION_ONLY and perception is not None:
+            # they read perception entities only: once per recording, not per configuration
+            key_f = f"{pkey}#{name}"
+            if key_f not in cache:
+                cache[key_f] = detect(perception, DEFAULT_THRESHOLDS)
+            findings += cache[key_f]
+        else:
+            findings += detect(merged, DEFAULT_THRESHOLDS)
+    findings.sort(key=lambda f: (f.frame_start, f.kind))  # as replay.diagnose.diagnose
     est: dict[str, Any] = meta["estimates"] if isinstance(meta.get("estimates"), dict) else {}
     ann: dict[str, Any] = meta["annotation"] if isinstance(meta.get("annotation"), dict) else {}
     row.update(
@@ -219,7 +233,7 @@ def build_rows(results: Path, params: ScoreParameters | None = None,
     if not folders:
         raise InputError(f"{results}: no finished runs yet; run 'handover batch' first")
     params = params or ScoreParameters()
-    cache: dict[str, Episode | None] = {}
+    cache: dict[str, Any] = {}
     # the configurations of one recording one after the other: its perception log is read once
     def recording_first(i: int) -> tuple[str, ...]:
         est, cfg, container, stem = folders[i].parts[-4:]
