@@ -233,6 +233,39 @@ def _cpu_s() -> float:
     return u.ru_utime + u.ru_stime
 
 
+def simulate_to_dir(inputs: Any, out: Path, safe_grasp: bool, seed: int,
+                    formats: tuple[str, ...], extra_metadata: dict[str, Any]) -> dict[str, Any]:
+    """Simulate one handover from resolved inputs (``sim.commands.SimulateInputs``) into
+    ``out`` (run.rrd, run.mcap, scores.json), logged as ``handover simulate`` logs it plus
+    ``extra_metadata``; returns the scores document."""
+    from replay.log import RunLog
+    from sim.effort import load_effort_model
+    from sim.episode import EpisodeConfig, run_episode
+
+    cfg = EpisodeConfig(safe_grasp=safe_grasp, seed=int(seed), start_frame=inputs.start_frame,
+                        effort_override=inputs.effort_override)  # fmt: skip
+    config = {k: (str(v) if isinstance(v, Path) else v)
+              for k, v in dataclasses.asdict(cfg).items()}  # fmt: skip
+    model = load_effort_model(None)
+    metadata = {
+        "config": config, "source": inputs.estimates.source, "command": "batch",
+        "effort_model": {"a": model.a, "b": model.b, "r2": model.r2, "source": model.source},
+        "true_mass_kg": inputs.true_mass_kg, **extra_metadata,
+    }  # fmt: skip
+    with RunLog(out, stem="run", recording_id=inputs.recording_id, metadata=metadata,
+                seed=int(seed), formats=formats) as log:  # fmt: skip
+        result = run_episode(inputs.estimates, inputs.true_mass_kg, cfg, log)
+    doc = {
+        "recording_id": inputs.recording_id, "source": inputs.estimates.source,
+        "safe_grasp": cfg.safe_grasp, "outcome": result.outcome,
+        "scores": {k: (None if math.isnan(v) else v) for k, v in result.scores.items()},
+        "measurements": {k: _finite(v) for k, v in dataclasses.asdict(result.measurements).items()},
+        "events": list(result.events), "n_steps": result.n_steps, "seed": cfg.seed,
+    }  # fmt: skip
+    atomic_write_bytes(out / "scores.json", (json.dumps(doc, indent=1) + "\n").encode())
+    return doc
+
+
 def run_task(task: Task) -> TaskResult:
     """Estimate one recording (unless given) and simulate each of its configurations.
 
@@ -272,7 +305,7 @@ def run_task(task: Task) -> TaskResult:
         for configuration, key in task.runs:
             rdir = tmp / configuration
             try:
-                from sim.commands import resolve_inputs, simulate_to_dir
+                from sim.commands import resolve_inputs
 
                 inputs = resolve_inputs(str(rec_path), str(npz))
                 row = annotation_for(RecordingPaths(Path(task.dataset_root),

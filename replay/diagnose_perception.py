@@ -56,24 +56,16 @@ def _rasterise(polys: list[F64]) -> list[NDArray[np.bool_]]:
     ys = lo[1] + (np.arange(ny) + 0.5) * step
     out = []
     for p in polys:
-        # even-odd rule, all edges at once: a cell is inside when an odd number of edges
-        # cross its row to the right of its centre
         x0, y0 = p[:, 0], p[:, 1]
         x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-        keep = y0 != y1
+        keep = y0 != y1  # horizontal edges cross no scanline
         x0, y0, x1, y1 = x0[keep], y0[keep], x1[keep], y1[keep]
-        lo_y, hi_y = np.minimum(y0, y1), np.maximum(y0, y1)
-        crosses = (ys[None, :] >= lo_y[:, None]) & (ys[None, :] < hi_y[:, None])  # (E, ny)
-        e, r = np.nonzero(crosses)
-        x_at = x0[e] + (ys[r] - y0[e]) * (x1[e] - x0[e]) / (y1[e] - y0[e])
-        count = np.zeros((ny, nx), dtype=np.int32)
-        # per crossing: cells of that row with a centre left of the crossing
-        first_right = np.searchsorted(xs, x_at, side="left")  # xs < x_at below this index
-        np.add.at(count, (r, np.zeros_like(r)), 1)
-        hit = first_right < nx
-        np.add.at(count, (r[hit], first_right[hit]), -1)
-        inside = (np.cumsum(count, axis=1) % 2).astype(bool)
-        out.append(inside)
+        # per edge and scanline: does the edge cross it, and where (all edges at once)
+        crosses = (ys[None, :] >= np.minimum(y0, y1)[:, None]) & (
+            ys[None, :] < np.maximum(y0, y1)[:, None])
+        x_at = x0[:, None] + (ys[None, :] - y0[:, None]) * ((x1 - x0) / (y1 - y0))[:, None]
+        left_of = (xs[None, None, :] < x_at[:, :, None]) & crosses[:, :, None]
+        out.append(np.asarray(np.count_nonzero(left_of, axis=0) % 2 == 1))
     return out
 
 
@@ -104,7 +96,9 @@ def _wrong_object_gt(ep: Episode, th: Thresholds) -> list[Finding]:
             j = _valid_polygon(gt_j.get(int(f)))
             frames.append(int(f))
             on_c.append(overlap_fraction(t, c))
-            on_j.append(overlap_fraction(t, j) if j is not None else 0.0)
+            # the jug only matters where the container is not tracked (saves half the work)
+            on_j.append(overlap_fraction(t, j) if j is not None and (
+                on_c[-1] < th.min_container_overlap_1) else 0.0)
         if not frames:
             continue
         c_arr, j_arr = np.array(on_c), np.array(on_j)

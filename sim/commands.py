@@ -5,7 +5,9 @@ Examples::
     handover simulate recordings/sample/C1/s0_fi3_fu2_b0_l0 --estimates oracle --out out/c1
     handover simulate scripted:low --out out/low            # a scripted case, exact estimates
     handover simulate REC --estimates est.npz --out out/ns --no-safe-grasp
-    handover calibrate-gripper                              # writes sim/data/gripper_effort.json
+    handover simulate REC --estimator vision --out out/v      # any registered estimator
+    handover calibrate-gripper                   # writes out/gripper_effort.json (+ PNG)
+    handover calibrate-gripper --update-committed   # rewrites sim/data/gripper_effort.json
 """
 
 from __future__ import annotations
@@ -25,20 +27,27 @@ from replay.errors import InputError
 def _simulate_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", help="recording (dataset folder, video, ROOT/C1/<stem>) "
                         "or scripted:<low|middle|covering|small_effort>")  # fmt: skip
-    parser.add_argument("--estimates", default="oracle",
-                        help="estimates .npz (replay.estimates), 'oracle' (from the recording's "
-                             "ground truth) or 'scripted' (default: oracle)")  # fmt: skip
-    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    parser.add_argument("--estimator", default=None, metavar="NAME",
+                        help="where the estimates come from: a registered estimator "
+                             "(handover.estimators: oracle, vision, csv:FILE, npz:FILE, yours; "
+                             "default oracle)")  # fmt: skip
+    parser.add_argument("--estimates", default=None, metavar="FILE|oracle",
+                        help="alias: an estimates .npz (= --estimator npz:FILE), 'oracle', or "
+                             "'scripted' for the scripted cases")  # fmt: skip
+    parser.add_argument("--out", required=True, type=Path,
+                        help="output folder (created): run.rrd, run.mcap, scores.json")
     parser.add_argument("--no-safe-grasp", action="store_true",
                         help="baseline: grasp at the centroid (the paper's 'No SG')")  # fmt: skip
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the run's random numbers, logged with it (default 0)")
     parser.add_argument("--solver-iterations", type=int, default=None,
                         help="PyBullet solver iterations (default 150, the reference)")  # fmt: skip
     parser.add_argument("--effort-model", type=Path, default=None,
                         help="effort model JSON (default sim/data/gripper_effort.json)")
     parser.add_argument("--cache-dir", type=Path, default=None,
                         help="convex decomposition cache (default ~/.cache/handover)")
-    parser.add_argument("--no-log", action="store_true", help="write only scores.json")
+    parser.add_argument("--no-log", action="store_true",
+                        help="write only scores.json (no .rrd/.mcap)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,9 +61,45 @@ class SimulateInputs:
     effort_override: float | None = None
 
 
-def resolve_inputs(recording: str, estimates: str) -> SimulateInputs:
-    """Resolve RECORDING and --estimates; InputError with one line when they don't fit."""
+def estimator_name(estimator: str | None, estimates: str | None) -> str:
+    """The registered estimator that ``--estimator`` / the ``--estimates`` alias name."""
+    if estimator is not None and estimates is not None:
+        raise InputError("--estimator and --estimates name the same thing; give one")
+    if estimator is not None:
+        return estimator
+    if estimates in (None, "oracle", "scripted"):
+        return "oracle"
+    return f"npz:{estimates}"
+
+
+@dataclasses.dataclass(frozen=True)
+class _Fixed:
+    """Estimates known up front (a scripted case's), as an estimator."""
+
+    estimates: Any  # replay.estimates.Estimates
+    source: str
+
+    def estimate(self, recording: str | Path, log: Any = None) -> Any:
+        """The fixed estimates."""
+        return self.estimates
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulateTarget:
+    """What ``simulate`` resolved RECORDING and the estimator to (estimates not yet made)."""
+
+    estimator: Any  # replay.estimator.Estimator
+    true_mass_kg: float
+    start_frame: int
+    recording_id: str
+    effort_override: float | None = None
+
+
+def resolve_target(recording: str, estimator: str, seed: int = 0) -> SimulateTarget:
+    """Resolve RECORDING and the estimator's name; InputError with one line when they
+    don't fit."""
     from replay.estimates import Estimates
+    from replay.estimator import EstimatorOptions, load_estimator
 
     if recording.startswith("scripted:"):
         from sim.scripted import CASES, scripted_case
@@ -64,10 +109,14 @@ def resolve_inputs(recording: str, estimates: str) -> SimulateInputs:
             raise InputError(f"{recording}: unknown scripted case; use one of {', '.join(CASES)}")
         case = scripted_case(name)
         est = case.estimates
-        if estimates not in ("oracle", "scripted"):
-            est = Estimates.load(estimates)
-        return SimulateInputs(est, case.true_mass_kg, 0, est.recording_id, case.effort_override)
-    from replay.dataset import GroundTruth, annotation_for, resolve_recording
+        if estimator.startswith("npz:"):
+            est = Estimates.load(estimator[4:])
+        elif estimator != "oracle":
+            raise InputError(f"--estimator {estimator}: a scripted case takes its own estimates "
+                             "or --estimates FILE")  # fmt: skip
+        return SimulateTarget(_Fixed(est, est.source), case.true_mass_kg, 0, est.recording_id,
+                              case.effort_override)  # fmt: skip
+    from replay.dataset import annotation_for, resolve_recording
 
     rec = resolve_recording(recording)
     row = annotation_for(rec)
@@ -78,66 +127,71 @@ def resolve_inputs(recording: str, estimates: str) -> SimulateInputs:
         true_mass = float(row["mass_kg"])
     except (KeyError, TypeError, ValueError):
         raise InputError(f"{rec.annotations_csv}: {rec.recording_id} has no mass_kg") from None
-    if estimates in ("oracle", "scripted"):
-        from replay.oracle import oracle_estimates
-
-        est = oracle_estimates(rec.recording_id, GroundTruth.load(rec.ground_truth, masks=False),
-                               row)  # fmt: skip
-    else:
-        est = Estimates.load(estimates)
-        if est.recording_id and est.recording_id != rec.recording_id:
-            raise InputError(f"{estimates}: estimates of {est.recording_id}, not of "
-                             f"{rec.recording_id}; pass the matching file")  # fmt: skip
+    impl = load_estimator(estimator, EstimatorOptions(seed=seed, progress=sys.stderr.isatty()))
     start = row.get("handover_start_frame", 0)
     start_frame = int(start) if isinstance(start, int | float) and math.isfinite(start) else 0
-    return SimulateInputs(est, true_mass, max(start_frame, 0), rec.recording_id)
+    return SimulateTarget(impl, true_mass, max(start_frame, 0), rec.recording_id)
 
 
-def simulate_to_dir(
-    inputs: SimulateInputs,
-    out: Path,
-    safe_grasp: bool = True,
-    seed: int = 0,
-    formats: tuple[str, ...] = ("rrd", "mcap"),
-    solver_iterations: int | None = None,
-    effort_model: Path | None = None,
-    cache_dir: Path | None = None,
-    extra_metadata: dict[str, Any] | None = None,
-) -> dict[str, Any]:
-    """Simulate one handover into ``out`` (run.rrd, run.mcap, scores.json); returns the
-    scores document. ``extra_metadata`` is merged into the log's ``meta/run`` record."""
+def resolve_inputs(recording: str, estimates: str) -> SimulateInputs:
+    """Resolve RECORDING and ``--estimates`` (FILE, oracle, scripted) to the estimates,
+    without a log; InputError with one line when they don't fit."""
+    target = resolve_target(recording, estimator_name(None, estimates))
+    est = _estimate(target, recording, None)
+    return SimulateInputs(est, target.true_mass_kg, target.start_frame, target.recording_id,
+                          target.effort_override)  # fmt: skip
+
+
+def _estimate(target: SimulateTarget, recording: str, log: Any) -> Any:
+    est = target.estimator.estimate(recording, log)
+    if est.recording_id and not recording.startswith("scripted:") \
+            and est.recording_id != target.recording_id:
+        raise InputError(f"--estimator: {target.estimator.source} gave estimates of "
+                         f"{est.recording_id}, not of {target.recording_id}")  # fmt: skip
+    return est
+
+
+def _simulate(args: argparse.Namespace) -> int:
     from replay.dataset import atomic_write_bytes
+    from replay.files import output_dir
     from replay.log import RunLog
-    from sim.effort import load_effort_model
-    from sim.episode import EpisodeConfig, run_episode
+
+    output_dir(args.out, "--out")  # a file or an unwritable place: say so before simulating
+    recording = str(args.recording)
+    inputs = resolve_target(recording, estimator_name(args.estimator, args.estimates),
+                            int(args.seed))  # fmt: skip
+    from sim.episode import EpisodeConfig, run_episode  # pybullet: after the input checks
 
     cfg = EpisodeConfig(
-        safe_grasp=safe_grasp,
-        seed=int(seed),
+        safe_grasp=not args.no_safe_grasp,
+        seed=int(args.seed),
         start_frame=inputs.start_frame,
         effort_override=inputs.effort_override,
-        effort_model_path=effort_model,
-        cache_dir=cache_dir,
-        **({"solver_iterations": solver_iterations} if solver_iterations else {}),
+        effort_model_path=args.effort_model,
+        cache_dir=args.cache_dir,
+        **({"solver_iterations": args.solver_iterations} if args.solver_iterations else {}),
     )
     config = {k: (str(v) if isinstance(v, Path) else v)
               for k, v in dataclasses.asdict(cfg).items()}  # fmt: skip
-    model = load_effort_model(effort_model)
+    from sim.effort import load_effort_model
+
+    model = load_effort_model(args.effort_model)
     metadata = {
         "config": config,
-        "source": inputs.estimates.source,
+        "source": inputs.estimator.source,
         "command": "simulate",
         "effort_model": {"a": model.a, "b": model.b, "r2": model.r2, "source": model.source},
         "true_mass_kg": inputs.true_mass_kg,
-        **(extra_metadata or {}),
     }
-    out = Path(out)
+    out = Path(args.out)
+    formats = () if args.no_log else ("rrd", "mcap")
     with RunLog(out, stem="run", recording_id=inputs.recording_id, metadata=metadata,
-                seed=int(seed), formats=formats) as log:  # fmt: skip
-        result = run_episode(inputs.estimates, inputs.true_mass_kg, cfg, log)
+                seed=int(args.seed), formats=formats) as log:  # fmt: skip
+        estimates = _estimate(inputs, recording, log)
+        result = run_episode(estimates, inputs.true_mass_kg, cfg, log)
     doc = {
         "recording_id": inputs.recording_id,
-        "source": inputs.estimates.source,
+        "source": estimates.source,
         "safe_grasp": cfg.safe_grasp,
         "outcome": result.outcome,
         "scores": {k: (None if math.isnan(v) else v) for k, v in result.scores.items()},
@@ -148,30 +202,23 @@ def simulate_to_dir(
         "seed": cfg.seed,
     }  # fmt: skip
     atomic_write_bytes(out / "scores.json", (json.dumps(doc, indent=1) + "\n").encode())
-    return doc
-
-
-def _simulate(args: argparse.Namespace) -> int:
-    inputs = resolve_inputs(str(args.recording), str(args.estimates))
-    out = Path(args.out)
-    doc = simulate_to_dir(
-        inputs, out, safe_grasp=not args.no_safe_grasp, seed=int(args.seed),
-        formats=() if args.no_log else ("rrd", "mcap"),
-        solver_iterations=args.solver_iterations, effort_model=args.effort_model,
-        cache_dir=args.cache_dir,
-    )  # fmt: skip
-    s = {k: (math.nan if v is None else v) for k, v in doc["scores"].items()}
-    print(f"{inputs.recording_id}: {doc['outcome']}  psi_h={s['human_safety_1']:.3f} "
+    s = result.scores
+    print(f"{inputs.recording_id}: {result.outcome}  psi_h={s['human_safety_1']:.3f} "
           f"psi_f={s['object_safety_1']:.3f} psi_f_measured={s['object_safety_measured_1']:.3f} "
           f"delivery={s['delivery_1']:.3f}  -> {out}")  # fmt: skip
     return 0
 
 
 def _calibrate_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=None,
-                        help="JSON to write (default sim/data/gripper_effort.json; PNG beside)")
-    parser.add_argument("--n", type=int, default=25, help="number of efforts in [0.01, 1.25]")
-    parser.add_argument("--solver-iterations", type=int, default=150)
+    parser.add_argument("--out", type=Path, default=Path("out/gripper_effort.json"),
+                        help="JSON to write, PNG beside")
+    parser.add_argument("--update-committed", action="store_true",
+                        help="write the committed model sim/data/gripper_effort.json instead "
+                             "(what every simulation uses)")
+    parser.add_argument("--n", type=int, default=25,
+                        help="number of efforts in [0.01, 1.25]")
+    parser.add_argument("--solver-iterations", type=int, default=150,
+                        help="PyBullet solver iterations")
 
 
 def _calibrate(args: argparse.Namespace) -> int:
@@ -180,8 +227,15 @@ def _calibrate(args: argparse.Namespace) -> int:
 
     if args.n < 3:
         raise InputError(f"--n {args.n}: need at least 3 efforts to fit a line")
+    if args.solver_iterations < 1:
+        raise InputError(f"--solver-iterations {args.solver_iterations}: must be >= 1")
+    path = DEFAULT_MODEL_PATH if args.update_committed else Path(args.out)
+    from replay.files import output_dir
+
+    output_dir(path.parent, "--out")
+    if path.is_dir():
+        raise InputError(f"--out {path}: is a folder; give the JSON file to write")
     cal = calibrate(int(args.n), int(args.solver_iterations), progress=sys.stderr.isatty())
-    path = Path(args.out) if args.out is not None else DEFAULT_MODEL_PATH
     png = write_calibration(cal, path)
     print(f"ours : a = {cal.a:.3f}  b = {cal.b:.4f} N  R^2 = {cal.r2:.5f}")
     print(f"paper: a = {PAPER_A:.3f}  b = {PAPER_B:.4f} N")
