@@ -20,15 +20,20 @@ from typing import Any
 
 from replay.cli import Command
 from replay.commands._batch import progress_wanted
+from replay.log.live import add_live_args, live_config
 
 
 def perception_args(p: argparse.ArgumentParser) -> None:
     """The vision baseline's options (shared by perceive, run, demo, evaluate)."""
     p.add_argument("--masks", choices=("tracker", "gt"), default="tracker",
                    help="container masks: the tracker (default) or ground truth")  # fmt: skip
-    p.add_argument("--hands", choices=("auto", "openpose", "synthetic", "none"), default="auto",
-                   help="hand keypoints: OpenPose JSON beside the recording, the synthetic "
-                        "ground truth, none; auto = OpenPose when present, else synthetic")
+    p.add_argument("--mask-refine", choices=("none", "guided", "grabcut"), default="none",
+                   help="refinement of LoDE's full-resolution masks at the container's edges")
+    p.add_argument("--hands", choices=("auto", "openpose", "mediapipe", "synthetic", "none"),
+                   default="auto",
+                   help="2D hand keypoints: OpenPose JSON, the real detector (MediaPipe models), "
+                        "the synthetic detector model on ground truth, or none; auto = OpenPose "
+                        "when present, synthetic on our renders, else mediapipe")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of the run's random numbers")
     p.add_argument("--max-frames", type=int, default=None,
                    help="perceive only the first N frames (default: all)")
@@ -46,7 +51,7 @@ def perception_config(args: argparse.Namespace) -> Any:
     return PerceptionConfig(
         masks=args.masks, hands=args.hands, seed=args.seed, max_frames=args.max_frames,
         segmentation_weights=args.segmentation_weights, filling_weights=args.filling_weights,
-        filling_every=max(1, args.filling_every),
+        filling_every=max(1, args.filling_every), mask_refine=args.mask_refine,
     )  # fmt: skip
 
 
@@ -68,6 +73,7 @@ def _perceive_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("recording", help="dataset folder, a video of the recording, or ROOT/C1/<stem>")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     perception_args(p)
+    add_live_args(p)
 
 
 def _perceive_run(args: argparse.Namespace) -> int:
@@ -78,7 +84,8 @@ def _perceive_run(args: argparse.Namespace) -> int:
 
     formats = () if args.no_log else ("rrd", "mcap")
     res, path = perceive_to_dir(args.recording, args.out, perception_config(args), formats=formats,
-                                progress=progress_wanted(args.no_progress))  # fmt: skip
+                                progress=progress_wanted(args.no_progress),
+                                live=live_config(args))  # fmt: skip
     print(f"{res.estimates.recording_id}: {summary(res.estimates)}")
     print(f"wrote {path}" + ("" if args.no_log else f" and {args.out}/perception.rrd/.mcap"))
     return 0

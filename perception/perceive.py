@@ -44,6 +44,8 @@ from perception.hands import (
     filter_hands,
     hand_frames,
     hand_poses,
+    handover_start_frame,
+    holding_hand,
     quaternion_from_matrix,
     read_keypoints_3d,
     read_openpose_dir,
@@ -51,6 +53,7 @@ from perception.hands import (
     triangulate_hands,
 )
 from perception.kalman import filter_track
+from perception.mediapipe_hands import HandDetectorConfig
 from perception.recording import Recording, iter_frames
 from perception.triangulation import triangulate
 from replay.containers import CONTAINERS, DENSITY_G_PER_ML, parse_filling_class
@@ -66,7 +69,9 @@ class PerceptionConfig:
     """Parameters of one perception run."""
 
     masks: str = "tracker"  # "tracker" | "gt" (oracle masks from the ground truth)
-    hands: str = "auto"  # "auto" | "openpose" | "synthetic" | "none"
+    hands: str = "auto"  # "auto" | "openpose" | "mediapipe" | "synthetic" | "none"
+    hand_detector: HandDetectorConfig = dataclasses.field(default_factory=HandDetectorConfig)
+    hands_in_parallel: bool = True  # real detector in a worker thread beside the segmenter
     seed: int = 0
     lode_runs: int = 5  # LoDE estimates fused (median by width), hands clear of the container
     lode_max_runs: int = 12  # at most this many LoDE runs while looking for clear frames
@@ -78,6 +83,7 @@ class PerceptionConfig:
     fine_boxes: bool = True  # tracked boxes from the upsampled probability, not the 1/4 mask
     fine_container_only: bool = True  # ... of the container class (not container + jug)
     fine_threshold: float = 0.4  # of the full-resolution masks (chosen on a dev set, benchmarks)
+    mask_refine: str = "none"  # LoDE's masks: "none" | "guided" | "grabcut" (perception.refine)
     centroid_gate_px: float = 25.0  # reprojection gate of the box-centre triangulation
     holding_distance_m: float = 0.15  # a hand this close to the centroid holds it
     filling: bool = True
@@ -122,26 +128,56 @@ def recording_rng(recording_id: str, seed: int) -> np.random.Generator:
     return np.random.default_rng([seed, zlib.crc32(recording_id.encode())])
 
 
+HAND_SOURCES = ("auto", "openpose", "mediapipe", "synthetic", "none")
+
+
+def hand_source(rec: Recording, mode: str) -> str:
+    """Where a run's 2D hand keypoints come from: ``mode`` itself, or for ``"auto"``
+    OpenPose JSON when the recording has it, the synthetic detector model on a recording
+    made by our generator (it has ground-truth hand projections), else the real detector
+    (``"mediapipe"``)."""
+    if mode not in HAND_SOURCES:
+        from replay.errors import InputError
+
+        raise InputError(f"--hands {mode}: not one of {', '.join(HAND_SOURCES)}")
+    if mode != "auto":
+        return mode
+    if all(d is not None for d in rec.keypoint_dirs):
+        return "openpose"
+    if rec.ground_truth_path is not None:
+        return "synthetic"
+    return "mediapipe"
+
+
 def keypoints_2d(rec: Recording, config: PerceptionConfig, n: int) -> tuple[FloatArray, str]:
-    """2D hand keypoints (T, 2 views, 2 hands, 21, 3) and where they came from."""
+    """2D hand keypoints (T, 2 views, 2 hands, 21, 3) and where they came from. For the
+    real detector (``"mediapipe"``) the array comes back empty: the runner fills it frame
+    by frame from the images."""
     empty = np.full((n, 2, 2, N_HAND_KEYPOINTS, 3), np.nan)
     empty[..., 2] = 0.0
-    mode = config.hands
-    have_openpose = all(d is not None for d in rec.keypoint_dirs)
-    if mode == "openpose" or (mode == "auto" and have_openpose):
+    mode = hand_source(rec, config.hands)
+    if mode == "openpose":
+        if not all(d is not None for d in rec.keypoint_dirs):
+            from replay.errors import InputError
+
+            raise InputError(f"{rec.recording_id}: --hands openpose needs OpenPose JSON "
+                             "folders beside the videos")  # fmt: skip
         views = [read_openpose_dir(d, n) for d in rec.keypoint_dirs if d is not None]
-        if len(views) == 2:
-            return np.stack(views, axis=1), "openpose"
-    if mode in ("synthetic", "auto") and rec.ground_truth_path is not None:
+        return np.stack(views, axis=1), "openpose"
+    if mode == "synthetic":
         gt = rec.ground_truth(masks=False)
-        assert gt is not None
+        if gt is None:
+            from replay.errors import InputError
+
+            raise InputError(f"{rec.recording_id}: --hands synthetic needs a ground-truth "
+                             "file (our synthetic recordings)")  # fmt: skip
         det = synthetic_detections(
             gt.hands_px[:n], gt.hands_visible[:n], recording_rng(rec.recording_id, config.seed)
         )
         out = empty.copy()
         out[: len(det)] = det
         return out, "synthetic"
-    return empty, "none"
+    return empty, mode
 
 
 def box_centre_px(box: FloatArray) -> FloatArray:
@@ -265,24 +301,62 @@ def _perceive(
     on_frame: Callable[[FrameTrace, NDArray[np.uint8], NDArray[np.uint8]], None] | None,
     progress: bool,
 ) -> PerceptionResult:
-    from perception.filling.fusion import INITIAL, fuse
-
     n = rec.n_frames if c.max_frames is None else min(rec.n_frames, c.max_frames)
     kp2d, kp_source = keypoints_2d(rec, c, n)
     p1, p2 = (cal.projection for cal in rec.calibrations)
+    stereo = None
+    if kp_source == "mediapipe":
+        from perception.mediapipe_hands import HandModels, StereoHands
+
+        models = HandModels(threads=c.hand_detector.threads,
+                            landmark_model=c.hand_detector.landmark_model)  # fmt: skip
+        stereo = StereoHands(models, (p1, p2), c.hand_detector)
     classifier = _load_classifier(c.filling_weights) if c.filling else None
     masker = _Masker(rec, c)
-    traces: list[FrameTrace] = []
-    shape = (rec.height_px, rec.width_px)
-    lode_runs: list[tuple[int, lode_mod.LodeResult, FloatArray, bool]] = []
-    prev = INITIAL.copy()
     frames = iter_frames(rec, stop=n)
     if progress:
         from tqdm import tqdm
 
         frames = tqdm(frames, total=n, desc=f"perceive {rec.recording_id}", unit="frame")
+    pool = None
+    if stereo is not None and c.hands_in_parallel:
+        from concurrent.futures import ThreadPoolExecutor
+
+        pool = ThreadPoolExecutor(1, thread_name_prefix="hands")
+    try:
+        return _frame_loop(rec, c, kp2d, kp_source, stereo, pool, frames, (p1, p2),
+                           classifier, masker, on_frame)  # fmt: skip
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _frame_loop(
+    rec: Recording, c: PerceptionConfig, kp2d: FloatArray, kp_source: str, stereo: Any,
+    pool: Any, frames: Any, projs: tuple[FloatArray, FloatArray], classifier: Any,
+    masker: _Masker,
+    on_frame: Callable[[FrameTrace, NDArray[np.uint8], NDArray[np.uint8]], None] | None,
+) -> PerceptionResult:  # fmt: skip
+    """The per-frame pass. With a real detector in ``pool`` (its models release the GIL),
+    frame f's hands are found while the segmenter works on frame f; the container
+    tracker, which uses hands only to score where a container may start, then gets
+    frame f − 1's hands (deterministic either way: each stage runs in frame order)."""
+    from perception.filling.fusion import INITIAL, fuse
+
+    p1, p2 = projs
+    traces: list[FrameTrace] = []
+    shape = (rec.height_px, rec.width_px)
+    lode_runs: list[tuple[int, lode_mod.LodeResult, FloatArray, bool]] = []
+    prev = INITIAL.copy()
     for f, img1, img2 in frames:
-        boxes, masks, lost, reinit, scores, scale = masker.step(f, (img1, img2), kp2d[f])
+        hands_kp = kp2d[f]
+        if stereo is not None:
+            if pool is not None:
+                job = pool.submit(stereo.step, img1, img2)
+                hands_kp = kp2d[f - 1] if f > 0 else kp2d[f]
+            else:
+                kp2d[f] = hands_kp = stereo.step(img1, img2)
+        boxes, masks, lost, reinit, scores, scale = masker.step(f, (img1, img2), hands_kp)
         views = np.full((2, N_CLASSES), np.nan)
         if f % c.filling_every == 0:
             have = [v for v in range(2) if not lost[v] and _box_area(boxes[v]) >= MIN_CROP_PX]
@@ -292,6 +366,8 @@ def _perceive(
                 imgs = (img1, img2)
                 views[have] = classifier.predict([square_crop(imgs[v], boxes[v]) for v in have])
             prev = fuse(prev, views[0], views[1])
+        if stereo is not None and pool is not None:
+            kp2d[f] = job.result()
         tr = FrameTrace(f, boxes, masks, scale, lost, reinit, scores, views, prev.copy())
         traces.append(tr)
         due = not lode_runs or f - lode_runs[-1][0] >= c.lode_every
@@ -300,7 +376,7 @@ def _perceive(
         if more and due and _lode_candidates(tr, c, shape):
             clear = hands_clear_of_box(kp2d[f], boxes)
             cen = triangulate(p1, p2, box_centre_px(boxes[0]), box_centre_px(boxes[1]))
-            (m1, m2), s = masker.fine_masks(masks, scale, shape)
+            (m1, m2), s = masker.fine_masks(masks, scale, shape, (img1, img2))
             if m1 is not None and m2 is not None:
                 occ = hand_occluders(kp2d[f], m1.shape, s) if c.lode_occlusion else None
                 res = lode_mod.estimate(
@@ -310,7 +386,10 @@ def _perceive(
                     lode_runs.append((f, res, cen, clear))
         if on_frame is not None:
             on_frame(tr, img1, img2)
-    return _finish(rec, c, traces, kp2d, kp_source, lode_runs, (p1, p2), classifier is not None)
+    res = _finish(rec, c, traces, kp2d, kp_source, lode_runs, (p1, p2), classifier is not None)
+    if stereo is not None:
+        res.estimates.extra["hand_detector"] = stereo.counts()
+    return res
 
 
 def _load_classifier(path: str | None) -> Any:
@@ -349,6 +428,7 @@ class _Masker:
         self.fine_boxes = config.fine_boxes
         self.container_only = config.fine_container_only
         self.threshold = config.fine_threshold
+        self.refine = config.mask_refine
         self.shape = (rec.height_px, rec.width_px)
 
     def step(
@@ -386,13 +466,26 @@ class _Masker:
         )  # fmt: skip
 
     def fine_masks(
-        self, masks: list[NDArray[np.bool_] | None], scale: int, shape: tuple[int, int]
+        self, masks: list[NDArray[np.bool_] | None], scale: int, shape: tuple[int, int],
+        imgs: tuple[NDArray[np.uint8], NDArray[np.uint8]] | None = None,
     ) -> tuple[list[NDArray[np.bool_] | None], int]:
         """Full-resolution masks for LoDE: the segmenter's object probability upsampled
-        bilinearly and thresholded (``fine_threshold``) inside the dilated tracked mask."""
+        bilinearly and thresholded (``fine_threshold``) inside the dilated tracked mask;
+        with the frames ``imgs`` and ``mask_refine`` set, refined at the container's
+        edges instead (:func:`perception.refine.refine`, container probability)."""
         if self.mode == "gt" or scale == 1:
             return masks, scale
         import cv2
+
+        if imgs is not None and self.refine != "none" and self.container_only:
+            from perception.refine import refine
+
+            refined: list[NDArray[np.bool_] | None] = []
+            for v, m in enumerate(masks):
+                r = None if m is None else refine(self.refine, imgs[v], self._segs[v].probs,
+                                                  m, scale, self.threshold)
+                refined.append(r if r is not None and r.any() else None)
+            return refined, 1
 
         out: list[NDArray[np.bool_] | None] = []
         h, w = shape
@@ -454,6 +547,8 @@ def _finish(
         hands_raw = triangulate_hands(kp2d[:, 0], kp2d[:, 1], p1, p2)
     hands = filter_hands(hands_raw) if n else hands_raw
     orientation = container_orientation(centroid, hands, c.holding_distance_m)
+    holder = holding_hand(centroid, hands, c.holding_distance_m) if n else np.zeros(0, int)
+    seen_2d = np.isfinite(kp2d[..., 0]).any(axis=(2, 3)) if n else np.zeros((0, 2), bool)
     fused = np.stack([t.filling_fused for t in traces]) if n else np.zeros((0, N_CLASSES))
     # One decision per recording: the fused status averaged over the end of the recording
     # (the per-frame status reacts within frames; the content is settled once pouring ends).
@@ -487,6 +582,10 @@ def _finish(
         extra={
             "masks": c.masks,
             "hands_source": kp_source,
+            "hands_found_frames": [int(seen_2d[:, v].sum()) for v in range(2)],
+            "hands_3d_frames": int(np.isfinite(hands_raw[..., 0]).any(axis=(1, 2)).sum()),
+            "holding_hand": holder.tolist(),
+            "handover_start_frame": handover_start_frame(centroid, holder) if n else -1,
             "lode_frame": lode_frame,
             "lode_runs": len(lode_runs),
             "lode_clear_runs": int(sum(r[3] for r in lode_runs)),

@@ -27,6 +27,7 @@ from perception.recording import Recording, codec_for_log, open_recording
 from replay import schema
 from replay.containers import CONTAINERS, parse_ccm_name
 from replay.log import RunLog
+from replay.log.live import LiveConfig
 from replay.schema import SIDES, VIEWS, Mesh
 from replay.video_packets import iter_packets
 
@@ -129,6 +130,17 @@ class _Logger:
 
     def finish(self, res: PerceptionResult) -> None:
         log, est = self.log, res.estimates
+        ex = est.extra
+        if hands_warning(est) is not None:
+            log.event("hands_not_found", frame=0, level="warn",
+                      source=ex.get("hands_source"), n_frames=est.n_frames,
+                      frames_with_hands_per_view=ex.get("hands_found_frames"),
+                      frames_with_3d_hands=ex.get("hands_3d_frames"))  # fmt: skip
+        start = int(ex.get("handover_start_frame", -1))
+        if start >= 0:
+            side = SIDES[int(ex["holding_hand"][start])]
+            log.event("phase", frame=start, stage="perception", what="handover_start",
+                      hand=side)  # fmt: skip
         for f in range(est.n_frames):
             for v, view in enumerate(VIEWS):
                 for s, side in enumerate(SIDES):
@@ -162,6 +174,18 @@ class _Logger:
                   mass_kg=_num(est.mass_kg))  # fmt: skip
 
 
+def hands_warning(est: Any) -> str | None:
+    """One line when the run's hand source found no hand in 3D in any frame (ψ_h then has
+    no hand to measure); None otherwise or when hands were not asked for."""
+    ex = est.extra
+    if ex.get("hands_source") in (None, "none") or ex.get("hands_3d_frames", 1) > 0:
+        return None
+    per_view = ex.get("hands_found_frames", [0, 0])
+    return (f"{est.recording_id}: no hand found in 3D in any of {est.n_frames} frames "
+            f"(hands source {ex.get('hands_source')}; frames with a hand per view: "
+            f"{per_view[0]}, {per_view[1]}): the simulated person has no hands")  # fmt: skip
+
+
 def _num(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
@@ -174,11 +198,13 @@ def perceive_to_dir(
     stem: str = "perception",
     progress: bool = True,
     log: RunLog | None = None,
+    live: LiveConfig | None = None,
 ) -> tuple[PerceptionResult, Path]:
     """Perceive one recording, save ``estimates.npz`` in ``out_dir`` and log every stage.
 
     With ``log`` given, logs into it (and leaves it open) instead of opening
-    ``<out_dir>/<stem>.rrd/.mcap``. Returns (result, path of estimates.npz).
+    ``<out_dir>/<stem>.rrd/.mcap`` (streamed live too with ``live``). Returns (result,
+    path of estimates.npz).
     """
     c = config or PerceptionConfig()
     rec = open_recording(recording)
@@ -187,9 +213,10 @@ def perceive_to_dir(
     if log is None:
         meta = {"source": "vision", "config": _config_dict(c), "stage": "perception"}
         log = RunLog(out, stem=stem, recording_id=rec.recording_id, metadata=meta,
-                     seed=c.seed, formats=formats)  # fmt: skip
+                     seed=c.seed, formats=formats, live=live)  # fmt: skip
     try:
-        res = perceive_logged(rec, c, log if formats or not own else None, progress)
+        logging = formats or not own or live is not None
+        res = perceive_logged(rec, c, log if logging else None, progress)
     finally:
         if own:
             log.close()
@@ -216,6 +243,9 @@ def perceive_logged(
     res = perceive(rec, c, on_frame=logger.frame if logger else None, progress=progress)
     if logger is not None:
         logger.finish(res)
+    warning = hands_warning(res.estimates)
+    if warning is not None:
+        print(f"warning: {warning}", file=sys.stderr)
     return res
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -30,11 +31,13 @@ def true_mass_kg(rec: Any) -> float:
 def run_recording(
     recording: str | Path, out: Path, config: Any, safe_grasp: bool = True,
     progress: bool = True, formats: tuple[str, ...] = ("rrd", "mcap"), estimator: str = "vision",
+    live: Any = None,
 ) -> dict[str, Any]:  # fmt: skip
     """Estimate (``estimator``, a registered name; ``config`` the PerceptionConfig of the
     vision baseline) + simulate one recording into ``out`` (run.rrd, run.mcap with the
     estimator's stages and the simulation, estimates.npz, scores.json); returns the scores
-    document."""
+    document. ``live``: a :class:`replay.log.live.LiveConfig` to watch the run while it is
+    written."""
     from perception.recording import open_recording
     from replay.dataset import atomic_write_bytes
     from replay.errors import InputError
@@ -51,25 +54,32 @@ def run_recording(
         raise InputError(f"{source}: no annotation row for {rec.recording_id}; the true mass is "
                          "needed to score the handover: add the row, or use `handover perceive`")
     row = rec.annotation or {}
-    start = (
-        int(row["handover_start_frame"]) if isinstance(row.get("handover_start_frame"), int) else 0
-    )
+    annotated = isinstance(row.get("handover_start_frame"), int)
+    start = int(row["handover_start_frame"]) if annotated else 0
     cfg = EpisodeConfig(safe_grasp=safe_grasp, seed=config.seed, start_frame=start)
     mass = true_mass_kg(rec)
     meta = {"source": impl.source, "stage": "run", "safe_grasp": safe_grasp,
             "perception": {"masks": config.masks, "hands": config.hands}}  # fmt: skip
     with RunLog(out, stem="run", recording_id=rec.recording_id, metadata=meta,
-                seed=config.seed, formats=formats) as log:  # fmt: skip
+                seed=config.seed, formats=formats, live=live) as log:  # fmt: skip
         est = impl.estimate(recording, log)
         if est.recording_id and est.recording_id != rec.recording_id:
             raise InputError(f"--estimator {estimator}: estimates of {est.recording_id}, "
                              f"not of {rec.recording_id}")  # fmt: skip
         est_path = est.save(out / "estimates.npz")
+        start_source = "annotation" if annotated else "none"
+        guess = est.extra.get("handover_start_frame")
+        if not annotated and isinstance(guess, int) and guess >= 0:
+            # no annotation (a real recording as it comes): the estimator's own start frame
+            cfg = dataclasses.replace(cfg, start_frame=guess)
+            start_source = "estimated"
         result = run_episode(est, mass if math.isfinite(mass) else 0.0, cfg, log)
     doc = {
         "recording_id": rec.recording_id,
         "source": est.source,
         "outcome": result.outcome,
+        "handover_start_frame": cfg.start_frame,
+        "handover_start_source": start_source,
         "scores": {k: (v if math.isfinite(v) else None) for k, v in result.scores.items()},
         "estimates": str(est_path),
         "logs": [str(p) for p in log.paths.values()],
