@@ -11,7 +11,7 @@ CORE := .venv-core
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[all,dev]'
+	$(BIN)/pip install --quiet -e '.[all,dev,ray]'
 	touch $@
 
 # The MediaPipe hand models (Apache-2.0): extracted from the pinned mediapipe wheel,
