@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+_add_reduce = np.add.reduce  # np.sum without its Python wrapper (the same ufunc reduction)
 
 
 def matmul(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -34,8 +35,8 @@ def matmul(a: FloatArray, b: FloatArray) -> FloatArray:
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     if b.ndim == 1:
-        return np.sum(a * b[None, :], axis=1)
-    return np.sum(a[:, :, None] * b[None, :, :], axis=1)
+        return _add_reduce(a * b[None, :], axis=1)
+    return _add_reduce(a[:, :, None] * b[None, :, :], axis=1)
 
 
 def rows_matmul(points: FloatArray, m: FloatArray) -> FloatArray:
@@ -45,7 +46,7 @@ def rows_matmul(points: FloatArray, m: FloatArray) -> FloatArray:
 
 def dot(u: FloatArray, v: FloatArray) -> float:
     """Inner product of two vectors of the same length."""
-    return float(np.sum(np.asarray(u, dtype=np.float64) * np.asarray(v, dtype=np.float64)))
+    return float(_add_reduce(np.asarray(u, dtype=np.float64) * np.asarray(v, dtype=np.float64)))
 
 
 def norm(v: FloatArray) -> float:
