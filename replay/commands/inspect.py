@@ -25,7 +25,7 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def summarize(path: str, allow_truncated: bool = False) -> dict[str, Any]:
     """A JSON-able summary of a log: metadata and, per entity, kind, rows, frames and seconds."""
-    from replay.episode import read_episode
+    from replay.log import read_episode
 
     ep = read_episode(path, include_heavy=True, allow_truncated=allow_truncated)
     entities = []

@@ -14,18 +14,21 @@ Writing (see :mod:`replay.log.api`)::
 
 ``formats=()`` keeps the API and writes nothing (to measure logging overhead).
 
-Reading (see :mod:`replay.episode`): ``read_episode(path, entities=None,
-include_heavy=False, allow_truncated=False)`` gives the same
+Reading (see :mod:`replay.log.read`; the model is :mod:`replay.episode`):
+``read_episode(path, entities=None, include_heavy=False, allow_truncated=False)`` gives the same
 :class:`~replay.episode.Episode` from a ``.rrd`` or an ``.mcap`` — exactly the
 values logged (float64 in both files), rows ordered by sim time.
 
 Modules: ``api`` (RunLog), ``validate`` (checks per Kind), ``rerun_sink`` /
-``blueprint``, ``mcap_sink`` / ``mcap_wire``, ``read_rrd``, ``read_mcap`` /
-``mcap_index`` (an MCAP's summary and indexed messages), ``read_common``,
-``encoding`` (exact text encodings shared by sinks and readers).
+``blueprint``, ``mcap_sink`` / ``mcap_wire``, ``read`` (read_episode), ``read_rrd``,
+``read_mcap`` / ``mcap_index`` (an MCAP's summary and indexed messages),
+``read_common``, ``encoding`` (exact text encodings) and ``keys`` (magic bytes, key
+and component names); sinks and readers share only ``keys``, ``encoding`` and
+``validate``, and never import each other (tests/test_import_cycles.py).
 """
 
-from replay.episode import Channel, Episode, read_episode
+from replay.episode import Channel, Episode
 from replay.log.api import RunLog
+from replay.log.read import read_episode
 
 __all__ = ["Channel", "Episode", "RunLog", "read_episode"]

@@ -17,14 +17,6 @@ import numpy as np
 from replay.log.validate import nan_to_none, none_to_nan
 from replay.schema import Calibration, Entity, Event, Kind, Mesh, Timeline
 
-MCAP_METADATA_NAME = "handover"
-"""Name of the MCAP metadata record that marks a file as ours."""
-RRD_APP_ID = "handover"
-COMPONENT_PREFIX = "Handover"
-"""Archetype name of the extra Rerun components: ``Handover:entity`` (static
-descriptor JSON), ``Handover:values`` (float64 row, flattened) and
-``Handover:json`` (exact JSON of a MESH / CALIBRATION value)."""
-
 
 def dumps(obj: object) -> str:
     """Deterministic compact JSON (sorted keys, no NaN)."""

@@ -24,8 +24,8 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, ChunkIndex, Metadata
 from numpy.lib.stride_tricks import sliding_window_view
 
-from replay.episode import MCAP_MAGIC
 from replay.errors import LogReadError
+from replay.log.keys import MCAP_MAGIC
 
 _FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary_start, summary_offset_start, crc
 _RECORD = struct.Struct("<BQ")  # opcode, length

@@ -49,20 +49,22 @@ from mcap_protobuf.schema import build_file_descriptor_set
 
 from replay import schema
 from replay.log import mcap_wire as wire
-from replay.log.encoding import MCAP_METADATA_NAME, dumps, entity_to_json, event_to_text
+from replay.log.encoding import dumps, entity_to_json, event_to_text
+from replay.log.keys import (
+    CODEC_KEY,
+    COMPANION_KEY,
+    ENTITY_KEY,
+    EXACT_HEX_KEY,
+    EXACT_HEX_PREFIX,
+    JSON_SCHEMA_NAME,
+    MCAP_METADATA_NAME,
+    VALUES_KEY,
+    WORLD_FRAME,
+    WORLD_FROM_CAMERA_KEY,
+)
 from replay.log.validate import image_format, nan_to_none
 from replay.schema import Calibration, Entity, Event, Kind, Mesh
 
-VALUES_KEY = "handover.values_f64le_b64"
-EXACT_HEX_KEY = "exact_f64le_hex"
-"""First property of every VECTOR message: the row as little-endian float64, hex."""
-EXACT_HEX_PREFIX = ('{"' + EXACT_HEX_KEY + '":"').encode()
-"""How every VECTOR message starts; the hex (16 characters per value) follows."""
-ENTITY_KEY = "handover.entity"
-COMPANION_KEY = "handover.companion"
-CODEC_KEY = "handover.codec"
-WORLD_FROM_CAMERA_KEY = "handover.world_from_camera"
-WORLD_FRAME = "world"
 CHUNK_SIZE = 4 * 1024 * 1024
 LIGHT, BULK, HEAVY = 0, 1, 2
 """Chunk groups: each flush writes the light (scalars, text, poses), bulk (clouds,
@@ -90,7 +92,6 @@ PROTO_OF_KIND: dict[Kind, Any] = {
     Kind.TEXT: Log,
     Kind.EVENT: Log,
 }
-JSON_SCHEMA_NAME = {Kind.VECTOR: "handover.Vector", Kind.RECORD: "handover.Record"}
 _LOG_LEVEL = {"debug": Log.DEBUG, "info": Log.INFO, "warn": Log.WARNING, "error": Log.ERROR}
 _XYZ_FIELDS = [
     PackedElementField(name=n, offset=8 * i, type=PackedElementField.FLOAT64)

@@ -36,9 +36,17 @@ from mcap.records import Message, Metadata
 from mcap.stream_reader import StreamReader
 from numpy.lib.stride_tricks import sliding_window_view
 
-from replay.episode import Channel, Episode, Rows, build_channel
+from replay.episode import Channel, Episode
 from replay.errors import LogReadError
-from replay.log.encoding import MCAP_METADATA_NAME, entity_from_json, event_from_text
+from replay.log.encoding import entity_from_json, event_from_text
+from replay.log.keys import (
+    CODEC_KEY,
+    ENTITY_KEY,
+    EXACT_HEX_PREFIX,
+    MCAP_METADATA_NAME,
+    VALUES_KEY,
+    WORLD_FROM_CAMERA_KEY,
+)
 from replay.log.mcap_index import (
     Located,
     check_data_crc,
@@ -47,14 +55,7 @@ from replay.log.mcap_index import (
     read_metadata,
     summary_start,
 )
-from replay.log.mcap_sink import (
-    CODEC_KEY,
-    ENTITY_KEY,
-    EXACT_HEX_PREFIX,
-    VALUES_KEY,
-    WORLD_FROM_CAMERA_KEY,
-)
-from replay.log.read_common import check_header, read_hint, select
+from replay.log.read_common import Rows, build_channel, check_header, read_hint, select
 from replay.log.validate import none_to_nan
 from replay.schema import META_RUN, Calibration, Entity, Event, Kind, Mesh
 
@@ -64,7 +65,7 @@ _LEVEL = {Log.DEBUG: "debug", Log.INFO: "info", Log.WARNING: "warn", Log.ERROR: 
 def read_mcap(
     path: Path, wanted: set[str] | None, include_heavy: bool, allow_truncated: bool
 ) -> Episode:
-    """See :func:`replay.episode.read_episode`."""
+    """See :func:`replay.log.read.read_episode`."""
     summary = summary_start(path)
     if summary is not None and include_heavy:
         check_data_crc(path, summary[0])  # everything is read anyway: check every byte

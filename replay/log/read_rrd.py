@@ -23,10 +23,11 @@ import pyarrow as pa
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from replay.episode import Channel, Episode, Rows, build_channel
+from replay.episode import Channel, Episode
 from replay.errors import LogReadError
 from replay.log.encoding import entity_from_json, event_from_text, value_from_json
-from replay.log.read_common import check_header, read_hint, select
+from replay.log.keys import ENTITY_COMPONENT, JSON_COMPONENT, VALUES_COMPONENT
+from replay.log.read_common import Rows, build_channel, check_header, read_hint, select
 from replay.schema import HEAVY_KINDS, META_RUN, Entity, Kind, Timeline
 
 _HEADER_BYTES = 12
@@ -43,13 +44,13 @@ COMPONENT_OF_KIND: dict[Kind, tuple[str, ...]] = {
     Kind.RECORD: ("TextDocument:text",),
     Kind.VIDEO: ("VideoStream:sample",),
     Kind.IMAGE: ("EncodedImage:blob",),
-    Kind.MESH: ("Handover:json",),
-    Kind.CALIBRATION: ("Handover:json",),
+    Kind.MESH: (JSON_COMPONENT,),
+    Kind.CALIBRATION: (JSON_COMPONENT,),
 }
 
 
 LIGHT_COMPONENTS = {c for kind, names in COMPONENT_OF_KIND.items() if kind not in HEAVY_KINDS
-                    for c in names} | {"Handover:values", "Handover:entity",
+                    for c in names} | {VALUES_COMPONENT, ENTITY_COMPONENT,
                                        "VideoStream:codec"}  # fmt: skip
 HEAVY_COMPONENTS = {c for kind in HEAVY_KINDS for c in COMPONENT_OF_KIND[kind]}
 
@@ -112,7 +113,7 @@ def _prefix_file(path: Path, n_bytes: int) -> Iterator[Path]:
 def read_rrd(
     path: Path, wanted: set[str] | None, include_heavy: bool, allow_truncated: bool
 ) -> Episode:
-    """See :func:`replay.episode.read_episode`."""
+    """See :func:`replay.log.read.read_episode`."""
     complete, footer = scan_messages(path)
     if footer:
         return _read(path, path, True, wanted, include_heavy, truncated=False)
@@ -209,7 +210,7 @@ def _merged(batches: list[pa.RecordBatch]) -> list[pa.RecordBatch]:
 
 
 def _components(kind: Kind) -> tuple[str, ...]:
-    return COMPONENT_OF_KIND.get(kind, ("Handover:values",))
+    return COMPONENT_OF_KIND.get(kind, (VALUES_COMPONENT,))
 
 
 def _col(rb: pa.RecordBatch, name: str) -> Any:
@@ -222,7 +223,7 @@ def _static(
 ) -> tuple[dict[str, Entity], dict[str, Rows], dict[str, dict[str, str]]]:
     entities: dict[str, Entity] = {}
     for rb in batches:
-        col = _col(rb, "Handover:entity")
+        col = _col(rb, ENTITY_COMPONENT)
         if col is not None:
             for item in col.to_pylist():
                 if item:

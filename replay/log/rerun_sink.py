@@ -25,14 +25,8 @@ import rerun as rr
 
 from replay import schema
 from replay.log.blueprint import default_blueprint
-from replay.log.encoding import (
-    COMPONENT_PREFIX,
-    RRD_APP_ID,
-    dumps,
-    entity_to_json,
-    event_to_text,
-    value_to_json,
-)
+from replay.log.encoding import dumps, entity_to_json, event_to_text, value_to_json
+from replay.log.keys import COMPONENT_PREFIX, RRD_APP_ID
 from replay.log.validate import image_format
 from replay.schema import Calibration, Entity, Event, Kind, Mesh
 

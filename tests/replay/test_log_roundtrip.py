@@ -153,7 +153,7 @@ def test_mcap_vector_numbers_and_exact_hex_agree(sample) -> None:
 
     from mcap.reader import make_reader
 
-    from replay.log.mcap_sink import ENTITY_KEY, EXACT_HEX_KEY
+    from replay.log.keys import ENTITY_KEY, EXACT_HEX_KEY
 
     out, _ = sample
     n = 0
@@ -179,7 +179,7 @@ def test_mcap_vectors_without_exact_hex_read_the_same(sample, tmp_path) -> None:
     from mcap.reader import make_reader
     from mcap.writer import Writer
 
-    from replay.log.mcap_sink import EXACT_HEX_KEY
+    from replay.log.keys import EXACT_HEX_KEY
 
     out, _ = sample
     plain = tmp_path / "plain.mcap"

@@ -8,7 +8,8 @@ import re
 import pytest
 
 from replay import schema
-from replay.log.mcap_sink import JSON_SCHEMA_NAME, PROTO_OF_KIND
+from replay.log.keys import JSON_SCHEMA_NAME
+from replay.log.mcap_sink import PROTO_OF_KIND
 from replay.log.read_rrd import COMPONENT_OF_KIND
 from replay.log.validate import ARRAY_COLUMNS
 
