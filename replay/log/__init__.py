@@ -20,7 +20,8 @@ Reading (see :mod:`replay.log.read`; the model is :mod:`replay.episode`):
 values logged (float64 in both files), rows ordered by sim time.
 
 Modules: ``api`` (RunLog), ``validate`` (checks per Kind), ``rerun_sink`` /
-``blueprint``, ``mcap_sink`` / ``mcap_wire``, ``read`` (read_episode), ``read_rrd``,
+``blueprint``, ``mcap_sink`` / ``mcap_wire``, ``read`` (read_episode), ``read_rrd`` /
+``rrd_framing`` (a killed writer's complete prefix),
 ``read_mcap`` / ``mcap_index`` (an MCAP's summary and indexed messages),
 ``read_common``, ``encoding`` (exact text encodings) and ``keys`` (magic bytes, key
 and component names); sinks and readers share only ``keys``, ``encoding`` and

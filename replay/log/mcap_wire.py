@@ -5,19 +5,79 @@ scenes, 2D keypoints) are written straight in protobuf wire format with
 ``struct``/numpy instead of building thousands of message objects; the
 bytes decode with the stock Foxglove classes (the tests and
 ``tests.logcheck.check_mcap`` decode every message with them).
-:class:`FastWriter` appends messages to the current chunk without the
-per-message record objects of ``mcap.writer.Writer`` (mcap 1.6, pinned).
+
+:class:`FastWriter` is the one place that uses private internals of a
+library: ``mcap.writer.Writer``'s name-mangled statistics, chunk builder,
+chunk size, compression and chunk finaliser (mcap :data:`VERIFIED_FOR`,
+pinned in pyproject.toml). It appends a message to the current chunk
+without the per-message ``Message`` record object and index bookkeeping of
+the public ``add_message``, and picks the compression per chunk (lz4 for
+light and bulk chunks, none for already-encoded media), which the public API
+cannot (one compression per writer). Why not the public API: measured with
+``benchmarks/bench_log_internals.py`` (7 alternating pairs in one process,
+load average 14-23 on 2 cores, 2026-12-17), writing the issue-#2 episode's
+``.mcap`` through ``add_message`` + ``flush`` costs 1.135x the wall time
+(median of per-pair ratios, 0.425 s against 0.366 s) and 1.215x the CPU:
+more than the 10 % the logging benchmark may lose. The files read back the
+same either way.
+
+So that a different mcap cannot write wrong files silently, importing this
+module checks the installed version and the attributes used
+(:func:`check_mcap_internals`) and raises :class:`RuntimeError` naming what
+changed; ``tests/replay/test_mcap_wire.py`` also checks that the bytes
+:class:`FastWriter` writes equal those of the public writer.
 """
 
 from __future__ import annotations
 
+import io
 import struct
+from importlib.metadata import version
 from typing import Any
 
 import numpy as np
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
+
+VERIFIED_FOR = "1.6.0"
+"""The mcap version whose ``Writer`` internals :class:`FastWriter` was checked against."""
+_WRITER_ATTRIBUTES = ("_Writer__statistics", "_Writer__chunk_builder", "_Writer__chunk_size",
+                      "_Writer__compression")  # fmt: skip
+_STATISTICS_FIELDS = ("message_count", "message_start_time", "message_end_time",
+                      "channel_message_counts")  # fmt: skip
+_CHUNK_FIELDS = ("num_messages", "message_start_time", "message_end_time", "message_indices",
+                 "record_writer")  # fmt: skip
+_RECORD_WRITER_METHODS = ("start_record", "write2", "write4", "write", "finish_record")
+
+
+def check_mcap_internals(installed: str | None = None) -> None:
+    """RuntimeError unless the installed mcap (or ``installed``) is :data:`VERIFIED_FOR` and
+    a ``Writer`` has the private attributes :class:`FastWriter` uses."""
+    found = installed if installed is not None else version("mcap")
+    fix = (f"install mcap=={VERIFIED_FOR} (pinned in pyproject.toml), or re-check "
+           "replay/log/mcap_wire.py's FastWriter against it (tests/replay/test_mcap_wire.py) "
+           "and update VERIFIED_FOR")  # fmt: skip
+    if found != VERIFIED_FOR:
+        raise RuntimeError(f"mcap {found} is installed but replay.log.mcap_wire uses private "
+                           f"internals of mcap {VERIFIED_FOR}; {fix}")  # fmt: skip
+    writer = Writer(io.BytesIO(), chunk_size=1024, compression=CompressionType.NONE)
+    missing = [a for a in _WRITER_ATTRIBUTES if not hasattr(writer, a)]
+    missing += [a for a in ("_Writer__finalize_chunk",) if not callable(getattr(writer, a, None))]
+    if not missing:
+        stats = getattr(writer, "_Writer__statistics")  # noqa: B009 - a mangled name
+        chunk = getattr(writer, "_Writer__chunk_builder")  # noqa: B009
+        missing += [f"Statistics.{f}" for f in _STATISTICS_FIELDS if not hasattr(stats, f)]
+        missing += [f"ChunkBuilder.{f}" for f in _CHUNK_FIELDS if not hasattr(chunk, f)]
+        record_writer = getattr(chunk, "record_writer", None)
+        missing += [f"RecordBuilder.{m}" for m in (*_RECORD_WRITER_METHODS, "_buffer")
+                    if not hasattr(record_writer, m)]  # fmt: skip
+    if missing:
+        raise RuntimeError(f"mcap {found}: Writer lacks {', '.join(missing)}, which "
+                           f"replay.log.mcap_wire.FastWriter uses; {fix}")  # fmt: skip
+
+
+check_mcap_internals()
 
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log, publish
 _MESSAGE_OPCODE = 0x05

@@ -1,9 +1,11 @@
 """Read a ``.rrd`` written by :class:`replay.log.rerun_sink.RerunSink` into an Episode.
 
-Uses ``rerun.chunk.RrdReader``: with a footer, the lazy store (its manifest
-lets the filters skip chunks, so images are never decoded unless asked
-for); without one (writer killed), the file's complete messages are copied
-to a temporary file and streamed. Values come from the exact components
+Uses ``rerun.chunk.RrdReader`` (public API only): a complete file opens as
+the lazy store (its footer's manifest lets the filters skip chunks, so
+images are never decoded unless asked for). A file Rerun will not open so
+(writer killed: no footer, the last message cut off) has its complete
+messages found by :mod:`replay.log.rrd_framing`, the one module that knows
+the file layout, copied to a temporary file and streamed. Values come from the exact components
 (``Scalars``, ``Handover:values``, ``Handover:json``, text and blobs).
 """
 
@@ -11,7 +13,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import struct
 import tempfile
 import warnings
 from collections.abc import Iterator
@@ -28,12 +29,9 @@ from replay.errors import LogReadError
 from replay.log.encoding import entity_from_json, event_from_text, value_from_json
 from replay.log.keys import ENTITY_COMPONENT, JSON_COMPONENT, VALUES_COMPONENT
 from replay.log.read_common import Rows, build_channel, check_header, read_hint, select
+from replay.log.rrd_framing import complete_prefix
 from replay.schema import HEAVY_KINDS, META_RUN, Entity, Kind, Timeline
 
-_HEADER_BYTES = 12
-_TRAILER_BYTES = 32
-_KIND_END = 0
-_KNOWN_KINDS = {0, 1, 2, 3}
 _ROW_ID = "rerun.controls.RowId"
 _CODECS = {int(rr.VideoCodec.AV1.value): "av1", int(rr.VideoCodec.H264.value): "h264"}
 
@@ -53,44 +51,6 @@ LIGHT_COMPONENTS = {c for kind, names in COMPONENT_OF_KIND.items() if kind not i
                     for c in names} | {VALUES_COMPONENT, ENTITY_COMPONENT,
                                        "VideoStream:codec"}  # fmt: skip
 HEAVY_COMPONENTS = {c for kind in HEAVY_KINDS for c in COMPONENT_OF_KIND[kind]}
-
-
-def scan_messages(path: Path) -> tuple[int, bool]:
-    """Walk the RRD framing: (bytes of complete messages, whether the end/footer is there).
-
-    Raises LogReadError when the framing is not an RRD's (corrupt bytes).
-    """
-    size = path.stat().st_size
-    if size < _HEADER_BYTES:
-        raise LogReadError(f"{path}: {size} bytes, too short for an .rrd header; file is truncated")
-    with path.open("rb") as fh:
-        if size >= _HEADER_BYTES + 16 + _TRAILER_BYTES:
-            # Fast path for a complete file: a sane first message and a trailer that points
-            # at the end message (its manifest is CRC-checked by rerun when opened).
-            fh.seek(_HEADER_BYTES)
-            kind, length = struct.unpack("<QQ", fh.read(16))
-            fh.seek(size - _TRAILER_BYTES)
-            trailer = fh.read(_TRAILER_BYTES)
-            footer_at, footer_len = struct.unpack_from("<QQ", trailer)
-            if (kind in _KNOWN_KINDS and _HEADER_BYTES + 16 + length <= size
-                    and trailer[20:28] == b"RRF2FOOT"
-                    and _HEADER_BYTES + 16 <= footer_at == size - _TRAILER_BYTES - footer_len):
-                fh.seek(footer_at - 16)
-                end_kind, end_len = struct.unpack("<QQ", fh.read(16))
-                if end_kind == _KIND_END and end_len == footer_len:
-                    return size - _TRAILER_BYTES, True
-        off = _HEADER_BYTES
-        while off + 16 <= size:
-            fh.seek(off)
-            kind, length = struct.unpack("<QQ", fh.read(16))
-            if kind not in _KNOWN_KINDS:
-                raise LogReadError(f"{path}: corrupt .rrd (bad message header at byte {off})")
-            if off + 16 + length > size:
-                break
-            off += 16 + length
-            if kind == _KIND_END:
-                return off, off + _TRAILER_BYTES <= size
-    return off, False
 
 
 @contextlib.contextmanager
@@ -114,33 +74,51 @@ def read_rrd(
     path: Path, wanted: set[str] | None, include_heavy: bool, allow_truncated: bool
 ) -> Episode:
     """See :func:`replay.log.read.read_episode`."""
-    complete, footer = scan_messages(path)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            stream = RrdReader(path).store().stream()  # the footer's manifest: complete
+    except Exception as exc:  # noqa: BLE001 - killed writer, legacy or corrupt: see below
+        return _read_incomplete(path, wanted, include_heavy, allow_truncated, exc)
+    return _read(path, stream, wanted, include_heavy, truncated=False)
+
+
+def _read_incomplete(
+    path: Path, wanted: set[str] | None, include_heavy: bool, allow_truncated: bool,
+    error: Exception,
+) -> Episode:
+    """A file Rerun would not open as complete: a killed writer's (no footer, maybe a cut
+    message) or a corrupt one (framing, or a footer Rerun refused)."""
+    complete, footer = complete_prefix(path)
     if footer:
-        return _read(path, path, True, wanted, include_heavy, truncated=False)
+        msg = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise LogReadError(f"{path}: corrupt .rrd ({msg[:200]})") from None
     if not allow_truncated:
         raise LogReadError(f"{path}: truncated .rrd (no footer: the writer was killed?); "
                            f"{read_hint()}")  # fmt: skip
     with _prefix_file(path, complete) as tmp:
-        return _read(path, tmp, False, wanted, include_heavy, truncated=True)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                stream = RrdReader(tmp).stream()
+        except Exception as exc:  # noqa: BLE001 - sound framing, but no store begun in it
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise LogReadError(f"{path}: truncated .rrd with no complete run metadata; nothing "
+                               f"readable was written before the writer died ({msg[:120]})"
+                               ) from None  # fmt: skip
+        return _read(path, stream, wanted, include_heavy, truncated=True)
 
 
 def _read(
     path: Path,
-    source: Path,
-    footer: bool,
+    source_stream: Any,
     wanted: set[str] | None,
     include_heavy: bool,
     truncated: bool,
 ) -> Episode:
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            reader = RrdReader(source)
-            store = reader.store() if footer else None
-
         # One pass: exact-value components only (heavy blobs only when they may be wanted),
         # restricted to the wanted paths (+ meta/run) when given.
-        source_stream = store.stream() if store is not None else reader.stream()
         if wanted is None:
             components = LIGHT_COMPONENTS | (HEAVY_COMPONENTS if include_heavy else set())
             source_stream = source_stream.filter(components=sorted(components))

@@ -105,7 +105,13 @@ def test_corrupt_rrd_framing_and_payload(good: Path, tmp_path: Path) -> None:
     framing[12:20] = b"\xff" * 8  # first message header
     path = tmp_path / "framing.rrd"
     path.write_bytes(bytes(framing))
-    _one_line_error(path, "corrupt .rrd")
+    # a complete file is read through its footer's manifest (message offsets), so the
+    # header is never looked at and the values are exactly the logged ones ...
+    ep = read_episode(path)
+    assert np.array_equal(ep.channels["robot/joints"].values[:, 0], np.arange(320))
+    # ... a file without its footer is read by walking the framing: corrupt
+    path.write_bytes(bytes(framing[: len(framing) * 2 // 3]))
+    _one_line_error(path, "corrupt .rrd", allow_truncated=True)
     tail = bytearray(data)
     i = len(tail) - 200  # inside the footer manifest (CRC-checked by rerun)
     tail[i : i + 32] = bytes(b ^ 0x5A for b in tail[i : i + 32])
