@@ -21,7 +21,7 @@ demo: $(BIN)/.installed
 
 lint: $(BIN)/.installed
 	$(BIN)/ruff check replay pipeline perception sim tests benchmarks
-	$(BIN)/mypy replay
+	$(BIN)/mypy replay sim perception pipeline
 	$(BIN)/lint-imports
 
 test: lint system-deps

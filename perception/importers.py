@@ -142,7 +142,8 @@ def _class_probs(row: dict[str, Any]) -> np.ndarray | None:
             p[FILLING_CLASSES.index(f"{name}50")] = tp[ti] * lp[1]
             p[FILLING_CLASSES.index(f"{name}90")] = tp[ti] * lp[2]
         if p.sum() > 0:
-            return p / p.sum()
+            probs: np.ndarray = p / p.sum()
+            return probs
     if math.isfinite(t) and math.isfinite(lv):
         label = filling_class(FILLING_TYPES[int(t)], FILLING_LEVELS[int(lv)])
         if int(t) == 0 or int(lv) == 0:

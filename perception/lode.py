@@ -102,7 +102,8 @@ def _inside(mask: BoolArray, u: NDArray[np.float32], v: NDArray[np.float32]) -> 
         ok = (u >= -0.5) & (v >= -0.5) & (u < w - 0.5) & (v < h - 0.5)
     ui = np.where(ok, u + 0.5, 0).astype(np.intp)
     vi = np.where(ok, v + 0.5, 0).astype(np.intp)
-    return ok & mask.ravel()[vi * w + ui]
+    inside: BoolArray = ok & mask.ravel()[vi * w + ui]
+    return inside
 
 
 def _cos_sin(n: int) -> FloatArray:
@@ -128,8 +129,8 @@ def _circle_pixels(
     zz = np.broadcast_to(np.asarray(z, float), r.shape)
     out = []
     for p in projs:
-        bz = ax[..., 0:1] * p[:, 0] + ax[..., 1:2] * p[:, 1] + zz[..., None] * p[:, 2] + p[:, 3]
-        bz = bz.astype(np.float32)[..., None, :]  # (..., 1, 3)
+        b64 = ax[..., 0:1] * p[:, 0] + ax[..., 1:2] * p[:, 1] + zz[..., None] * p[:, 2] + p[:, 3]
+        bz = b64.astype(np.float32)[..., None, :]  # (..., 1, 3)
         ring = (cos_sin @ p[:, :2].T).astype(np.float32)  # (A, 3)
         hw = bz[..., 2] + rr * ring[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -162,7 +163,7 @@ def _circle_inside(
 ) -> BoolArray:
     """Whether all points of each circle fall inside the masks, in both views."""
     a, b = _circle_points_on(masks, projs, axis_xy, z, r, cos_sin)
-    out: BoolArray = a.all(axis=-1) & b.all(axis=-1)
+    out: BoolArray = np.asarray(a.all(axis=-1) & b.all(axis=-1))  # an array even for 1-D
     return out
 
 
@@ -330,7 +331,7 @@ def estimate(
         cs = _cos_sin(c.n_angles)
         thin = np.full(n, c.r_min_m)
         live = _circle_inside((mask1, mask2), (p1, p2), axis, z, thin, cs)
-        rough = _extent(live * c.r_min_m, n // 2, c.dz_m, np.inf)
+        rough = _extent(live.astype(np.float64) * c.r_min_m, n // 2, c.dz_m, np.inf)
         if rough is not None:
             a, b = rough
             sample = np.unique(np.linspace(a + (b - a) // 10, b - (b - a) // 10, 12).astype(int))

@@ -43,12 +43,13 @@ def _read_masks(paths: tuple[Path | None, Path | None], imgs: list[NDArray[np.ui
     """Both binary PNGs of ``--{what}1/2`` (each the size of its image), or None."""
     import cv2
 
-    if (paths[0] is None) != (paths[1] is None):
+    first, second = paths
+    if (first is None) != (second is None):
         raise InputError(f"--{what}1/--{what}2: give both or neither")
-    if paths[0] is None or paths[1] is None:
+    if first is None or second is None:
         return None
     out = []
-    for path, im in zip(paths, imgs, strict=True):
+    for path, im in zip((first, second), imgs, strict=True):
         m = _read_image(path, cv2.IMREAD_GRAYSCALE) > 127
         if m.shape != im.shape[:2]:
             raise InputError(f"{path}: {what} size {m.shape[::-1]} differs from its image")

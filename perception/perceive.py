@@ -376,9 +376,9 @@ class _Masker:
         if self.fine_boxes:
             # boxes from the sub-pixel (bilinear) mask: 1/scale quantisation would cost ~mm
             fine, _ = self.fine_masks(masks, int(res[0].scale), self.shape)
-            for v, m in enumerate(fine):
-                if m is not None:
-                    rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+            for v, fm in enumerate(fine):
+                if fm is not None:
+                    rows, cols = np.flatnonzero(fm.any(axis=1)), np.flatnonzero(fm.any(axis=0))
                     boxes[v] = [cols[0], rows[0], cols[-1] + 1, rows[-1] + 1]
         return (
             boxes, masks, (res[0].lost, res[1].lost), (res[0].reinitialised, res[1].reinitialised),

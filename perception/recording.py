@@ -23,9 +23,9 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -188,7 +188,7 @@ def open_recording(arg: str | os.PathLike[str]) -> Recording:
     )
 
 
-def _decode(path: Path, threads: int) -> Iterator[NDArray[np.uint8]]:
+def _decode(path: Path, threads: int) -> Generator[NDArray[np.uint8], None, None]:
     import av
 
     with av.open(str(path)) as box:
@@ -196,7 +196,8 @@ def _decode(path: Path, threads: int) -> Iterator[NDArray[np.uint8]]:
         stream.thread_type = "AUTO"
         stream.codec_context.thread_count = threads
         for frame in box.decode(stream):
-            yield frame.to_ndarray(format="bgr24")
+            # PyAV types to_ndarray for every format; bgr24 is uint8
+            yield cast(NDArray[np.uint8], frame.to_ndarray(format="bgr24"))
 
 
 def iter_frames(

@@ -153,7 +153,8 @@ class SegNet(nn.Module):
         up = nn.functional.interpolate(e3, size=e2.shape[2:], mode="nearest")
         d2 = self.dec2(torch.cat([up, e2], 1))
         up = nn.functional.interpolate(d2, size=e1.shape[2:], mode="nearest")
-        return self.head(self.dec1(torch.cat([up, e1], 1)))
+        logits: torch.Tensor = self.head(self.dec1(torch.cat([up, e1], 1)))
+        return logits
 
 
 def downscale(frame_bgr: NDArray[np.uint8], scale: int = SCALE) -> NDArray[np.uint8]:

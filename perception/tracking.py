@@ -118,10 +118,11 @@ def shift_mask(mask: NDArray[np.bool_], dx: float, dy: float) -> NDArray[np.bool
     dx, dy = int(round(dx)), int(round(dy))
     if dx == 0 and dy == 0:
         return mask
-    m = np.float32([[1, 0, dx], [0, 1, dy]])
+    m = np.array([[1, 0, dx], [0, 1, dy]], np.float32)
     out = cv2.warpAffine(mask.astype(np.uint8), m, (mask.shape[1], mask.shape[0]),
                          flags=cv2.INTER_NEAREST, borderValue=0)
-    return out.astype(bool)
+    shifted: NDArray[np.bool_] = np.asarray(out).astype(bool)
+    return shifted
 
 
 def merge_parts(main: Candidate, candidates: tuple[Candidate, ...],

@@ -105,7 +105,7 @@ def mesh_from_profile(profile_m: FloatArray, sections: int = 24) -> trimesh.Trim
             faces.append([a + j, a + j2, b + j2])
             faces.append([a + j, b + j2, b + j])
     mesh = trimesh.Trimesh(verts, np.asarray(faces, np.int64), process=True)
-    trimesh.repair.fix_normals(mesh)
+    trimesh.repair.fix_normals(mesh)  # type: ignore[no-untyped-call]  # trimesh: untyped
     return mesh
 
 
@@ -157,9 +157,11 @@ def convex_parts(mesh: trimesh.Trimesh, cache_dir: Path | None = None) -> Convex
     import io
 
     buf = io.BytesIO()
-    arrays = {f"v{i}": v for i, (v, _) in enumerate(parts)}
+    arrays: dict[str, NDArray[np.float64] | NDArray[np.int64]] = {
+        f"v{i}": v for i, (v, _) in enumerate(parts)}
     arrays.update({f"f{i}": f for i, (_, f) in enumerate(parts)})
-    np.savez_compressed(buf, n=np.array(len(parts)), **arrays)
+    # numpy's stub lets **kwds fill allow_pickle (bool); these are all arrays
+    np.savez_compressed(buf, n=np.array(len(parts)), **arrays)  # type: ignore[arg-type]
     atomic_write_bytes(path, buf.getvalue())
     info = {"parts": len(parts), "faces": len(mesh.faces)}
     atomic_write_bytes(path.with_suffix(".json"), json.dumps(info).encode())

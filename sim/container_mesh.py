@@ -45,7 +45,7 @@ def revolve(z_m: FloatArray, r_m: FloatArray, sections: int = 48) -> trimesh.Tri
             if b[j] != b[j2]:
                 faces.append([int(a[j]), int(b[j2]), int(b[j])])
     mesh = trimesh.Trimesh(np.concatenate(vertices), np.array(faces, np.int64), process=True)
-    trimesh.repair.fix_normals(mesh)
+    trimesh.repair.fix_normals(mesh)  # type: ignore[no-untyped-call]  # trimesh: untyped
     return mesh
 
 

@@ -73,11 +73,12 @@ def _finish(
     log.log(schema.DELIVERY, [st.alpha, st.beta], step=st.step)
     log.log(schema.SCORES, result.as_array(), step=st.step)
     log.log(schema.OUTCOME, st.outcome, step=st.step)
-    detail: dict[str, object] = {"outcome": st.outcome}
     if st.outcome == "not_executed" and st.ik_blocked_grasp:
-        detail["reason"] = (f"the arm could not follow the approach path "
-                            f"(IK residual up to {st.ik_worst_m * 100:.1f} cm)")
-    log.event("outcome", step=st.step, **detail)
+        log.event("outcome", step=st.step, outcome=st.outcome,
+                  reason=(f"the arm could not follow the approach path "
+                          f"(IK residual up to {st.ik_worst_m * 100:.1f} cm)"))  # fmt: skip
+    else:
+        log.event("outcome", step=st.step, outcome=st.outcome)
     st.events.append("outcome")
     return EpisodeResult(st.outcome, meas, scores, st.step, tuple(st.events))
 

@@ -78,13 +78,14 @@ def grip_pose(
     d = _unit(np.array([float(approach[0]), float(approach[1]), 0.0]))
     up = np.array([0.0, 0.0, 1.0])
     # Fingers of a right hand (palm facing d, index on top) point to d x up.
-    t = np.cross(d, up) * (1.0 if side == "right" else -1.0)
+    t: FloatArray = np.cross(d, up) * (1.0 if side == "right" else -1.0)
     ring_r = radius_m + FINGER_THICKNESS_M * scale  # keypoints sit on this circle
 
     def on_circle(angle: float, z: float, rr: float = ring_r) -> FloatArray:
         # angle 0 = the side of the object facing the hand (direction -d); positive towards t
         radial = -d * np.cos(angle) + t * np.sin(angle)
-        return axis + radial * rr + up * z
+        point: FloatArray = axis + radial * rr + up * z
+        return point
 
     kp = np.zeros((N_HAND_KEYPOINTS, 3))
     # Knuckles slightly past the contact point in the curl direction; the palm is tangent at 0.

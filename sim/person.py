@@ -35,7 +35,8 @@ def hold_last_valid(values: FloatArray) -> FloatArray:
     idx = np.where(ok, np.arange(v.shape[0]), -1)
     idx = np.maximum.accumulate(idx)
     idx[idx < 0] = int(np.argmax(ok))
-    return v[idx].copy()
+    filled: FloatArray = v[idx]  # fancy indexing: a new array
+    return filled
 
 
 def hold_keypoints(hands_m: FloatArray) -> FloatArray:

@@ -33,9 +33,12 @@ def matmul(a: FloatArray, b: FloatArray) -> FloatArray:
     """``a @ b`` for a matrix ``a`` (m, k) and a matrix (k, n) or vector (k,) ``b``."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
+    product: FloatArray
     if b.ndim == 1:
-        return np.sum(a * b[None, :], axis=1)
-    return np.sum(a[:, :, None] * b[None, :, :], axis=1)
+        product = np.sum(a * b[None, :], axis=1)
+    else:
+        product = np.sum(a[:, :, None] * b[None, :, :], axis=1)
+    return product
 
 
 def rows_matmul(points: FloatArray, m: FloatArray) -> FloatArray:

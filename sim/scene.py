@@ -234,7 +234,7 @@ def _table(client: int, centre_xy: tuple[float, float], half_xy: tuple[float, fl
     )
     p.setCollisionFilterGroupMask(body, -1, G_TABLE, G_ROBOT | G_CONTAINER, physicsClientId=client)
     p.changeDynamics(body, -1, lateralFriction=0.8, physicsClientId=client)
-    return body
+    return int(body)  # pybullet is untyped: its body ids are ints
 
 
 def build_scene(config: SceneConfig, urdf_dir: Path | None = None) -> Scene:

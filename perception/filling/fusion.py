@@ -74,7 +74,8 @@ def _clean(p: FloatArray | None, name: str) -> FloatArray | None:
     if not np.all(np.isfinite(arr)):
         return None  # no prediction in this view (no crop, lost track)
     arr = np.clip(arr, FLOOR, None)
-    return arr / arr.sum()
+    probs: NDArray[np.float64] = arr / arr.sum()
+    return probs
 
 
 def fuse(

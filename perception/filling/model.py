@@ -30,8 +30,8 @@ DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "models" / "filling.pt"
 FORMAT = "handover.filling/1"
 
 
-def square_crop(frame_bgr: NDArray[np.uint8], box_px: Sequence[float], margin: float = 0.15,
-                size: int = CROP_PX) -> NDArray[np.uint8]:
+def square_crop(frame_bgr: NDArray[np.uint8], box_px: Sequence[float] | NDArray[np.float64],
+                margin: float = 0.15, size: int = CROP_PX) -> NDArray[np.uint8]:
     """Square crop around ``box_px`` (x0, y0, x1, y1 px) enlarged by ``margin`` per side,
     zero-padded at the image border and resized to ``size`` × ``size`` (uint8 BGR)."""
     x0, y0, x1, y1 = (float(v) for v in box_px)
@@ -69,7 +69,8 @@ class FillingNet(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Logits (N, 8) of a float batch (N, 3, CROP_PX, CROP_PX) in [0, 1], BGR order."""
         f = self.features(x)
-        return self.head(f.mean(dim=(2, 3)))
+        logits: torch.Tensor = self.head(f.mean(dim=(2, 3)))
+        return logits
 
 
 def to_tensor(crops_bgr: Sequence[NDArray[np.uint8]], size: int = CROP_PX) -> torch.Tensor:

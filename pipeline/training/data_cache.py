@@ -29,6 +29,7 @@ def cached_arrays(folder: Path | None, key: str, make: Callable[[], Arrays]) -> 
             return {name: d[name] for name in d.files}
     arrays = make()
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
+    # numpy's stub lets **kwds fill allow_pickle (bool); these are all arrays
+    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]
     atomic_write_bytes(path, buf.getvalue())
     return arrays

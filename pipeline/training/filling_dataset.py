@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterator
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -118,7 +119,8 @@ def read_video_bgr(path: Path) -> Iterator[NDArray[np.uint8]]:
 
     with av.open(str(path)) as container:
         for frame in container.decode(video=0):
-            yield frame.to_ndarray(format="bgr24")
+            # PyAV types to_ndarray for every format; bgr24 is uint8
+            yield cast(NDArray[np.uint8], frame.to_ndarray(format="bgr24"))
 
 
 def recording_crops(root: Path, every: int = 3, seed: int = 0, progress: bool = True,

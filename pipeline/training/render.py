@@ -23,6 +23,7 @@ import dataclasses
 import tempfile
 from pathlib import Path
 from types import TracebackType
+from typing import cast
 
 import cv2
 import numpy as np
@@ -134,7 +135,7 @@ class MiniScene:
         if texture is not None:
             pb.changeVisualShape(body, -1, textureUniqueId=texture, physicsClientId=self.client)
         self._bodies.append(body)
-        return body
+        return int(body)  # pybullet is untyped: its body ids are ints
 
     def _clear(self) -> None:
         for b in self._bodies:
@@ -192,9 +193,9 @@ class MiniScene:
             gz = rng.uniform(0.2, 0.8) * shape.height_m
             r = float(shape.outer_radius_at(gz)) + 0.009
             a0 = rng.uniform(0, 2 * np.pi)
-            for k in range(4):
-                a = a0 + 0.5 * k
-                pos = base + [r * np.cos(a), r * np.sin(a), gz - 0.018 * k]
+            for finger in range(4):
+                a = a0 + 0.5 * finger
+                pos = base + [r * np.cos(a), r * np.sin(a), gz - 0.018 * finger]
                 orn = pb.getQuaternionFromEuler([0, np.pi / 2, a + np.pi / 2])
                 b = pb.createMultiBody(0, baseVisualShapeIndex=self._finger_shape,
                                        basePosition=list(pos), baseOrientation=orn,
@@ -243,5 +244,6 @@ class MiniScene:
         labels[container] = SEG_CONTAINER
         noise = rng.normal(0, 2.5, img.shape)
         img = np.clip(img.astype(np.float32) + noise, 0, 255).astype(np.uint8)
-        img = cv2.GaussianBlur(img, (3, 3), rng.uniform(0.3, 0.9))
+        # cv2's stub returns MatLike; a blurred uint8 image is uint8
+        img = cast(NDArray[np.uint8], cv2.GaussianBlur(img, (3, 3), rng.uniform(0.3, 0.9)))
         return img, labels

@@ -23,6 +23,7 @@ from __future__ import annotations
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,8 +31,13 @@ from tqdm import tqdm
 
 from perception.filling.model import CROP_PX, square_crop
 from pipeline.training.filling_dataset import CropSet, _plan, box_of, jitter_box
+from replay.calibration import CameraCalibration
 from replay.containers import CONTAINERS, filling_class
 from replay.schema import FILLING_CLASSES
+
+if TYPE_CHECKING:  # the simulator is imported when a scene is rendered
+    from sim.synth.motion import Motion
+    from sim.synth.scene import SceneBodies
 
 FULL_W, FULL_H = 1280, 720
 
@@ -56,15 +62,15 @@ def _scenes(n_scenes: int, seed: int, containers: tuple[str, ...]
         yield cid, ft, lv, 1 + (i // 8) % 2, np.random.default_rng([seed, i])
 
 
-def _window_camera(cam: object, centre_m: NDArray[np.float64], scale: float, size: int,
-                   rng: np.random.Generator) -> object:
+def _window_camera(cam: CameraCalibration, centre_m: NDArray[np.float64], scale: float,
+                   size: int, rng: np.random.Generator) -> CameraCalibration:
     """A camera rendering a ``size``² window of ``cam``'s view (at ``scale`` of its
     resolution) centred near the projection of ``centre_m``."""
     from replay.calibration import from_extrinsics
     from sim.synth.cameras import crop_intrinsics, intrinsics
 
     k = intrinsics(int(FULL_W * scale), int(FULL_H * scale))
-    cfw = cam.camera_from_world  # type: ignore[attr-defined]
+    cfw = cam.camera_from_world
     pc = cfw[:3, :3] @ centre_m + cfw[:3, 3]
     u = k @ pc
     ux, uy = u[0] / u[2] + rng.normal(0, 3), u[1] / u[2] + rng.normal(0, 3)
@@ -74,8 +80,8 @@ def _window_camera(cam: object, centre_m: NDArray[np.float64], scale: float, siz
 
 def _render_scenes(n_scenes: int, seed: int, frames_per_scene: int, containers: tuple[str, ...],
                    progress: bool, desc: str
-                   ) -> Iterator[tuple[str, str, float, int, object, object, object,
-                                       np.random.Generator]]:
+                   ) -> Iterator[tuple[str, str, float, int, SceneBodies, Motion,
+                                       tuple[int, NDArray[np.float64]], np.random.Generator]]:
     """Yield (cid, filling, level_now, view, bodies, motion, frame, rng) posed scenes."""
     import pybullet as pb
 
@@ -157,7 +163,9 @@ def synth_frames(n_scenes: int, seed: int, frames_per_scene: int = 4, scale: int
             lab[out.jug_mask] = 2
             lab[out.container_mask] = 1
             img = np.ascontiguousarray(out.rgb[:, :, ::-1])
-            img = cv2.GaussianBlur(img, (3, 3), float(rng.uniform(0.2, 0.7)))
+            # cv2's stub returns MatLike; a blurred uint8 image is uint8
+            img = cast(NDArray[np.uint8], cv2.GaussianBlur(img, (3, 3),
+                                                           float(rng.uniform(0.2, 0.7))))
             xs.append(img)
             ys.append(lab)
     return np.stack(xs), np.stack(ys)

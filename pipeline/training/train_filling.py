@@ -146,7 +146,9 @@ def _cached(folder: Path | None, key: str, make: Any) -> Any:
         return {"crops": cs.crops, "labels": cs.labels, "container_ids": cs.container_ids}
 
     d = cached_arrays(folder, key, arrays)
-    return CropSet(d["crops"], d["labels"], d["container_ids"])
+    return CropSet(d["crops"].astype(np.uint8, copy=False),
+                   d["labels"].astype(np.int64, copy=False),
+                   d["container_ids"].astype(np.str_, copy=False))
 
 
 def train(args: argparse.Namespace) -> dict[str, Any]:
@@ -213,7 +215,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             logits = net(x)
             loss = torch.nn.functional.cross_entropy(logits, y, label_smoothing=0.05)
             opt.zero_grad()
-            loss.backward()
+            loss.backward()  # type: ignore[no-untyped-call]  # torch: unannotated
             opt.step()
             sched.step()
             loss_sum += float(loss.detach()) * len(idx)

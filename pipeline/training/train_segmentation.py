@@ -20,7 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -150,10 +150,18 @@ def mask_iou(pred: NDArray[np.int64], labels: NDArray[np.uint8], k: int) -> floa
     return float(np.logical_and(a, b).sum() / union) if union else float("nan")
 
 
-def _cached(folder: Path | None, key: str, make: Any) -> Any:
+Frames = tuple[NDArray[np.uint8], NDArray[np.uint8]]
+"""Views (N, h, w, 3) BGR and their labels (N, h, w), both uint8."""
+
+
+def _cached(folder: Path | None, key: str, make: Callable[[], Frames]) -> Frames:
     """``make()`` a (frames, labels) pair, kept as ``folder/key.npz`` when given."""
-    d = cached_arrays(folder, key, lambda: dict(zip(("x", "y"), make(), strict=True)))
-    return d["x"], d["y"]
+    def named() -> dict[str, NDArray[np.generic]]:
+        x, y = make()
+        return {"x": x, "y": y}
+
+    d = cached_arrays(folder, key, named)
+    return d["x"].astype(np.uint8, copy=False), d["y"].astype(np.uint8, copy=False)
 
 
 def _joined(x: NDArray[np.uint8], y: NDArray[np.uint8], x2: NDArray[np.uint8],
@@ -180,7 +188,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     for root in [*args.recordings, *args.val_recordings]:
         if not Path(root).is_dir():
             raise InputError(f"{root}: recordings folder not found")
-    def synth_set(prefix: str, n_scenes: int, seed_offset: int) -> tuple[Any, Any]:
+    def synth_set(prefix: str, n_scenes: int, seed_offset: int) -> Frames:
         return _cached(args.cache, f"{prefix}_{n_scenes}_{args.frames_per_scene}_{args.seed}",
                        lambda: synth_frames(n_scenes, args.seed * 1000 + seed_offset,
                                             args.frames_per_scene, SCALE, progress=progress))
@@ -264,7 +272,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         if args.dice:
             loss = loss + args.dice * soft_dice_loss(logits, yb)
         opt.zero_grad()
-        loss.backward()
+        loss.backward()  # type: ignore[no-untyped-call]  # torch: unannotated
         opt.step()
         sched.step()
         loss_sum += float(loss.detach())

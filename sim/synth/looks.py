@@ -86,7 +86,9 @@ def _smooth_noise(rng: np.random.Generator, h: int, w: int, cell: int) -> NDArra
     b = grid[y0][:, x0 + 1]
     c = grid[y0 + 1][:, x0]
     d = grid[y0 + 1][:, x0 + 1]
-    return a * (1 - fx) * (1 - fy) + b * fx * (1 - fy) + c * (1 - fx) * fy + d * fx * fy
+    noise: NDArray[np.float64] = (a * (1 - fx) * (1 - fy) + b * fx * (1 - fy)
+                                  + c * (1 - fx) * fy + d * fx * fy)  # fmt: skip
+    return noise
 
 
 def wood(width: int = 512, height: int = 256, variant: int = 0) -> UInt8Image:

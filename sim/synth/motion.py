@@ -104,7 +104,8 @@ def _path(waypoints: list[FloatArray], s: FloatArray) -> FloatArray:
     """Smooth path through waypoints (chord-length PCHIP), sampled at s in [0, 1]."""
     pts = np.asarray(waypoints, np.float64)
     if len(pts) == 2:
-        return pts[0] + (pts[1] - pts[0]) * s[:, None]
+        line: FloatArray = pts[0] + (pts[1] - pts[0]) * s[:, None]
+        return line
     chord = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
     knots = chord / chord[-1]
     return np.asarray(PchipInterpolator(knots, pts, axis=0)(s), np.float64)

@@ -158,7 +158,8 @@ def _edge(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
 def camera_depth_m(cam: CameraCalibration, points_m: FloatArray) -> FloatArray:
     """Depth along the optical axis of world points (N, 3), m."""
     cfw = cam.camera_from_world
-    return np.asarray(points_m, float) @ cfw[2, :3] + cfw[2, 3]
+    depth: FloatArray = np.asarray(points_m, np.float64) @ cfw[2, :3] + cfw[2, 3]
+    return depth
 
 
 def render_view(

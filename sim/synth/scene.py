@@ -82,8 +82,8 @@ def jug_mesh() -> trimesh.Trimesh:
     body = revolve(z, r, 40)
     spout = trimesh.creation.cone(radius=0.016, height=0.03, sections=16)
     spout.apply_transform(
-        trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0])
-        @ trimesh.transformations.translation_matrix([0, 0, 0])
+        trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0])  # type: ignore[no-untyped-call]
+        @ trimesh.transformations.translation_matrix([0, 0, 0])  # type: ignore[no-untyped-call]
     )
     spout.apply_translation([JUG_SPOUT_M[0] - 0.03, 0.0, JUG_SPOUT_M[2] - 0.012])
     handle = trimesh.creation.cylinder(radius=JUG_HANDLE_RADIUS_M, height=0.10, sections=12)
@@ -92,7 +92,9 @@ def jug_mesh() -> trimesh.Trimesh:
     top.apply_translation([JUG_HANDLE_X_M + 0.022, 0.0, 0.045])
     bottom = top.copy()
     bottom.apply_translation([0.0, 0.0, -0.09])
-    return trimesh.util.concatenate([body, spout, handle, top, bottom])
+    jug = trimesh.util.concatenate([body, spout, handle, top, bottom])
+    assert isinstance(jug, trimesh.Trimesh)  # meshes concatenate to a mesh
+    return jug
 
 
 @dataclasses.dataclass
@@ -277,7 +279,8 @@ def _quat_z_to(v: FloatArray) -> FloatArray:
     if c < -1.0 + 1e-9:
         return np.array([1.0, 0.0, 0.0, 0.0])
     q = np.array([-v[1], v[0], 0.0, 1.0 + c])  # axis z x v, w = 1 + cos
-    return q / np.linalg.norm(q)
+    unit: FloatArray = q / np.linalg.norm(q)
+    return unit
 
 
 def _segment_pose(a: FloatArray, b: FloatArray) -> tuple[list[float], list[float]]:
