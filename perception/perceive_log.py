@@ -13,6 +13,7 @@ truth beside them when the recording has it.
 from __future__ import annotations
 
 import dataclasses
+import sys
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -205,6 +206,12 @@ def perceive_logged(
     """Perceive one recording, logging every stage into ``log`` when given (left open)."""
     c = config or PerceptionConfig()
     rec = recording if isinstance(recording, Recording) else open_recording(recording)
+    for warning in rec.warnings:  # input problems the run goes on with: said and logged
+        name, _, message = warning.partition(": ")
+        if name != "views_differ_in_length":  # that one is said when the recording opens
+            print(f"warning: {rec.recording_id}: {message}", file=sys.stderr)
+        if log is not None:
+            log.event(name, frame=0, level="warn", message=message)
     logger = _Logger(log, rec) if log is not None else None
     res = perceive(rec, c, on_frame=logger.frame if logger else None, progress=progress)
     if logger is not None:

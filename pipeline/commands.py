@@ -17,13 +17,15 @@ from pathlib import Path
 
 from perception.commands import perception_args, perception_config
 from replay.cli import Command
+from replay.commands._batch import progress_wanted
 from replay.errors import InputError
 
 
 # -- run / demo -----------------------------------------------------------------
 def _run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("recording", help="dataset folder, a video of the recording, or ROOT/C1/<stem>")
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True,
+                   help="output folder (created): estimates.npz, run.rrd/.mcap, scores.json")
     p.add_argument("--no-safe-grasp", action="store_true", help="grasp at the centroid instead")
     p.add_argument("--estimator", default="vision", metavar="NAME",
                    help="registered estimator (handover.estimators): vision (default), oracle, "
@@ -32,10 +34,13 @@ def _run_args(p: argparse.ArgumentParser) -> None:
 
 
 def _run_run(args: argparse.Namespace) -> int:
+    from replay.files import output_dir
+
+    output_dir(args.out, "--out")  # a file or unwritable: one line before any work
     from pipeline.run import run_recording
 
     doc = run_recording(args.recording, args.out, perception_config(args),
-                        not args.no_safe_grasp, progress=not args.no_progress,
+                        not args.no_safe_grasp, progress=progress_wanted(args.no_progress),
                         formats=() if args.no_log else ("rrd", "mcap"),
                         estimator=args.estimator)  # fmt: skip
     scores = ", ".join(f"{k} {v:.3f}" if v is not None else f"{k} n/a"
@@ -50,12 +55,16 @@ RUN = Command("run", "perceive a recording, then simulate the handover from the 
 
 
 def _demo_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", type=Path, default=Path("out/demo"))
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--out", type=Path, default=Path("out/demo"),
+                   help="output folder (created) for the logs, scores and estimates")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run's random numbers")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _demo_run(args: argparse.Namespace) -> int:
+    from replay.files import output_dir
+
+    output_dir(args.out, "--out")  # before loading anything heavy
     from perception.perceive import PerceptionConfig
     from pipeline.run import DEMO_RECORDING, run_recording
 
@@ -63,7 +72,7 @@ def _demo_run(args: argparse.Namespace) -> int:
         raise InputError(f"{DEMO_RECORDING}: the demo recording is missing; "
                          "generate it with 'handover synth'")  # fmt: skip
     doc = run_recording(DEMO_RECORDING, args.out, PerceptionConfig(seed=args.seed),
-                        progress=not args.no_progress)  # fmt: skip
+                        progress=progress_wanted(args.no_progress))  # fmt: skip
     print(f"demo {doc['recording_id']}: {doc['outcome']}")
     print(f"logs:   {args.out}/run.rrd  {args.out}/run.mcap")
     print(f"scores: {args.out}/scores.json   estimates: {args.out}/estimates.npz")
@@ -89,7 +98,8 @@ def _evaluate_run(args: argparse.Namespace) -> int:
     from pipeline.evaluate import evaluate_root
 
     evaluate_root(args.root, args.out, perception_config(args), limit=args.limit,
-                  progress=not args.no_progress, log=args.log and not args.no_log)  # fmt: skip
+                  progress=progress_wanted(args.no_progress),
+                  log=args.log and not args.no_log)  # fmt: skip
     return 0
 
 

@@ -25,7 +25,6 @@ import dataclasses
 import io
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +33,7 @@ from numpy.typing import NDArray
 
 from replay.containers import parse_ccm_name
 from replay.errors import InputError
+from replay.files import atomic_write_bytes as atomic_write_bytes  # re-exported (old home)
 
 CAMERAS: tuple[int, int] = (1, 2)  # the stereo pair: CCM view 1 and view 2
 
@@ -135,11 +135,18 @@ def read_annotations(root: Path) -> list[dict[str, Any]]:
 
 
 def annotation_for(rec: RecordingPaths) -> dict[str, Any] | None:
-    """This recording's annotation row, or None."""
+    """This recording's annotation row, or None: our ``annotations.csv``, else the official
+    CCM annotation file of the root (``ccm_train_annotation.csv``, :mod:`replay.ccm`) matched
+    on container and ``sS_fiF_fuU_bB_lL``."""
     for row in read_annotations(rec.root):
         if row.get("recording_id") == rec.recording_id:
             return row
-    return None
+    from replay.ccm import official_annotation_file, old_layout_row, read_official_annotations
+
+    official = official_annotation_file(rec.root)
+    if official is None:
+        return None
+    return old_layout_row(read_official_annotations(official), rec.container_id, rec.stem)
 
 
 def write_annotations(root: Path, rows: list[dict[str, Any]]) -> None:
@@ -163,19 +170,6 @@ def _number(text: str) -> Any:
         except ValueError:
             pass
     return text
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temp file in the same folder and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,7 +6,8 @@ Examples::
     handover simulate scripted:low --out out/low            # a scripted case, exact estimates
     handover simulate REC --estimates est.npz --out out/ns --no-safe-grasp
     handover simulate REC --estimator vision --out out/v      # any registered estimator
-    handover calibrate-gripper                              # writes sim/data/gripper_effort.json
+    handover calibrate-gripper                   # writes out/gripper_effort.json (+ PNG)
+    handover calibrate-gripper --update-committed   # rewrites sim/data/gripper_effort.json
 """
 
 from __future__ import annotations
@@ -33,17 +34,20 @@ def _simulate_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--estimates", default=None, metavar="FILE|oracle",
                         help="alias: an estimates .npz (= --estimator npz:FILE), 'oracle', or "
                              "'scripted' for the scripted cases")  # fmt: skip
-    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    parser.add_argument("--out", required=True, type=Path,
+                        help="output folder (created): run.rrd, run.mcap, scores.json")
     parser.add_argument("--no-safe-grasp", action="store_true",
                         help="baseline: grasp at the centroid (the paper's 'No SG')")  # fmt: skip
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the run's random numbers, logged with it (default 0)")
     parser.add_argument("--solver-iterations", type=int, default=None,
                         help="PyBullet solver iterations (default 150, the reference)")  # fmt: skip
     parser.add_argument("--effort-model", type=Path, default=None,
                         help="effort model JSON (default sim/data/gripper_effort.json)")
     parser.add_argument("--cache-dir", type=Path, default=None,
                         help="convex decomposition cache (default ~/.cache/handover)")
-    parser.add_argument("--no-log", action="store_true", help="write only scores.json")
+    parser.add_argument("--no-log", action="store_true",
+                        help="write only scores.json (no .rrd/.mcap)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,6 +128,10 @@ def resolve_target(recording: str, estimator: str, seed: int = 0) -> SimulateTar
     except (KeyError, TypeError, ValueError):
         raise InputError(f"{rec.annotations_csv}: {rec.recording_id} has no mass_kg") from None
     impl = load_estimator(estimator, EstimatorOptions(seed=seed, progress=sys.stderr.isatty()))
+    if impl.source == "oracle" and not rec.ground_truth.exists():  # say it before any log opens
+        from replay.estimator import oracle_without_ground_truth
+
+        raise InputError(oracle_without_ground_truth(rec, recording))
     start = row.get("handover_start_frame", 0)
     start_frame = int(start) if isinstance(start, int | float) and math.isfinite(start) else 0
     return SimulateTarget(impl, true_mass, max(start_frame, 0), rec.recording_id)
@@ -148,8 +156,10 @@ def _estimate(target: SimulateTarget, recording: str, log: Any) -> Any:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from replay.dataset import atomic_write_bytes
+    from replay.files import output_dir
     from replay.log import RunLog
+
+    output_dir(args.out, "--out")  # a file or an unwritable place: say so before simulating
     recording = str(args.recording)
     inputs = resolve_target(recording, estimator_name(args.estimator, args.estimates),
                             int(args.seed))  # fmt: skip
@@ -182,9 +192,17 @@ def _simulate(args: argparse.Namespace) -> int:
                 seed=int(args.seed), formats=formats) as log:  # fmt: skip
         estimates = _estimate(inputs, recording, log)
         result = run_episode(estimates, inputs.true_mass_kg, cfg, log)
+    write_scores(out, inputs.recording_id, estimates.source, cfg, result)
+    return 0
+
+
+def write_scores(out: Path, recording_id: str, source: str, cfg: Any, result: Any) -> None:
+    """Write ``out/scores.json`` of an episode result and print its one-line summary."""
+    from replay.dataset import atomic_write_bytes
+
     doc = {
-        "recording_id": inputs.recording_id,
-        "source": estimates.source,
+        "recording_id": recording_id,
+        "source": source,
         "safe_grasp": cfg.safe_grasp,
         "outcome": result.outcome,
         "scores": {k: (None if math.isnan(v) else v) for k, v in result.scores.items()},
@@ -196,17 +214,21 @@ def _simulate(args: argparse.Namespace) -> int:
     }  # fmt: skip
     atomic_write_bytes(out / "scores.json", (json.dumps(doc, indent=1) + "\n").encode())
     s = result.scores
-    print(f"{inputs.recording_id}: {result.outcome}  psi_h={s['human_safety_1']:.3f} "
+    print(f"{recording_id}: {result.outcome}  psi_h={s['human_safety_1']:.3f} "
           f"psi_f={s['object_safety_1']:.3f} psi_f_measured={s['object_safety_measured_1']:.3f} "
           f"delivery={s['delivery_1']:.3f}  -> {out}")  # fmt: skip
-    return 0
 
 
 def _calibrate_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=None,
-                        help="JSON to write (default sim/data/gripper_effort.json; PNG beside)")
-    parser.add_argument("--n", type=int, default=25, help="number of efforts in [0.01, 1.25]")
-    parser.add_argument("--solver-iterations", type=int, default=150)
+    parser.add_argument("--out", type=Path, default=Path("out/gripper_effort.json"),
+                        help="JSON to write, PNG beside")
+    parser.add_argument("--update-committed", action="store_true",
+                        help="write the committed model sim/data/gripper_effort.json instead "
+                             "(what every simulation uses)")
+    parser.add_argument("--n", type=int, default=25,
+                        help="number of efforts in [0.01, 1.25]")
+    parser.add_argument("--solver-iterations", type=int, default=150,
+                        help="PyBullet solver iterations")
 
 
 def _calibrate(args: argparse.Namespace) -> int:
@@ -215,8 +237,15 @@ def _calibrate(args: argparse.Namespace) -> int:
 
     if args.n < 3:
         raise InputError(f"--n {args.n}: need at least 3 efforts to fit a line")
+    if args.solver_iterations < 1:
+        raise InputError(f"--solver-iterations {args.solver_iterations}: must be >= 1")
+    path = DEFAULT_MODEL_PATH if args.update_committed else Path(args.out)
+    from replay.files import output_dir
+
+    output_dir(path.parent, "--out")
+    if path.is_dir():
+        raise InputError(f"--out {path}: is a folder; give the JSON file to write")
     cal = calibrate(int(args.n), int(args.solver_iterations), progress=sys.stderr.isatty())
-    path = Path(args.out) if args.out is not None else DEFAULT_MODEL_PATH
     png = write_calibration(cal, path)
     print(f"ours : a = {cal.a:.3f}  b = {cal.b:.4f} N  R^2 = {cal.r2:.5f}")
     print(f"paper: a = {PAPER_A:.3f}  b = {PAPER_B:.4f} N")

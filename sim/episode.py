@@ -35,7 +35,7 @@ from sim import robot_model as rm
 from sim.approach import approach_target
 from sim.container_body import ContainerBody, convex_parts, create_container_body, mesh_from_points
 from sim.effort import FORCE_PER_EFFORT_N, EffortModel, load_effort_model
-from sim.episode_log import FrameLogger
+from sim.episode_log import FrameLogger, log_inputs
 from sim.episode_state import EpisodeConfig, EpisodeResult, State
 from sim.hand_body import HandBody
 from sim.person import PersonTrack, person_track
@@ -84,11 +84,14 @@ def _finish(
 
 
 def run_episode(
-    est: Estimates, true_mass_kg: float, cfg: EpisodeConfig, log: RunLog
-) -> EpisodeResult:
+    est: Estimates, true_mass_kg: float, cfg: EpisodeConfig, log: RunLog,
+    switch: tuple[int, EpisodeConfig] | None = None,
+) -> EpisodeResult:  # fmt: skip
     """Simulate one handover from ``est`` with a container of true mass ``true_mass_kg`` (kg),
-    logging to ``log``. Bad estimates end in a named outcome, never an exception."""
+    logging to ``log``. Bad estimates end in a named outcome, never an exception.
+    ``switch=(K, cfg2)`` runs with ``cfg2`` from frame K on (a what-if branch)."""
     st = State()
+    log_inputs(log, est)
     log.log_static(schema.MASSES, [float(est.mass_kg), float(true_mass_kg)])
     log.log_static(
         schema.ROBOT_LINK_GEOMETRY,
@@ -111,7 +114,7 @@ def run_episode(
     log.log_static(schema.SIM_CONTAINER_MESH, schema.Mesh(mesh.vertices, mesh.faces))
     scene = build_scene(SceneConfig(solver_iterations=cfg.solver_iterations), cfg.cache_dir)
     try:
-        return _simulate(scene, est, track, mesh, true_mass_kg, cfg, log, st)
+        return _simulate(scene, est, track, mesh, true_mass_kg, cfg, log, st, switch)
     finally:
         scene.close()
 
@@ -131,6 +134,7 @@ def _invalid_reason(est: Estimates, track: PersonTrack, true_mass: float) -> str
 def _simulate(
     scene: Scene, est: Estimates, track: PersonTrack, mesh: object, true_mass: float,
     cfg: EpisodeConfig, log: RunLog, st: State,
+    switch: tuple[int, EpisodeConfig] | None = None,
 ) -> EpisodeResult:  # fmt: skip
     client = scene.client
     parts = convex_parts(mesh, cfg.cache_dir)  # type: ignore[arg-type]
@@ -165,6 +169,8 @@ def _simulate(
     max_frames = track.n_frames + int((cfg.deliver_timeout_s + 4 * cfg.settle_s + 3) * 30)
     flog.phase(st.step, st.phase)
     while frame < max_frames and st.phase != "done":
+        if switch is not None and frame == switch[0]:
+            cfg = switch[1]
         pf = min(frame, track.n_frames - 1)
         t, quat = track.centroid_m[pf], track.orientation_xyzw[pf]
         if st.phase == "approach":
@@ -216,6 +222,9 @@ def _simulate(
         q_cmd = q_next
         frame += 1
         _after_frame(st, scene, cfg, body, flog, frame, q_min_bottom)
+        if st.contact_stop:  # pressing on the table: command where the arm is, not deeper
+            q_cmd, st.contact_stop = scene.joint_angles(), False
+            st.velocity = np.zeros(3)
     if st.phase not in ("approach", "done") and math.isnan(st.alpha):
         # ran out of time after the grasp: measure where the container is now
         _measure_delivery(st, scene, cfg, body, flog, q_min_bottom)
@@ -227,6 +236,13 @@ def _simulate(
     st.min_dist = min(st.min_dist, flog.min_distance)
     return _finish(log, st, est, true_mass, cfg)
 
+
+PLACE_CLEARANCE_M = 0.005
+"""Height of the container's bottom above the delivery target when it is let go, m."""
+GRIPPER_CLEARANCE_M = 0.01
+"""Least height of the gripper's lowest point above the table top at the delivery, m."""
+TABLE_STOP_N = 5.0
+"""A robot–table contact force that ends the descent at once (release where it is), N."""
 
 IK_RESIDUAL_WARN_M = 0.01
 """An IK solution leaving the TCP this far from the commanded point: the arm cannot follow."""
@@ -282,7 +298,11 @@ def _physics_step(
                 centroid, quat = body.centroid_pose()
                 bottom = centroid + _rot_z(quat) * q_bottom
                 offset = tcp_now - bottom
-                tgt = np.asarray(scene.config.delivery_target_m) + offset + [0, 0, 0.005]
+                # the container's bottom 5 mm above the target and the tool's links 1 cm above
+                # the table top (a wrist or pad reaching below the bottom: let go from higher)
+                below = float(bottom[2]) - flog.tool_lowest_z()
+                lift = max(PLACE_CLEARANCE_M, below + GRIPPER_CLEARANCE_M)
+                tgt = np.asarray(scene.config.delivery_target_m) + offset + [0, 0, lift]
                 # out of the person's hand along the tool axis first, then up and over
                 back = tcp_now + np.array([0.0, 0.12, 0.0])
                 st.waypoints = [back, back + [0, 0, 0.08], tgt + [0, 0, 0.10], tgt]
@@ -350,7 +370,9 @@ def _after_frame(
         tcp, _ = scene.tcp_pose()
         near = len(st.waypoints) == 1 and np.linalg.norm(tcp - st.waypoints[0]) < 0.015
         still = float(np.linalg.norm(tcp - prev)) < 0.0005
-        done_moving = near and still
+        touching = len(st.waypoints) == 1 and flog.table_force_now > TABLE_STOP_N
+        st.contact_stop = touching  # stop descending on contact (the loop holds the arm here)
+        done_moving = (near and still) or touching
         timeout = (st.step - flog.phase_step) > cfg.deliver_timeout_s * 240
         if st.phase == "deliver" and (done_moving or timeout):
             scene.command_gripper(rm.GRIPPER_STROKE_M, 20.0)

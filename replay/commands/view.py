@@ -7,7 +7,9 @@ Examples::
     handover view golden.mcap out/run.rrd      # side by side: a/… and b/…, scores overlaid
     handover view out/run.rrd --frame 120      # opened paused at video frame 120
 
-Without a display it prints how to open the file and exits 0.
+Without a display it prints how to open the file and exits 0. The viewer is
+started with an ``ffmpeg`` on its PATH (the one of the pinned imageio-ffmpeg
+package when the machine has none), so H.264 camera views decode.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 import argparse
 
 from replay.cli import Command
+from replay.commands._batch import add_reading_arguments
 
 HELP = "open one log (or two, side by side) in the Rerun viewer"
 
@@ -28,6 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where converted/combined files go (default: a temp folder)")
     parser.add_argument("--wait", action="store_true",
                         help="wait for the viewer to close instead of returning at once")
+    add_reading_arguments(parser, progress=False)
 
 
 def _at_frame(files: list[str], frame: int, binary: str) -> int:
@@ -59,37 +63,50 @@ def _at_frame(files: list[str], frame: int, binary: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Prepare the files, then spawn the viewer (or say how to open them)."""
+    import os
     import subprocess
     import sys
     import tempfile
     from pathlib import Path
 
     from replay.errors import InputError
+    from replay.files import output_dir
     from replay.view import (
         has_display,
+        needs_conversion,
         no_display_message,
         prepare,
         rerun_binary,
         viewer_command,
+        viewer_env,
     )
 
     if len(args.logs) > 2:
         raise InputError(f"view takes one or two logs, got {len(args.logs)}; "
                          "compare more with `handover compare`")
-    work = Path(args.work_dir) if args.work_dir else Path(tempfile.mkdtemp(prefix="handover-view-"))
-    files = prepare(args.logs, work)
+    if args.frame is not None and args.frame < 0:
+        raise InputError(f"--frame {args.frame}: a frame index is >= 0")
+    work = output_dir(args.work_dir, "--work-dir") if args.work_dir else None
     if not has_display():
-        print(no_display_message(files))
+        # nothing to open here: convert only into a folder the user named (no temp left)
+        files = prepare(args.logs, work, args.allow_truncated)
+        converted = work is not None or not needs_conversion(args.logs)
+        print(no_display_message(files, args.frame, converted))
         return 0
+    if work is None and needs_conversion(args.logs):
+        work = Path(tempfile.mkdtemp(prefix="handover-view-"))
+    files = prepare(args.logs, work, args.allow_truncated)
     binary = rerun_binary()
     if binary is None:
         raise InputError("no `rerun` viewer binary beside this Python or on PATH; install the "
                          f"pinned rerun-sdk, or open {files[0]} elsewhere")
+    env = viewer_env(work)
     if args.frame is not None:
+        os.environ["PATH"] = env["PATH"]  # ViewerClient.spawn inherits this process's PATH
         return _at_frame([str(f) for f in files], args.frame, binary)
     cmd = viewer_command(files)
     print(" ".join(cmd), file=sys.stderr)
-    proc = subprocess.Popen(cmd, start_new_session=not args.wait)
+    proc = subprocess.Popen(cmd, start_new_session=not args.wait, env=env)
     return proc.wait() if args.wait else 0
 
 
