@@ -27,6 +27,8 @@ probabilities:
 
 from __future__ import annotations
 
+from typing import Any
+
 import cv2
 import numpy as np
 from numpy.typing import NDArray
@@ -66,14 +68,14 @@ def fine_mask(probs: NDArray[np.float32], track_lowres: NDArray[np.bool_], scale
     return (big > threshold) & _region(track_lowres, scale, shape)
 
 
-def guided_filter(guide: NDArray[np.float32], src: NDArray[np.float32], radius_px: int,
-                  eps: float) -> NDArray[np.float32]:
+def guided_filter(guide: NDArray[np.floating[Any]], src: NDArray[np.floating[Any]],
+                  radius_px: int, eps: float) -> NDArray[np.float32]:
     """Edge-preserving guided filter of ``src`` by the grey ``guide`` (both (H, W) float,
     guide in [0, 1]); ``radius_px`` the box radius, ``eps`` the regulariser (guide
     variance below it is smoothed over)."""
     k = (2 * radius_px + 1, 2 * radius_px + 1)
 
-    def box(a: NDArray[np.float32]) -> NDArray[np.float32]:
+    def box(a: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
         return np.asarray(cv2.blur(a, k, borderType=cv2.BORDER_REFLECT), np.float32)
 
     mi, mp = box(guide), box(src)
@@ -153,7 +155,9 @@ def grabcut_mask(frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
     cv2.setRNGSeed(seed)
     bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
     try:
-        cv2.grabCut(img, gc, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK)
+        # cv2's stub wants a rect; with GC_INIT_WITH_MASK it is unused and None is allowed
+        cv2.grabCut(img, gc, None, bgd, fgd, iterations,  # type: ignore[call-overload]
+                    cv2.GC_INIT_WITH_MASK)
     except cv2.error:
         return base
     fg = (gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)

@@ -22,7 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from replay import schema
-from replay.log.mcap_sink import ROBOT_SCENE_SUFFIX, WORLD_FRAME
+from replay.log.keys import WORLD_FRAME
+from replay.log.mcap_sink import ROBOT_SCENE_SUFFIX
 
 LAYOUT_PATH = Path(__file__).with_name("foxglove_layout.json")
 PLOTS: tuple[tuple[str, schema.Entity], ...] = (

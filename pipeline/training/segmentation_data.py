@@ -27,10 +27,13 @@ renderer:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, cast
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+
+from replay.calibration import CameraCalibration
 
 UInt8Image = NDArray[np.uint8]
 PERSON = 3
@@ -68,7 +71,7 @@ def value_noise(rng: np.random.Generator, h: int, w: int, cell: float) -> NDArra
 def procedural_texture(rng: np.random.Generator, h: int, w: int) -> NDArray[np.float32]:
     """A random real-looking surface (h, w, 3) float in [0, 1]: plain painted wall with a
     lighting gradient, wood grain, fabric, stripes, blotches or a tablecloth of dots."""
-    base = rng.uniform(0.05, 0.95, 3).astype(np.float32)
+    base: NDArray[np.floating[Any]] = rng.uniform(0.05, 0.95, 3).astype(np.float32)
     if rng.random() < 0.4:  # greyish (walls, clothes)
         base = np.full(3, rng.uniform(0.1, 0.95), np.float32) + rng.normal(0, 0.04, 3)
     kind = int(rng.integers(6))
@@ -190,7 +193,8 @@ def _motion_kernel(rng: np.random.Generator) -> NDArray[np.float32]:
     c = (n - 1) / 2
     for t in np.linspace(-c, c, 4 * n):
         k[int(round(c + t * np.sin(ang))), int(round(c + t * np.cos(ang)))] = 1
-    return k / k.sum()
+    kernel: NDArray[np.float32] = k / k.sum()
+    return kernel
 
 
 def augment(img_bgr: UInt8Image, labels: NDArray[np.uint8], rng: np.random.Generator,
@@ -204,10 +208,11 @@ def augment(img_bgr: UInt8Image, labels: NDArray[np.uint8], rng: np.random.Gener
         z = float(np.exp(rng.uniform(np.log(cfg.zoom[0]), np.log(cfg.zoom[1]))))
         cx, cy = rng.uniform(0.3, 0.7) * w, rng.uniform(0.3, 0.7) * h
         m = np.array([[z, 0, (1 - z) * cx], [0, z, (1 - z) * cy]], np.float32)
-        img = cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR,
-                             borderMode=cv2.BORDER_REFLECT)
-        lab = cv2.warpAffine(lab, m, (w, h), flags=cv2.INTER_NEAREST,
-                             borderMode=cv2.BORDER_REFLECT)
+        # cv2's stubs return MatLike: a warp keeps the dtype
+        img = cast(NDArray[np.floating[Any]], cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR,
+                                                             borderMode=cv2.BORDER_REFLECT))
+        lab = cast(NDArray[np.uint8], cv2.warpAffine(lab, m, (w, h), flags=cv2.INTER_NEAREST,
+                                                     borderMode=cv2.BORDER_REFLECT))
     jug, cont = lab == 2, lab == 1
     if jug.any() and rng.random() < cfg.p_jug_recolour:
         if rng.random() < cfg.p_jug_white:
@@ -235,9 +240,11 @@ def augment(img_bgr: UInt8Image, labels: NDArray[np.uint8], rng: np.random.Gener
     grey = img.mean(axis=2, keepdims=True)
     img = np.clip(grey + (img - grey) * rng.uniform(0.5, 1.5), 0, 1)
     if rng.random() < cfg.p_blur:
-        img = cv2.GaussianBlur(img, (0, 0), float(rng.uniform(0.3, 1.3)))
+        img = cast(NDArray[np.floating[Any]],  # cv2's stub: MatLike; the dtype is kept
+                   cv2.GaussianBlur(img, (0, 0), float(rng.uniform(0.3, 1.3))))
     if rng.random() < cfg.p_motion_blur:
-        img = cv2.filter2D(img, -1, _motion_kernel(rng))
+        img = cast(NDArray[np.floating[Any]],  # cv2's stub: MatLike; ddepth -1 keeps it
+                   cv2.filter2D(img, -1, _motion_kernel(rng)))
     out = np.clip(img * 255 + rng.normal(0, rng.uniform(*cfg.noise_sigma), img.shape), 0, 255)
     u8 = out.astype(np.uint8)
     if rng.random() < cfg.p_jpeg:
@@ -246,13 +253,15 @@ def augment(img_bgr: UInt8Image, labels: NDArray[np.uint8], rng: np.random.Gener
             small = cv2.resize(ycc[..., 1:], (max(1, w // 2), max(1, h // 2)),
                                interpolation=cv2.INTER_AREA)
             ycc[..., 1:] = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
-            u8 = cv2.cvtColor(ycc, cv2.COLOR_YCrCb2BGR)
+            u8 = cast(NDArray[np.uint8],  # cv2's stub: MatLike; uint8 in, uint8 out
+                      cv2.cvtColor(ycc, cv2.COLOR_YCrCb2BGR))
         u8 = _jpeg(u8, int(rng.integers(cfg.jpeg_quality[0], cfg.jpeg_quality[1] + 1)))
     return np.ascontiguousarray(u8), lab
 
 
 # ----------------------------------------------------------------------------- rendering
-def random_camera(width_px: int, height_px: int, rng: np.random.Generator) -> object:
+def random_camera(width_px: int, height_px: int, rng: np.random.Generator
+                  ) -> CameraCalibration:
     """A calibrated camera on the robot's side of the table at a random place (frontal to
     side-on, 0.6–1.5 m away, from table height to well above), looking near the action."""
     from replay.calibration import from_extrinsics
