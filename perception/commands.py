@@ -29,9 +29,11 @@ def perception_args(p: argparse.ArgumentParser) -> None:
                    help="container masks: the tracker (default) or ground truth")  # fmt: skip
     p.add_argument("--mask-refine", choices=("none", "guided", "grabcut"), default="none",
                    help="refinement of LoDE's full-resolution masks at the container's edges")
-    p.add_argument("--hands", choices=("auto", "openpose", "synthetic", "none"), default="auto",
-                   help="hand keypoints: OpenPose JSON beside the recording, the synthetic "
-                        "ground truth, none; auto = OpenPose when present, else synthetic")
+    p.add_argument("--hands", choices=("auto", "openpose", "mediapipe", "synthetic", "none"),
+                   default="auto",
+                   help="2D hand keypoints: OpenPose JSON, the real detector (MediaPipe models), "
+                        "the synthetic detector model on ground truth, or none; auto = OpenPose "
+                        "when present, synthetic on our renders, else mediapipe")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of the run's random numbers")
     p.add_argument("--max-frames", type=int, default=None,
                    help="perceive only the first N frames (default: all)")
