@@ -273,7 +273,8 @@ def crop_affine(roi: HandRoi, out_px: int = LANDMARK_INPUT_PX) -> FloatArray:
     k = out_px / roi.size_px
     rt = _rot(roi.rotation_rad).T * k
     t = out_px / 2 - rt @ np.array([roi.cx_px, roi.cy_px])
-    return np.c_[rt, t]
+    affine: NDArray[np.float64] = np.c_[rt, t]
+    return affine
 
 
 def landmarks_to_image(

@@ -386,10 +386,11 @@ def _frame_loop(
                     lode_runs.append((f, res, cen, clear))
         if on_frame is not None:
             on_frame(tr, img1, img2)
-    res = _finish(rec, c, traces, kp2d, kp_source, lode_runs, (p1, p2), classifier is not None)
+    result = _finish(rec, c, traces, kp2d, kp_source, lode_runs, (p1, p2),
+                     classifier is not None)  # fmt: skip
     if stereo is not None:
-        res.estimates.extra["hand_detector"] = stereo.counts()
-    return res
+        result.estimates.extra["hand_detector"] = stereo.counts()
+    return result
 
 
 def _load_classifier(path: str | None) -> Any:
@@ -548,7 +549,8 @@ def _finish(
     hands = filter_hands(hands_raw) if n else hands_raw
     orientation = container_orientation(centroid, hands, c.holding_distance_m)
     holder = holding_hand(centroid, hands, c.holding_distance_m) if n else np.zeros(0, int)
-    seen_2d = np.isfinite(kp2d[..., 0]).any(axis=(2, 3)) if n else np.zeros((0, 2), bool)
+    seen_2d: NDArray[np.bool_] = (np.asarray(np.isfinite(kp2d[..., 0]).any(axis=(2, 3))) if n
+                                  else np.zeros((0, 2), bool))  # fmt: skip
     fused = np.stack([t.filling_fused for t in traces]) if n else np.zeros((0, N_CLASSES))
     # One decision per recording: the fused status averaged over the end of the recording
     # (the per-frame status reacts within frames; the content is settled once pouring ends).

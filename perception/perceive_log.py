@@ -243,9 +243,9 @@ def perceive_logged(
     res = perceive(rec, c, on_frame=logger.frame if logger else None, progress=progress)
     if logger is not None:
         logger.finish(res)
-    warning = hands_warning(res.estimates)
-    if warning is not None:
-        print(f"warning: {warning}", file=sys.stderr)
+    hands = hands_warning(res.estimates)
+    if hands is not None:
+        print(f"warning: {hands}", file=sys.stderr)
     return res
 
 
