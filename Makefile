@@ -37,7 +37,7 @@ demo: $(BIN)/.installed models
 
 lint: $(BIN)/.installed
 	$(BIN)/ruff check replay pipeline perception sim tests benchmarks
-	$(BIN)/mypy replay
+	$(BIN)/mypy replay sim perception pipeline
 	$(BIN)/lint-imports
 
 core-check: $(CORE)/bin/.installed $(BIN)/.installed

@@ -209,7 +209,9 @@ def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path) -> 
         after = dataclasses.replace(after, safe_grasp=changes.safe_grasp)
     for name, value in changes.parameters:
         kind = type(getattr(EpisodeConfig(), name) or 0.0)
-        after = dataclasses.replace(after, **{name: int(value) if kind is int else value})
+        # a field named at run time (a known numeric EpisodeConfig field, see parse_set)
+        field_value: dict[str, Any] = {name: int(value) if kind is int else value}
+        after = dataclasses.replace(after, **field_value)
     est = _changed_estimates(inputs.estimates, at_frame, changes)
     parent = {"run_id": ep.metadata.get("run_id"), "log": str(log_path), "at_frame": at_frame,
               "changes": changes.describe()}  # fmt: skip
