@@ -255,14 +255,10 @@ def simulate_to_dir(inputs: Any, out: Path, safe_grasp: bool, seed: int,
     with RunLog(out, stem="run", recording_id=inputs.recording_id, metadata=metadata,
                 seed=int(seed), formats=formats) as log:  # fmt: skip
         result = run_episode(inputs.estimates, inputs.true_mass_kg, cfg, log)
-    doc = {
-        "recording_id": inputs.recording_id, "source": inputs.estimates.source,
-        "safe_grasp": cfg.safe_grasp, "outcome": result.outcome,
-        "scores": {k: (None if math.isnan(v) else v) for k, v in result.scores.items()},
-        "measurements": {k: _finite(v) for k, v in dataclasses.asdict(result.measurements).items()},
-        "events": list(result.events), "n_steps": result.n_steps, "seed": cfg.seed,
-    }  # fmt: skip
-    atomic_write_bytes(out / "scores.json", (json.dumps(doc, indent=1) + "\n").encode())
+    from sim.commands import scores_doc, write_scores_json
+
+    doc = scores_doc(inputs.recording_id, inputs.estimates.source, cfg, result)
+    write_scores_json(out, doc)
     return doc
 
 

@@ -199,11 +199,9 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def write_scores(out: Path, recording_id: str, source: str, cfg: Any, result: Any) -> None:
-    """Write ``out/scores.json`` of an episode result and print its one-line summary."""
-    from replay.dataset import atomic_write_bytes
-
-    doc = {
+def scores_doc(recording_id: str, source: str, cfg: Any, result: Any) -> dict[str, Any]:
+    """The ``scores.json`` document of an episode result (NaN written as null)."""
+    return {
         "recording_id": recording_id,
         "source": source,
         "safe_grasp": cfg.safe_grasp,
@@ -215,7 +213,18 @@ def write_scores(out: Path, recording_id: str, source: str, cfg: Any, result: An
         "n_steps": result.n_steps,
         "seed": cfg.seed,
     }  # fmt: skip
+
+
+def write_scores_json(out: Path, doc: dict[str, Any]) -> None:
+    """Write ``out/scores.json`` atomically."""
+    from replay.dataset import atomic_write_bytes
+
     atomic_write_bytes(out / "scores.json", (json.dumps(doc, indent=1) + "\n").encode())
+
+
+def write_scores(out: Path, recording_id: str, source: str, cfg: Any, result: Any) -> None:
+    """Write ``out/scores.json`` of an episode result and print its one-line summary."""
+    write_scores_json(out, scores_doc(recording_id, source, cfg, result))
     s = result.scores
     print(f"{recording_id}: {result.outcome}  psi_h={s['human_safety_1']:.3f} "
           f"psi_f={s['object_safety_1']:.3f} psi_f_measured={s['object_safety_measured_1']:.3f} "
