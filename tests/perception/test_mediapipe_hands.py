@@ -198,7 +198,7 @@ def test_hands_never_found_is_a_warning_and_an_event(
     assert code == 0, err
     assert "warning: C1/s0_fi3_fu2_b0_l0: no hand found in 3D in any of 12 frames" in err
     from replay import schema
-    from replay.episode import read_episode
+    from replay.log import read_episode
 
     ep = read_episode(tmp_path / "out" / "perception.mcap")
     events = ep.require(schema.EVENTS).values
