@@ -435,6 +435,11 @@ SIM_INPUT_PROPERTIES = Entity(
             "container_mass_kg", "filling_mass_kg", "mass_kg", "frame_rate_hz", "n_frames_1"),
     allow_nan=True,
 )  # fmt: skip
+SIM_INPUT_CONFIG = Entity(
+    "sim/inputs/config", Kind.RECORD, S,
+    "The episode configuration the simulator ran with (sim.episode_state.EpisodeConfig; "
+    "paths as text, score parameters as a dict).",
+)  # fmt: skip
 SIM_INPUT_SOURCE = Entity(
     "sim/inputs/source", Kind.RECORD, S,
     "Where the estimates came from: source, recording_id, filling_class.",
@@ -446,9 +451,9 @@ del S, F, T
 
 SIM_INPUTS: tuple[Entity, ...] = (
     SIM_INPUT_CONTAINER_POSE, SIM_INPUT_HAND_KEYPOINTS, SIM_INPUT_SHAPE, SIM_INPUT_PROFILE,
-    SIM_INPUT_PROPERTIES, SIM_INPUT_SOURCE, MASSES, META_RUN,
+    SIM_INPUT_PROPERTIES, SIM_INPUT_SOURCE, SIM_INPUT_CONFIG, MASSES, META_RUN,
 )  # fmt: skip
-"""Entities a simulator run reads from (with ``meta/run``'s config and seed): enough to run it
+"""Entities a simulator run reads from (with ``meta/run``'s seed): enough to run it
 again. Every other ``sim/``, ``robot/``, ``world/sim/`` entity, ``scores`` and ``events``
 are its outputs (:data:`SIM_OUTPUT_PREFIXES`)."""
 SIM_OUTPUT_PREFIXES: tuple[str, ...] = ("sim/", "robot/", "world/sim/", "scores", "events")

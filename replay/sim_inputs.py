@@ -48,7 +48,12 @@ def has_sim_inputs(ep: Episode) -> bool:
 def inputs_from_episode(ep: Episode) -> SimInputs:
     """The inputs of the simulator run logged in ``ep``; InputError (one line) when the log
     has none (a perception-only log, or one written before the simulator logged them)."""
-    if not has_sim_inputs(ep) or "config" not in ep.metadata:
+    config_ch = ep.get(schema.SIM_INPUT_CONFIG.path)
+    if config_ch is not None and len(config_ch):
+        config = dict(config_ch.last())
+    else:  # written before the simulator logged its own config: the caller's copy
+        config = dict(ep.metadata.get("config") or {})
+    if not has_sim_inputs(ep) or not config:
         raise InputError(
             f"{ep.path}: no simulator inputs in this log (a perception-only log, or one "
             "written before simulator inputs were logged); run handover simulate again")
@@ -88,7 +93,7 @@ def inputs_from_episode(ep: Episode) -> SimInputs:
         frame_rate_hz=props["frame_rate_hz"],
     )
     masses = np.asarray(ep.require(schema.MASSES).last(), np.float64)
-    return SimInputs(est, float(masses[1]), dict(ep.metadata["config"]),
+    return SimInputs(est, float(masses[1]), config,
                      int(ep.metadata.get("seed", 0)), dict(ep.metadata))  # fmt: skip
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pybullet as p
@@ -84,6 +85,11 @@ def _finish(
     return EpisodeResult(st.outcome, meas, scores, st.step, tuple(st.events))
 
 
+def config_record(cfg: EpisodeConfig) -> dict[str, object]:
+    """``cfg`` as a JSON-ready dict (paths as text, score parameters as a dict)."""
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(cfg).items()}
+
+
 def run_episode(
     est: Estimates, true_mass_kg: float, cfg: EpisodeConfig, log: RunLog,
     switch: tuple[int, EpisodeConfig] | None = None,
@@ -92,7 +98,7 @@ def run_episode(
     logging to ``log``. Bad estimates end in a named outcome, never an exception.
     ``switch=(K, cfg2)`` runs with ``cfg2`` from frame K on (a what-if branch)."""
     st = State()
-    log_inputs(log, est)
+    log_inputs(log, est, config_record(cfg))
     log.log_static(schema.MASSES, [float(est.mass_kg), float(true_mass_kg)])
     log.log_static(
         schema.ROBOT_LINK_GEOMETRY,

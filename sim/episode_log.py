@@ -182,9 +182,11 @@ class FrameLogger:
         return out
 
 
-def log_inputs(log: RunLog, est: Estimates) -> None:
-    """Log everything the simulator reads from ``est`` (schema.SIM_INPUTS), exactly, so the
-    run can be simulated again from its log (``replay.sim_inputs.inputs_from_episode``)."""
+def log_inputs(log: RunLog, est: Estimates, config: dict[str, object]) -> None:
+    """Log everything the simulator reads from ``est`` and its ``config`` (the episode
+    configuration as a JSON-ready dict) (schema.SIM_INPUTS), exactly, so the run can be
+    simulated again from its log (``replay.sim_inputs.inputs_from_episode``)."""
+    log.log_static(schema.SIM_INPUT_CONFIG, config)
     log.log_static(schema.SIM_INPUT_SOURCE, {"source": est.source,
                                              "recording_id": est.recording_id,
                                              "filling_class": est.filling_class})

@@ -103,3 +103,17 @@ def test_oracle_branch_of_an_oracle_run_changes_nothing(tmp_path: Path) -> None:
     other = BranchChanges(estimator="oracle", recording=str(REPO / "recordings" / "no_region"))
     with pytest.raises(InputError, match="give the run's own recording"):
         branch(golden, 150, other, tmp_path / "x")
+
+
+def test_a_run_log_resimulates_too(tmp_path: Path) -> None:
+    """``handover run`` logs the estimates and the simulation in one log; the simulator's own
+    inputs in it (config included) are enough to simulate it again."""
+    exe = Path(sys.executable).with_name("handover")
+    done = subprocess.run([str(exe), "run", str(REPO / "recordings" / "demo"), "--estimator",
+                           "oracle", "--out", str(tmp_path / "run"), "--no-progress"],
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    log = tmp_path / "run" / "run.mcap"
+    resimulate(log, tmp_path / "re")
+    again = compare_episodes(read_episode(log), read_episode(tmp_path / "re" / "run.mcap"))
+    assert again.matched, again.first.line() if again.first else ""
