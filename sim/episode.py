@@ -35,6 +35,7 @@ from replay.scoring import grasp_force_n
 from sim import robot_model as rm
 from sim.approach import approach_target
 from sim.container_body import ContainerBody, convex_parts, create_container_body, mesh_from_points
+from sim.controller import tcp_velocity
 from sim.effort import FORCE_PER_EFFORT_N, EffortModel, load_effort_model
 from sim.episode_log import FrameLogger, log_inputs
 from sim.episode_state import EpisodeConfig, EpisodeResult, State
@@ -205,19 +206,9 @@ def _simulate(
             target = st.waypoints[0] if st.waypoints else tcp
         q_next = q_cmd
         if st.phase in ("approach", "deliver", "release"):
-            # P-control in Cartesian space, speed- and acceleration-limited (m/s, m/s²)
-            dist = float(np.linalg.norm(target - tcp))
-            want = cfg.gain * (target - tcp) / dt_frame
-            n = float(np.linalg.norm(want))
-            # never faster than the speed limit nor than what can stop within the distance
-            cap = min(cfg.max_speed_m_s, math.sqrt(2 * cfg.max_accel_m_s2 * 0.7 * dist))
-            if n > cap:
-                want *= cap / n
-            dv = want - st.velocity_m_s
-            n = float(np.linalg.norm(dv))
-            if n > cfg.max_accel_m_s2 * dt_frame:
-                dv *= cfg.max_accel_m_s2 * dt_frame / n
-            st.velocity_m_s = st.velocity_m_s + dv
+            st.velocity_m_s = tcp_velocity(
+                target, tcp, st.velocity_m_s, gain=cfg.gain, max_speed_m_s=cfg.max_speed_m_s,
+                max_accel_m_s2=cfg.max_accel_m_s2, dt_s=dt_frame)  # fmt: skip
             if float(np.linalg.norm(st.velocity_m_s)) > 1e-6:
                 q_next, residual = scene.ik_with_residual(tcp + st.velocity_m_s * dt_frame, q_cmd)
                 _watch_ik(st, flog, residual)
