@@ -31,7 +31,6 @@ Every stage is logged through :mod:`perception.perceive_log` when a
 from __future__ import annotations
 
 import dataclasses
-import zlib
 from collections.abc import Callable
 from typing import Any
 
@@ -40,6 +39,7 @@ from numpy.typing import NDArray
 
 from perception import lode as lode_mod
 from perception.filling.fusion import recording_probs
+from perception.hand_sources import keypoints_2d
 from perception.hands import (
     filter_hands,
     hand_frames,
@@ -48,8 +48,6 @@ from perception.hands import (
     holding_hand,
     quaternion_from_matrix,
     read_keypoints_3d,
-    read_openpose_dir,
-    synthetic_detections,
     triangulate_hands,
 )
 from perception.kalman import filter_track
@@ -57,8 +55,9 @@ from perception.mediapipe_hands import HandDetectorConfig
 from perception.recording import Recording, iter_frames
 from perception.triangulation import triangulate
 from replay.containers import CONTAINERS, DENSITY_G_PER_ML, parse_filling_class
+from replay.errors import InputError
 from replay.estimates import Estimates
-from replay.schema import FILLING_CLASSES, N_HAND_KEYPOINTS
+from replay.schema import FILLING_CLASSES
 
 FloatArray = NDArray[np.float64]
 N_CLASSES = len(FILLING_CLASSES)
@@ -121,63 +120,6 @@ class PerceptionResult:
     lode_frame: int
     hand_poses: FloatArray  # (T, 2, 7)
     container_pose: FloatArray  # (T, 7)
-
-
-def recording_rng(recording_id: str, seed: int) -> np.random.Generator:
-    """The run's generator: seeded by ``seed`` and the recording id (stable across runs)."""
-    return np.random.default_rng([seed, zlib.crc32(recording_id.encode())])
-
-
-HAND_SOURCES = ("auto", "openpose", "mediapipe", "synthetic", "none")
-
-
-def hand_source(rec: Recording, mode: str) -> str:
-    """Where a run's 2D hand keypoints come from: ``mode`` itself, or for ``"auto"``
-    OpenPose JSON when the recording has it, the synthetic detector model on a recording
-    made by our generator (it has ground-truth hand projections), else the real detector
-    (``"mediapipe"``)."""
-    if mode not in HAND_SOURCES:
-        from replay.errors import InputError
-
-        raise InputError(f"--hands {mode}: not one of {', '.join(HAND_SOURCES)}")
-    if mode != "auto":
-        return mode
-    if all(d is not None for d in rec.keypoint_dirs):
-        return "openpose"
-    if rec.ground_truth_path is not None:
-        return "synthetic"
-    return "mediapipe"
-
-
-def keypoints_2d(rec: Recording, config: PerceptionConfig, n: int) -> tuple[FloatArray, str]:
-    """2D hand keypoints (T, 2 views, 2 hands, 21, 3) and where they came from. For the
-    real detector (``"mediapipe"``) the array comes back empty: the runner fills it frame
-    by frame from the images."""
-    empty = np.full((n, 2, 2, N_HAND_KEYPOINTS, 3), np.nan)
-    empty[..., 2] = 0.0
-    mode = hand_source(rec, config.hands)
-    if mode == "openpose":
-        if not all(d is not None for d in rec.keypoint_dirs):
-            from replay.errors import InputError
-
-            raise InputError(f"{rec.recording_id}: --hands openpose needs OpenPose JSON "
-                             "folders beside the videos")  # fmt: skip
-        views = [read_openpose_dir(d, n) for d in rec.keypoint_dirs if d is not None]
-        return np.stack(views, axis=1), "openpose"
-    if mode == "synthetic":
-        gt = rec.ground_truth(masks=False)
-        if gt is None:
-            from replay.errors import InputError
-
-            raise InputError(f"{rec.recording_id}: --hands synthetic needs a ground-truth "
-                             "file (our synthetic recordings)")  # fmt: skip
-        det = synthetic_detections(
-            gt.hands_px[:n], gt.hands_visible[:n], recording_rng(rec.recording_id, config.seed)
-        )
-        out = empty.copy()
-        out[: len(det)] = det
-        return out, "synthetic"
-    return empty, mode
 
 
 def box_centre_px(box: FloatArray) -> FloatArray:
@@ -302,7 +244,7 @@ def _perceive(
     progress: bool,
 ) -> PerceptionResult:
     n = rec.n_frames if c.max_frames is None else min(rec.n_frames, c.max_frames)
-    kp2d, kp_source = keypoints_2d(rec, c, n)
+    kp2d, kp_source = keypoints_2d(rec, c.hands, c.seed, n)
     p1, p2 = (cal.projection for cal in rec.calibrations)
     stereo = None
     if kp_source == "mediapipe":
@@ -397,7 +339,6 @@ def _load_classifier(path: str | None) -> Any:
     """The filling classifier; None when the default weights are absent (probabilities
     then stay at the prior). Named weights must load."""
     from perception.filling.model import FillingClassifier
-    from replay.errors import InputError
 
     if path is not None:
         return FillingClassifier.load(path)
@@ -414,8 +355,6 @@ class _Masker:
         self.mode = config.masks
         if self.mode == "gt":
             if rec.ground_truth_path is None:
-                from replay.errors import InputError
-
                 raise InputError(f"{rec.recording_id}: --masks gt needs a ground-truth file")
             self.packed = np.load(rec.ground_truth_path)["container_masks"]
             self.width = rec.width_px
