@@ -240,12 +240,12 @@ def simulate_to_dir(inputs: Any, out: Path, safe_grasp: bool, seed: int,
     ``extra_metadata``; returns the scores document."""
     from replay.log import RunLog
     from sim.effort import load_effort_model
-    from sim.episode import EpisodeConfig, run_episode
+    from sim.episode import run_episode
+    from sim.episode_state import EpisodeConfig, config_record
 
     cfg = EpisodeConfig(safe_grasp=safe_grasp, seed=int(seed), start_frame=inputs.start_frame,
                         effort_override=inputs.effort_override)  # fmt: skip
-    config = {k: (str(v) if isinstance(v, Path) else v)
-              for k, v in dataclasses.asdict(cfg).items()}  # fmt: skip
+    config = config_record(cfg)
     model = load_effort_model(None)
     metadata = {
         "config": config, "source": inputs.estimates.source, "command": "batch",

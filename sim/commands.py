@@ -165,7 +165,8 @@ def _simulate(args: argparse.Namespace) -> int:
     recording = str(args.recording)
     inputs = resolve_target(recording, estimator_name(args.estimator, args.estimates),
                             int(args.seed))  # fmt: skip
-    from sim.episode import EpisodeConfig, run_episode  # pybullet: after the input checks
+    from sim.episode import run_episode  # pybullet: after the input checks
+    from sim.episode_state import EpisodeConfig, config_record
 
     cfg = EpisodeConfig(
         safe_grasp=not args.no_safe_grasp,
@@ -176,8 +177,7 @@ def _simulate(args: argparse.Namespace) -> int:
         cache_dir=args.cache_dir,
         **({"solver_iterations": args.solver_iterations} if args.solver_iterations else {}),
     )
-    config = {k: (str(v) if isinstance(v, Path) else v)
-              for k, v in dataclasses.asdict(cfg).items()}  # fmt: skip
+    config = config_record(cfg)
     from sim.effort import load_effort_model
 
     model = load_effort_model(args.effort_model)

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
 
 import numpy as np
 import pybullet as p
@@ -38,7 +37,7 @@ from sim.container_body import ContainerBody, convex_parts, create_container_bod
 from sim.controller import tcp_velocity
 from sim.effort import FORCE_PER_EFFORT_N, EffortModel, load_effort_model
 from sim.episode_log import FrameLogger, log_inputs
-from sim.episode_state import EpisodeConfig, EpisodeResult, State
+from sim.episode_state import EpisodeConfig, EpisodeResult, State, config_record
 from sim.hand_body import HandBody
 from sim.person import PersonTrack, person_track
 from sim.portable_linalg import matmul
@@ -84,11 +83,6 @@ def _finish(
         log.event("outcome", step=st.step, outcome=st.outcome)
     st.events.append("outcome")
     return EpisodeResult(st.outcome, meas, scores, st.step, tuple(st.events))
-
-
-def config_record(cfg: EpisodeConfig) -> dict[str, object]:
-    """``cfg`` as a JSON-ready dict (paths as text, score parameters as a dict)."""
-    return {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(cfg).items()}
 
 
 def run_episode(

@@ -46,6 +46,12 @@ class EpisodeConfig:
     score_params: ScoreParameters = dataclasses.field(default_factory=ScoreParameters)
 
 
+def config_record(cfg: EpisodeConfig) -> dict[str, object]:
+    """``cfg`` as a JSON-ready dict (paths as text, score parameters as a dict): what the
+    logs record and ``sim.whatif.config_from_logged`` reads back."""
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(cfg).items()}
+
+
 @dataclasses.dataclass(frozen=True)
 class EpisodeResult:
     """What an episode ended with: outcome, raw measurements, scores and its length."""
