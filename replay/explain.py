@@ -83,8 +83,17 @@ class Explanation:
                 "branch_log": self.branch_log}  # fmt: skip
 
 
-def load_branch_command() -> Callable[[argparse.Namespace], int]:
-    """The simulator's ``branch`` subcommand (its run function), through its entry point."""
+@dataclasses.dataclass(frozen=True)
+class BranchCommand:
+    """The simulator's ``branch`` subcommand: its argument parser and its runner."""
+
+    parser: argparse.ArgumentParser
+    run: Callable[[argparse.Namespace], int]
+
+
+def load_branch_command() -> BranchCommand:
+    """The simulator's ``branch`` subcommand, through its entry point (replay imports no sim);
+    InputError (one line) when the ``[sim]`` extra is not installed."""
     found = [ep for ep in entry_points(group="handover.commands") if ep.name == "branch"]
     if not found:
         raise InputError("diagnose --explain runs what-if branches in the simulator: install the "
@@ -92,24 +101,18 @@ def load_branch_command() -> Callable[[argparse.Namespace], int]:
     command = found[0].load()
     parser = argparse.ArgumentParser(prog="handover branch")
     command.add_arguments(parser)
-
-    def run(ns: argparse.Namespace) -> int:
-        return int(command.run(ns))
-
-    run.parser = parser  # type: ignore[attr-defined]
-    return run
+    return BranchCommand(parser, command.run)
 
 
 def explain(
     log_path: Path, findings: list[Finding], out_dir: Path,
-    branch: Callable[[argparse.Namespace], int] | None = None,
+    branch: BranchCommand | None = None,
 ) -> list[Explanation]:  # fmt: skip
     """Try the :data:`CANDIDATES` of every warn/error finding of ``log_path`` as branches
     into ``out_dir/<kind>-<n>/``; returns one :class:`Explanation` per branch tried."""
     from replay.diagnose import diagnose
 
-    run = branch or load_branch_command()
-    parser: argparse.ArgumentParser = run.parser  # type: ignore[attr-defined]
+    command = branch or load_branch_command()
     out: list[Explanation] = []
     parent = read_episode(log_path, entities=["sim/phase", "scores"])
     last = int(parent.require("scores").frames[-1])
@@ -122,10 +125,10 @@ def explain(
                 k = f.frame_start - LEAD_FRAMES
             k = min(max(k, 0), max(last - 1, 0))
             target = out_dir / f"{f.kind}-{f.frame_start}-{i}"
-            ns = parser.parse_args([str(log_path), "--at-frame", str(k), "--out", str(target),
-                                    *cand.args])  # fmt: skip
+            ns = command.parser.parse_args(
+                [str(log_path), "--at-frame", str(k), "--out", str(target), *cand.args])
             with contextlib.redirect_stdout(io.StringIO()):
-                run(ns)
+                command.run(ns)
             child_log = target / "run.mcap"
             child = read_episode(child_log)
             again = [g for g in diagnose(child) if g.kind == f.kind and g.frame_end >= k

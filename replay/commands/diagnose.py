@@ -89,15 +89,17 @@ def run(args: argparse.Namespace) -> int:
         if explain_dir is not None:
             from replay.explain import explain
 
-            explained[path] = explain(ep.path, findings, explain_dir / stems[path])
+            explained[path] = explain(ep.path, findings, explain_dir / stems[path],
+                                      branch_command)
         return path, findings, written, str(ep.metadata.get("recording_id", ""))
 
     explain_dir = output_dir(args.explain, "--explain") if args.explain else None
     explained: dict[str, list[Explanation]] = {}
+    branch_command = None
     if explain_dir is not None:
         from replay.explain import load_branch_command
 
-        load_branch_command()  # one line and exit 2 before any work when [sim] is missing
+        branch_command = load_branch_command()  # one line, exit 2 before any work without [sim]
     done, failures = run_batch(args.logs, work,
                                progress=None if args.no_progress else "diagnose")
     if args.json:
