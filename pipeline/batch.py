@@ -239,24 +239,17 @@ def simulate_to_dir(inputs: Any, out: Path, safe_grasp: bool, seed: int,
     ``out`` (run.rrd, run.mcap, scores.json), logged as ``handover simulate`` logs it plus
     ``extra_metadata``; returns the scores document."""
     from replay.log import RunLog
-    from sim.effort import load_effort_model
+    from sim.commands import run_metadata, scores_doc, write_scores_json
     from sim.episode import run_episode
-    from sim.episode_state import EpisodeConfig, config_record
+    from sim.episode_state import EpisodeConfig
 
     cfg = EpisodeConfig(safe_grasp=safe_grasp, seed=int(seed), start_frame=inputs.start_frame,
                         effort_override=inputs.effort_override)  # fmt: skip
-    config = config_record(cfg)
-    model = load_effort_model(None)
-    metadata = {
-        "config": config, "source": inputs.estimates.source, "command": "batch",
-        "effort_model": {"a": model.a, "b": model.b, "r2": model.r2, "source": model.source},
-        "true_mass_kg": inputs.true_mass_kg, **extra_metadata,
-    }  # fmt: skip
+    metadata = {**run_metadata(cfg, inputs.estimates.source, "batch", inputs.true_mass_kg),
+                **extra_metadata}  # fmt: skip
     with RunLog(out, stem="run", recording_id=inputs.recording_id, metadata=metadata,
                 seed=int(seed), formats=formats) as log:  # fmt: skip
         result = run_episode(inputs.estimates, inputs.true_mass_kg, cfg, log)
-    from sim.commands import scores_doc, write_scores_json
-
     doc = scores_doc(inputs.recording_id, inputs.estimates.source, cfg, result)
     write_scores_json(out, doc)
     return doc

@@ -166,7 +166,7 @@ def _simulate(args: argparse.Namespace) -> int:
     inputs = resolve_target(recording, estimator_name(args.estimator, args.estimates),
                             int(args.seed))  # fmt: skip
     from sim.episode import run_episode  # pybullet: after the input checks
-    from sim.episode_state import EpisodeConfig, config_record
+    from sim.episode_state import EpisodeConfig
 
     cfg = EpisodeConfig(
         safe_grasp=not args.no_safe_grasp,
@@ -177,17 +177,7 @@ def _simulate(args: argparse.Namespace) -> int:
         cache_dir=args.cache_dir,
         **({"solver_iterations": args.solver_iterations} if args.solver_iterations else {}),
     )
-    config = config_record(cfg)
-    from sim.effort import load_effort_model
-
-    model = load_effort_model(args.effort_model)
-    metadata = {
-        "config": config,
-        "source": inputs.estimator.source,
-        "command": "simulate",
-        "effort_model": {"a": model.a, "b": model.b, "r2": model.r2, "source": model.source},
-        "true_mass_kg": inputs.true_mass_kg,
-    }
+    metadata = run_metadata(cfg, inputs.estimator.source, "simulate", inputs.true_mass_kg)
     out = Path(args.out)
     formats = () if args.no_log else ("rrd", "mcap")
     with RunLog(out, stem="run", recording_id=inputs.recording_id, metadata=metadata,
@@ -197,6 +187,22 @@ def _simulate(args: argparse.Namespace) -> int:
         result = run_episode(estimates, inputs.true_mass_kg, cfg, log)
     write_scores(out, inputs.recording_id, estimates.source, cfg, result)
     return 0
+
+
+def run_metadata(cfg: Any, source: str, command: str, true_mass_kg: float) -> dict[str, Any]:
+    """The ``meta/run`` record of a simulator run: its config, the estimates' source, the
+    command, the effort model it loads (``cfg.effort_model_path``) and the true mass (kg)."""
+    from sim.effort import load_effort_model
+    from sim.episode_state import config_record
+
+    model = load_effort_model(cfg.effort_model_path)
+    return {
+        "config": config_record(cfg),
+        "source": source,
+        "command": command,
+        "effort_model": {"a": model.a, "b": model.b, "r2": model.r2, "source": model.source},
+        "true_mass_kg": true_mass_kg,
+    }
 
 
 def scores_doc(recording_id: str, source: str, cfg: Any, result: Any) -> dict[str, Any]:
