@@ -25,6 +25,10 @@ from sim.scene import TABLE_TOP_Z_M
 
 FloatArray = NDArray[np.float64]
 
+OPEN_CLEARANCE_M = 0.005
+"""The open pads must clear the container by this much in all (2.5 mm a side) where they
+close: to go around it while the person still moves it, and to let go of it again."""
+
 
 def approach_target(
     st: State, cfg: EpisodeConfig, est: Estimates, track: PersonTrack, pf: int,
@@ -58,16 +62,19 @@ def approach_target(
     if frame < cfg.start_frame:
         return tcp
     if goal is not None:
-        width = width_at_height(float(goal[2]), t, est.shape_points_m, est.width_profile_m)
-        if math.isfinite(width) and width > rm.GRIPPER_STROKE_M - 0.005 and cfg.safe_grasp:
+        # what the pads meet over their height: the simulated body's width there (the
+        # estimated profile at g_z alone misses a cup widening within the pads' 2.2 cm)
+        fit = st.grip_profile_m if st.grip_profile_m is not None else est.width_profile_m
+        open_max = rm.GRIPPER_STROKE_M - OPEN_CLEARANCE_M
+        width = width_at_height(float(goal[2]), t, est.shape_points_m, fit)
+        if math.isfinite(width) and width > open_max and cfg.safe_grasp:
             # aim at the middle of the part of the region the open pads can close on
             part = graspable_interval(region.z_min_m, region.z_max_m, t, est.shape_points_m,
-                                      est.width_profile_m, rm.GRIPPER_STROKE_M - 0.005)
+                                      fit, open_max)  # fmt: skip
             if part is not None:
                 goal[2] = 0.5 * (part[0] + part[1])
-                width = width_at_height(float(goal[2]), t, est.shape_points_m,
-                                        est.width_profile_m)  # fmt: skip
-        if math.isfinite(width) and width > rm.GRIPPER_STROKE_M - 0.005:
+                width = width_at_height(float(goal[2]), t, est.shape_points_m, fit)
+        if math.isfinite(width) and width > open_max:
             if not st.too_wide:
                 flog.log.event("no_safe_region", step=st.step, level="warn", frame=frame,
                                reason="too_wide", width_m=width)  # fmt: skip

@@ -44,6 +44,9 @@ the stemmed glasses C5/C6 1.27/1.43 (synthetic C5/C6/C8: 1.40/2.51/3.29)."""
 COACD_THRESHOLD = 0.05
 SPINNING_FRICTION_M = 0.02
 """Torsional friction of the container surface (a soft pad contact patch, m)."""
+COLLISION_MARGIN_M = 0.001
+"""PyBullet's margin around a convex mesh shape: contacts and rays meet the hull this far
+out (measured: a 40 mm-radius prism is hit at 41 mm). The body is that much wider."""
 DEFAULT_CACHE_DIR = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "handover"
 
 
@@ -180,6 +183,62 @@ def _hull_files(
             atomic_write_bytes(obj, ("\n".join(lines) + "\n").encode())
         files.append(obj)
     return tuple(files)
+
+
+def _slab_radii(
+    vertices: FloatArray, edges: NDArray[np.int64], z_lo: FloatArray, z_hi: FloatArray
+) -> FloatArray:
+    """Per slab ``z_lo[k] <= z <= z_hi[k]``: the largest distance from the z axis of a convex
+    polytope (its vertices and edges) within it, m (NaN when the slab misses it). A slab's
+    section is the convex polytope of the vertices inside and the edges' crossings of both
+    planes; the (convex) distance from the axis is largest at one of those points."""
+    vz, vr = vertices[:, 2], np.hypot(vertices[:, 0], vertices[:, 1])
+    inside = (vz[None, :] >= z_lo[:, None]) & (vz[None, :] <= z_hi[:, None])
+    best = np.where(inside, vr[None, :], -np.inf).max(axis=1)
+    a, b = vertices[edges[:, 0]], vertices[edges[:, 1]]
+    dz = b[:, 2] - a[:, 2]
+    for plane in (z_lo, z_hi):
+        da = a[None, :, 2] - plane[:, None]
+        cross = da * (b[None, :, 2] - plane[:, None]) < 0
+        s = np.where(cross, -da / np.where(dz == 0, 1.0, dz)[None, :], 0.0)
+        x = a[None, :, 0] + s * (b[None, :, 0] - a[None, :, 0])
+        y = a[None, :, 1] + s * (b[None, :, 1] - a[None, :, 1])
+        best = np.maximum(best, np.where(cross, np.hypot(x, y), -np.inf).max(axis=1))
+    return np.where(np.isfinite(best), best, np.nan)
+
+
+def band_radius_profile(parts: ConvexParts, band_m: float, step_m: float = 0.001) -> FloatArray:
+    """Rows (z_m, radius_m), z increasing, container frame: for pads ``band_m`` tall centred
+    at height z, the largest distance from the container's axis of the simulated body within
+    the pads' height (every convex part, plus :data:`COLLISION_MARGIN_M`).
+
+    This is what a parallel gripper closing at z meets and must open beyond to let go —
+    wider than the estimated width profile at z alone where the container widens within the
+    pads' height, and where the convex parts fill the profile's concavities.
+
+    >>> import numpy as np
+    >>> z = np.repeat([-0.05, 0.05], 12)
+    >>> a = np.tile(np.linspace(0, 2 * np.pi, 12, endpoint=False), 2)
+    >>> r = np.where(z < 0, 0.03, 0.04)   # a cone from 3 cm to 4 cm radius
+    >>> pts = np.stack([r * np.cos(a), r * np.sin(a), z], axis=1)
+    >>> prof = band_radius_profile(convex_parts(mesh_from_points(pts)), band_m=0.02)
+    >>> round(float(np.interp(0.0, prof[:, 0], prof[:, 1])), 4)   # r(+1 cm) + margin
+    0.037
+    """
+    hulls = []
+    for v, f in parts.parts:
+        faces = np.asarray(f, dtype=np.int64)
+        e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+        hulls.append((np.asarray(v, dtype=np.float64), np.unique(np.sort(e, axis=1), axis=0)))
+    z_all = np.concatenate([h[0][:, 2] for h in hulls])
+    z = np.arange(float(z_all.min()), float(z_all.max()) + step_m / 2, step_m, dtype=np.float64)
+    # the margin is a sphere swept over the hull: it reaches this far above and below, too
+    half = band_m / 2 + COLLISION_MARGIN_M
+    lo, hi = np.asarray(z - half, np.float64), np.asarray(z + half, np.float64)
+    radii = np.stack([_slab_radii(v, e, lo, hi) for v, e in hulls])
+    keep = np.isfinite(radii).any(axis=0)
+    r = np.nanmax(np.where(np.isfinite(radii), radii, -np.inf), axis=0)
+    return np.stack([z[keep], r[keep] + COLLISION_MARGIN_M], axis=1)
 
 
 def mass_properties(mesh: trimesh.Trimesh, mass_kg: float) -> tuple[FloatArray, FloatArray]:

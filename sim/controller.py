@@ -1,4 +1,5 @@
-"""The arm's Cartesian controller: one velocity step per video frame (a pure function).
+"""The arm's Cartesian controller: one velocity step per video frame, and the tool turns that
+put a held container upright for the delivery (pure functions).
 
 A proportional pull towards the target, capped by the speed limit and by the speed
 from which the arm can still stop within the remaining distance, then limited in
@@ -18,6 +19,8 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
+
+from sim.portable_linalg import matmul, norm
 
 FloatArray = NDArray[np.float64]
 
@@ -44,3 +47,46 @@ def tcp_velocity(
     if n > max_accel_m_s2 * dt_s:
         dv *= max_accel_m_s2 * dt_s / n
     return np.asarray(velocity_m_s + dv, dtype=np.float64)
+
+
+def _axis_angle_matrix(axis: FloatArray, angle_rad: float) -> FloatArray:
+    """Rotation matrix (3×3) of ``angle_rad`` about the unit vector ``axis`` (Rodrigues)."""
+    x, y, z = (float(v) for v in axis)
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) + math.sin(angle_rad) * k + (1.0 - math.cos(angle_rad)) * matmul(k, k)
+
+
+def upright_rotation(axis: FloatArray, keep_rad: float = 0.0) -> FloatArray:
+    """The smallest rotation (3×3, world) turning the direction ``axis`` (a container's own
+    z axis in the world) towards the vertical +z until at most ``keep_rad`` (rad) of its
+    tilt is left: what puts a tilted container (back) within reach of standing upright.
+
+    >>> a = np.array([0.0, math.sin(0.2), math.cos(0.2)])
+    >>> np.round(matmul(upright_rotation(a), a), 12).tolist()
+    [0.0, 0.0, 1.0]
+    >>> round(math.acos(float(matmul(upright_rotation(a, keep_rad=0.05), a)[2])), 12)
+    0.05
+    """
+    a = np.asarray(axis, dtype=np.float64) / max(norm(np.asarray(axis, np.float64)), 1e-12)
+    v = np.array([a[1], -a[0], 0.0])  # a × z
+    s = norm(v)
+    angle = math.atan2(s, float(a[2])) - max(keep_rad, 0.0)
+    if angle <= 0.0:
+        return np.eye(3)
+    if s < 1e-12:  # upside down: any horizontal axis
+        return _axis_angle_matrix(np.array([1.0, 0.0, 0.0]), angle)
+    return _axis_angle_matrix(v / s, angle)
+
+
+def turn_towards(r_from: FloatArray, r_to: FloatArray, max_angle_rad: float) -> FloatArray:
+    """The orientation (3×3) one step from ``r_from`` towards ``r_to``: ``r_to`` when within
+    ``max_angle_rad`` (rad), else turned by that much about the axis between them."""
+    e = matmul(r_to, r_from.T)
+    angle = math.acos(max(-1.0, min(1.0, (float(e[0, 0] + e[1, 1] + e[2, 2]) - 1.0) / 2.0)))
+    if angle <= max_angle_rad:
+        return np.array(r_to, dtype=np.float64)
+    axis = np.array([e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1]])
+    n = norm(axis)
+    if n < 1e-12:  # half a turn apart: no preferred way (never the case for a tilt)
+        return np.array(r_to, dtype=np.float64)
+    return matmul(_axis_angle_matrix(axis / n, max_angle_rad), r_from)

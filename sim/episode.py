@@ -33,8 +33,15 @@ from replay.log import RunLog
 from replay.scoring import grasp_force_n
 from sim import robot_model as rm
 from sim.approach import approach_target
-from sim.container_body import ContainerBody, convex_parts, create_container_body, mesh_from_points
-from sim.controller import tcp_velocity
+from sim.container_body import (
+    ContainerBody,
+    band_radius_profile,
+    convex_parts,
+    create_container_body,
+    mesh_from_points,
+    profile_from_points,
+)  # fmt: skip
+from sim.controller import tcp_velocity, turn_towards, upright_rotation
 from sim.effort import FORCE_PER_EFFORT_N, EffortModel, load_effort_model
 from sim.episode_log import FrameLogger, log_inputs
 from sim.episode_state import EpisodeConfig, EpisodeResult, State, config_record
@@ -45,6 +52,7 @@ from sim.scene import (
     G_CONTAINER,
     G_HAND,
     G_ROBOT,
+    TOOL_ROTATION,
     Scene,
     SceneConfig,
     build_scene,
@@ -144,6 +152,10 @@ def _simulate(
         client, parts, true_mass, track.centroid_m[0], track.orientation_xyzw[0]
     )
     scene.container = body.body_id
+    st.grip_profile_m = band_radius_profile(parts, rm.PAD_HEIGHT_M)
+    st.base_radius_m = float(profile_from_points(est.shape_points_m)[0, 1])
+    com_height = float(body.com_m[2]) - float(np.min(est.shape_points_m[:, 2]))
+    st.tip_angle_rad = math.atan2(st.base_radius_m, max(com_height, 1e-6))
     p.setCollisionFilterGroupMask(body.body_id, -1, G_CONTAINER, G_ROBOT, physicsClientId=client)
     com0 = body.com_position(track.centroid_m[0], track.orientation_xyzw[0])
     cons = p.createConstraint(
@@ -187,6 +199,7 @@ def _simulate(
         flog.log_hands(frame, track.hands_m[pf])
         tcp, _ = scene.tcp_pose()
         target = tcp
+        setting_down = False
         if st.phase == "approach":
             if frame >= track.n_frames:
                 st.outcome = "not_executed"
@@ -196,15 +209,28 @@ def _simulate(
                 break
         elif st.phase == "deliver":
             target = _deliver_target(st, tcp)
+            setting_down = len(st.waypoints) == 1
         elif st.phase == "release":
             target = st.waypoints[0] if st.waypoints else tcp
         q_next = q_cmd
         if st.phase in ("approach", "deliver", "release"):
+            slow = st.phase == "deliver" and setting_down
             st.velocity_m_s = tcp_velocity(
-                target, tcp, st.velocity_m_s, gain=cfg.gain, max_speed_m_s=cfg.max_speed_m_s,
+                target, tcp, st.velocity_m_s, gain=cfg.gain,
+                max_speed_m_s=min(cfg.max_speed_m_s, PLACE_SPEED_M_S) if slow
+                else cfg.max_speed_m_s,
                 max_accel_m_s2=cfg.max_accel_m_s2, dt_s=dt_frame)  # fmt: skip
-            if float(np.linalg.norm(st.velocity_m_s)) > 1e-6:
-                q_next, residual = scene.ik_with_residual(tcp + st.velocity_m_s * dt_frame, q_cmd)
+            goal_rot = st.tool_rotation_goal
+            # the held container turned upright on the way, once out of the person's hand
+            turning = goal_rot is not None and st.phase == "deliver" and len(st.waypoints) <= 3
+            if goal_rot is not None and turning:
+                st.tool_rotation = turn_towards(
+                    TOOL_ROTATION if st.tool_rotation is None else st.tool_rotation,
+                    goal_rot, TOOL_TURN_RAD_S * dt_frame)  # fmt: skip
+            if float(np.linalg.norm(st.velocity_m_s)) > 1e-6 or turning:
+                q_next, residual = scene.ik_with_residual(
+                    tcp + st.velocity_m_s * dt_frame, q_cmd,
+                    None if st.tool_rotation_goal is None else st.tool_rotation)  # fmt: skip
                 _watch_ik(st, flog, residual)
         else:
             st.velocity_m_s = np.zeros(3)
@@ -230,12 +256,30 @@ def _simulate(
     return _finish(log, st, est, true_mass, cfg)
 
 
-PLACE_CLEARANCE_M = 0.005
-"""Height of the container's bottom above the delivery target when it is let go, m."""
+PLACE_PRESS_M = 0.003
+"""The descent aims the container's bottom this far below the delivery target: it ends when
+the table carries the container (:data:`PLACED_WEIGHT_FRACTION`), never in mid-air, m."""
+HOVER_M = 0.015
+"""The tool stops this far above where it sets the container down, over the target, m."""
+HOVER_TOLERANCE_M = 0.003
+HOVER_SPEED_M_S = 0.02
+"""It goes down from there once this close (m) and this slow (m/s): settled over the target."""
+PLACE_SPEED_M_S = 0.05
+"""Speed limit of the last descent onto the table, m/s."""
+PLACED_WEIGHT_FRACTION = 0.25
+"""The table carries this fraction of the container's estimated weight: placed, let go."""
 GRIPPER_CLEARANCE_M = 0.01
 """Least height of the gripper's lowest point above the table top at the delivery, m."""
 TABLE_STOP_N = 5.0
 """A robot–table contact force that ends the descent at once (release where it is), N."""
+TOOL_TURN_RAD_S = 0.5
+"""How fast the tool turns a held, tilted container upright on the way to the target, rad/s."""
+KEEP_TIP_FRACTION = 0.5
+"""Tilt a container may be set down with, as a fraction of its tip angle (atan of its base
+radius over its centre of mass's height): it rocks back onto its base when let go."""
+"""How fast the tool turns a held, tilted container upright on the way to the target, rad/s."""
+RETREAT_M = 0.12
+"""After letting go, the tool backs out this far along its approach axis (and 3 cm up), m."""
 
 IK_RESIDUAL_WARN_M = 0.01
 """An IK solution leaving the TCP this far from the commanded point: the arm cannot follow."""
@@ -287,20 +331,53 @@ def _physics_step(
                          step=st.step)  # fmt: skip
             _check_slip(st, scene, body, flog)
             if not st.dropped:
-                tcp_now, _ = scene.tcp_pose()
-                centroid, quat = body.centroid_pose()
-                bottom = centroid + _rot_z(quat) * q_bottom
-                offset = tcp_now - bottom
-                # the container's bottom 5 mm above the target and the tool's links 1 cm above
-                # the table top (a wrist or pad reaching below the bottom: let go from higher)
-                below = float(bottom[2]) - flog.tool_lowest_z()
-                lift = max(PLACE_CLEARANCE_M, below + GRIPPER_CLEARANCE_M)
-                tgt = np.asarray(scene.config.delivery_target_m) + offset + [0, 0, lift]
-                # out of the person's hand along the tool axis first, then up and over
-                back = tcp_now + np.array([0.0, 0.12, 0.0])
-                st.waypoints = [back, back + [0, 0, 0.08], tgt + [0, 0, 0.10], tgt]
+                _plan_delivery(st, scene, body, flog, q_bottom)
+                st.placed_force_n = (PLACED_WEIGHT_FRACTION * float(est.mass_kg)
+                                     * scene.config.gravity_m_s2)  # fmt: skip
                 st.phase = "deliver"
                 flog.phase(st.step, "deliver")
+
+
+def _plan_delivery(
+    st: State, scene: Scene, body: ContainerBody, flog: FrameLogger, q_bottom: float
+) -> None:  # fmt: skip
+    """Waypoints of the delivery and the tool orientation it ends in: the held container
+    turned upright — the tool turned with it about the TCP — or, where the wrist would then
+    reach below the container (a grasp near its bottom), pitched back by up to half its tip
+    angle (it rocks onto its base when let go) so the wrist rises and it is let go lowest;
+    its bottom's centre over the target, then set down on the table. The tool's links stay
+    1 cm above the table top (if they must reach lower, it is let go from that height)."""
+    tcp_now, q_tool = scene.tcp_pose()
+    centroid, quat = body.centroid_pose()
+    axis = _rot_z(quat)
+    bottom = centroid + axis * q_bottom
+    keep = KEEP_TIP_FRACTION * st.tip_angle_rad
+    best: tuple[float, float, FloatArray, FloatArray, float] | None = None
+    for pitch in np.linspace(0.0, keep, 5):  # top towards the person: the wrist goes up
+        turn = matmul(_about_x(float(pitch)), upright_rotation(axis))
+        offset = matmul(turn, tcp_now - bottom)  # the TCP from the bottom's centre, turned
+        rim_drop = st.base_radius_m * math.sin(float(pitch))
+        lowest = float(tcp_now[2]) - float(offset[2]) - rim_drop  # the container's, turned
+        lift = max(-PLACE_PRESS_M, lowest - flog.tool_lowest_z(turn, tcp_now)
+                   + GRIPPER_CLEARANCE_M)  # fmt: skip
+        drop = max(0.0, lift - rim_drop)  # of the container's lowest point when let go
+        if best is None or drop < best[0] - 1e-4:
+            best = (drop, lift, turn, offset, float(pitch))
+    assert best is not None
+    _, lift, turn, offset, _ = best
+    tgt = np.asarray(scene.config.delivery_target_m) + offset + [0, 0, lift]
+    # out of the person's hand along the tool axis first, then up and over
+    back = tcp_now + np.array([0.0, 0.12, 0.0])
+    st.waypoints = [back, back + [0, 0, 0.08], tgt + [0, 0, 0.10], tgt + [0, 0, HOVER_M], tgt]
+    tool = np.array(p.getMatrixFromQuaternion(list(q_tool))).reshape(3, 3)
+    st.tool_rotation = TOOL_ROTATION.copy()
+    st.tool_rotation_goal = matmul(turn, tool)
+
+
+def _about_x(angle_rad: float) -> FloatArray:
+    """Rotation (3×3) by ``angle_rad`` about world x (the pads' closing axis)."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def _rot_z(q: FloatArray) -> FloatArray:
@@ -337,8 +414,10 @@ def _check_slip(st: State, scene: Scene, body: ContainerBody, flog: FrameLogger)
 def _deliver_target(st: State, tcp: FloatArray) -> FloatArray:
     while st.waypoints:
         wp = st.waypoints[0]
-        tol = 0.015
-        if float(np.linalg.norm(tcp - wp)) > tol:
+        hover = len(st.waypoints) == 2  # settle over the target before setting down
+        tol = HOVER_TOLERANCE_M if hover else 0.015
+        if float(np.linalg.norm(tcp - wp)) > tol or (
+                hover and float(np.linalg.norm(st.velocity_m_s)) > HOVER_SPEED_M_S):
             return wp
         if len(st.waypoints) == 1:
             break
@@ -363,9 +442,12 @@ def _after_frame(
         tcp, _ = scene.tcp_pose()
         near = len(st.waypoints) == 1 and np.linalg.norm(tcp - st.waypoints[0]) < 0.015
         still = float(np.linalg.norm(tcp - prev)) < 0.0005
-        touching = len(st.waypoints) == 1 and flog.table_force_now > TABLE_STOP_N
-        st.contact_stop = touching  # stop descending on contact (the loop holds the arm here)
-        done_moving = (near and still) or touching
+        last = len(st.waypoints) == 1
+        touching = last and flog.table_force_now > TABLE_STOP_N
+        carried = scene.container_table_force() if last else 0.0
+        placed = last and carried > 0.0 and carried >= st.placed_force_n
+        st.contact_stop = touching or placed  # stop descending (the loop holds the arm here)
+        done_moving = (near and still) or touching or placed
         timeout = (st.step - flog.phase_step) > cfg.deliver_timeout_s * schema.PHYSICS_RATE_HZ
         if st.phase == "deliver" and (done_moving or timeout):
             scene.command_gripper(rm.GRIPPER_STROKE_M, 20.0)
@@ -375,10 +457,15 @@ def _after_frame(
             flog.phase(st.step, "release")
     elif st.phase == "release":
         scene.command_gripper(rm.GRIPPER_STROKE_M, 20.0)
+        if len(st.waypoints) > 1 and np.linalg.norm(scene.tcp_pose()[0] - st.waypoints[0]) < 0.015:
+            st.waypoints.pop(0)
         if not st.waypoints and (st.step - flog.phase_step) >= cfg.open_s * schema.PHYSICS_RATE_HZ:
-            # back out along the tool axis (towards the robot, +y) and up
-            tcp, _ = scene.tcp_pose()
-            st.waypoints = [tcp + np.array([0.0, 0.12, 0.03])]
+            # back out along the tool axis (towards the robot), then up: pads sliding off the
+            # container level, never lifting one still touching them
+            tcp, q_tool = scene.tcp_pose()
+            approach = np.array(p.getMatrixFromQuaternion(list(q_tool))).reshape(3, 3)[:, 2]
+            back = tcp - RETREAT_M * approach
+            st.waypoints = [back, back + np.array([0.0, 0.0, 0.03])]
         if (st.step - flog.phase_step) >= (cfg.settle_s + 1.0) * schema.PHYSICS_RATE_HZ:
             _measure_delivery(st, scene, cfg, body, flog, q_bottom)
 

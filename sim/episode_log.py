@@ -25,6 +25,7 @@ from sim import robot_model as rm
 from sim.container_body import ContainerBody
 from sim.effort import EffortModel
 from sim.hand_body import HandBody
+from sim.portable_linalg import matmul
 from sim.safe_region import SafeRegion
 from sim.scene import CLOSEST_QUERY_M, Scene
 
@@ -150,9 +151,13 @@ class FrameLogger:
         centroid, quat = self.body.centroid_pose()
         self.log.log(schema.SIM_CONTAINER_POSE, np.concatenate([centroid, quat]), step=step)
 
-    def tool_lowest_z(self) -> float:
+    def tool_lowest_z(
+        self, turn: FloatArray | None = None, about_m: FloatArray | None = None
+    ) -> float:
         """Lowest world z of the links that move with the tool (the wrist's last two links,
-        the gripper and its fingers; their boxes enclose the collision shapes), m."""
+        the gripper and its fingers; their boxes enclose the collision shapes), m — or, with
+        ``turn`` (3×3, world) and ``about_m`` (the TCP), once the tool is turned by ``turn``
+        about that point (the links taken as rigid with the tool)."""
         poses = self.link_box_poses()
         low = math.inf
         for i, box in enumerate(_BOXES):
@@ -161,8 +166,15 @@ class FrameLogger:
             x, y, z, w = poses[i, 3:]
             rot_row_z = np.array([2 * (x * z - y * w), 2 * (y * z + x * w),
                                   1 - 2 * (x * x + y * y)])  # z row of the rotation
+            centre_z = float(poses[i, 2])
+            if turn is not None and about_m is not None:
+                rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                                rot_row_z])  # fmt: skip
+                rot_row_z = matmul(turn, rot)[2]
+                centre_z = float(about_m[2] + matmul(turn, poses[i, :3] - about_m)[2])
             reach = float(np.abs(rot_row_z) @ np.asarray(box.half_size_m, dtype=np.float64))
-            low = min(low, float(poses[i, 2]) - reach)
+            low = min(low, centre_z - reach)
         return low
 
     def link_box_poses(self) -> FloatArray:

@@ -96,5 +96,11 @@ class State:
     hand_touched: bool = False
     contact_stop: bool = False  # the delivery descent touched a table: hold the arm there
     too_wide: bool = False
+    grip_profile_m: FloatArray | None = None  # (z, radius) the pads meet: container frame, m
+    tool_rotation: FloatArray | None = None  # commanded tool orientation (None: the approach's)
+    tool_rotation_goal: FloatArray | None = None  # the delivery's: the container upright
+    placed_force_n: float = math.inf  # container–table force that means "placed", N
+    base_radius_m: float = 0.0  # the estimated shape's lowest ring: what it stands on, m
+    tip_angle_rad: float = 0.0  # tilt beyond which it falls over rather than back, rad
     velocity_m_s: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(3))
     prev_tcp: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(3))

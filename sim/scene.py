@@ -108,9 +108,13 @@ class Scene:
         (damped least squares from ``q0``, within the ±2π joint limits)."""
         return self.ik_with_residual(position_m, q0)[0]
 
-    def ik_with_residual(self, position_m: FloatArray, q0: FloatArray) -> tuple[FloatArray, float]:
-        """:meth:`ik` and the TCP position error (m) its solution leaves."""
-        return kin.ik(np.asarray(position_m, np.float64), TOOL_ROTATION, q0, self.base_transform,
+    def ik_with_residual(
+        self, position_m: FloatArray, q0: FloatArray, rotation: FloatArray | None = None
+    ) -> tuple[FloatArray, float]:
+        """:meth:`ik` and the TCP position error (m) its solution leaves; ``rotation`` (3×3,
+        world) instead of the tool orientation when given (a turned tool at the delivery)."""
+        rot = TOOL_ROTATION if rotation is None else np.asarray(rotation, np.float64)
+        return kin.ik(np.asarray(position_m, np.float64), rot, q0, self.base_transform,
                       rest=np.asarray(HOME_JOINTS_RAD))  # fmt: skip
 
     @property
@@ -206,6 +210,13 @@ class Scene:
             mine = c[1] == self.robot
             out.append((c[3] if mine else c[4], c[2] if mine else c[1], abs(c[9])))
         return out
+
+    def container_table_force(self) -> float:
+        """Σ |normal force| between the container and the tables, N (what the table carries)."""
+        return float(sum(
+            abs(c[9]) for t in self.tables
+            for c in p.getContactPoints(self.container, t, physicsClientId=self.client)
+        ))  # fmt: skip
 
     def finger_contacts(self) -> int:
         """Number of contact points between the pads and the container."""

@@ -220,3 +220,68 @@ def test_an_arm_that_cannot_follow_its_path_is_logged_once_per_streak(tmp_path: 
     assert [f for f, _ in rows] == [IK_STREAK_FRAMES - 1, 8 + IK_STREAK_FRAMES]
     assert rows[0][1].level == "warn" and rows[0][1].detail["residual_m"] == 0.02
     assert [e.detail["toward_grasp"] for _, e in rows] == [False, True]
+
+
+def _tilted_about_x(est: object, deg: float) -> object:
+    """The estimates with the container held tilted by ``deg`` about the pads' closing axis."""
+    a = np.radians(deg)
+    q = np.array([np.sin(a / 2), 0.0, 0.0, np.cos(a / 2)])
+    return _with(est, orientation_xyzw=np.tile(q, (est.n_frames, 1)))  # type: ignore[attr-defined]
+
+
+def test_a_cup_held_tilted_is_turned_upright_and_set_down_on_the_table(tmp_path: Path) -> None:
+    """Held 30° from upright, its top towards the robot (beyond the cup's 25° tip angle) and
+    grasped that way: the tool turns it back on the way and sets it down — its lowest point
+    on the table top when the pads open, not above it — and it stands within the paper's
+    accuracy (it used to be let go as held, 5 mm above the table, and fell over)."""
+    import pybullet as pb
+
+    est = _tilted_about_x(scripted_case("low").estimates, -30.0)
+    r = simulate("low", tmp_path, formats=("mcap",), estimates=est)
+    assert r.outcome == "delivered", r.events
+    assert r.measurements.delivery_tilt_rad < 0.05
+    assert r.scores["delivery_1"] >= 0.9
+    ep = read_episode(tmp_path / "out" / "run.mcap")
+    phase = ep.require(schema.PHASE)
+    t_release = int(phase.times_ns[[str(v) for v in phase.values].index("release")])
+    pose = ep.require(schema.SIM_CONTAINER_POSE)
+    row = pose.stacked()[int(np.searchsorted(pose.times_ns, t_release)) - 1]  # as let go
+    rot = np.array(pb.getMatrixFromQuaternion(row[3:].tolist())).reshape(3, 3)
+    lowest = float(np.min((est.shape_points_m @ rot.T)[:, 2]) + row[2])  # type: ignore[attr-defined]
+    assert abs(lowest) < 0.003, lowest  # on the table top (z = 0)
+    assert np.degrees(np.arccos(rot[2, 2])) < 15.0  # turned back to within half its tip angle
+
+
+def _cone(est: object, r_bottom_m: float, r_top_m: float, height_m: float = 0.12) -> object:
+    """The estimates with a cup of straight sides from ``r_bottom_m`` to ``r_top_m``."""
+    from sim.hand_pose import grip_pose
+
+    z = np.linspace(0.0, height_m, 25)
+    prof = np.stack([z - height_m / 2, r_bottom_m + (r_top_m - r_bottom_m) * z / height_m], 1)
+    ang = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
+    pts = np.concatenate([np.stack([r * np.cos(ang), r * np.sin(ang), np.full(24, zc)], 1)
+                          for zc, r in prof])  # fmt: skip
+    t = est.centroid_m[0]  # type: ignore[attr-defined]
+    dz = -0.035
+    r_hand = r_bottom_m + (r_top_m - r_bottom_m) * (dz + height_m / 2) / height_m
+    hands = est.hands_m.copy()  # type: ignore[attr-defined]
+    hands[:, 1] = grip_pose("right", t[:2], r_hand, t[2] + dz, approach=(0.0, 1.0), spread=0.8)
+    return _with(est, shape_points_m=pts, width_profile_m=prof, hands_m=hands,
+                 hands_raw_m=hands.copy(), width_top_m=2 * r_top_m, width_bottom_m=2 * r_bottom_m,
+                 width_max_m=2 * r_top_m, height_m=height_m)  # fmt: skip
+
+
+def test_a_cup_the_open_pads_cannot_clear_where_they_would_close_is_not_grasped(
+    tmp_path: Path,
+) -> None:
+    """A cup 80 mm wide at its centroid but widening to 100 mm: the baseline grasp at the
+    centroid would close pads 2.2 cm tall on more than the 85 mm they open to (the body's
+    width over the pads' height), wedge it there and carry it away after letting go (it
+    did: 12 cm from the target). The robot holds back instead, saying the cup is too wide."""
+    est = _cone(scripted_case("low").estimates, 0.030, 0.050)
+    r = simulate("low", tmp_path, safe=False, formats=("mcap",), estimates=est)
+    assert r.outcome == "not_executed" and "grasp" not in r.events
+    ep = read_episode(tmp_path / "out" / "run.mcap")
+    reasons = [e.detail.get("reason") for e in ep.require(schema.EVENTS).values
+               if e.name == "no_safe_region"]  # fmt: skip
+    assert "too_wide" in reasons

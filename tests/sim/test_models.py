@@ -92,3 +92,52 @@ def test_real_lode_clouds_give_watertight_meshes_cups_stay_convex(tmp_path: Path
         assert mesh.is_watertight and mesh.volume > 0
         ratio = mesh.convex_hull.volume / mesh.volume
         assert (ratio > CONCAVITY_RATIO) == concave, (cid, ratio)
+
+
+def test_band_radius_profile_is_what_the_simulated_body_presents_to_the_pads(
+    tmp_path: Path,
+) -> None:
+    """A pad of the gripper's size held beside the real PyBullet body, at several heights and
+    around it, finds the body as far out as the profile says (within a fraction of a mm):
+    the profile is the width the pads meet — the convex parts' fill of concavities and the
+    collision margin included — which the container's radius at the pads' centre height
+    under-states for a cup widening upwards (C1)."""
+    from sim.container_body import band_radius_profile
+
+    cid = "C1"
+    from sim.robot_model import PAD_HEIGHT_M, PAD_LENGTH_M, PAD_THICKNESS_M
+
+    shape = container_shape(cid)
+    parts = convex_parts(mesh_from_points(surface_points(shape)), tmp_path)
+    prof = band_radius_profile(parts, PAD_HEIGHT_M)
+    assert np.all(np.diff(prof[:, 0]) > 0)
+    cid_ = p.connect(p.DIRECT)
+    try:
+        body = create_container_body(cid_, parts, 0.1, np.zeros(3), np.array([0, 0, 0, 1.0]))
+        half = [PAD_THICKNESS_M / 2, PAD_LENGTH_M / 2, PAD_HEIGHT_M / 2]
+        pad = p.createMultiBody(0, p.createCollisionShape(p.GEOM_BOX, halfExtents=half,
+                                                          physicsClientId=cid_),
+                                physicsClientId=cid_)  # fmt: skip
+
+        def touches(z: float, ang: float, away: float) -> bool:
+            centre = (away + PAD_THICKNESS_M / 2) * np.array([np.cos(ang), np.sin(ang), 0])
+            p.resetBasePositionAndOrientation(
+                pad, (centre + [0, 0, z]).tolist(), p.getQuaternionFromEuler([0, 0, ang]),
+                physicsClientId=cid_)  # fmt: skip
+            return bool(p.getClosestPoints(body.body_id, pad, 0.0, physicsClientId=cid_))
+
+        for z in np.linspace(-0.3, 0.3, 7) * shape.height_m:
+            reach = []
+            for ang in np.linspace(0, 2 * np.pi, 12, endpoint=False):
+                lo, hi = 0.0, 0.1  # the pad's inner face from the axis: touching at lo
+                for _ in range(16):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (mid, hi) if touches(float(z), float(ang), mid) else (lo, mid)
+                reach.append(lo)
+            band = float(np.interp(z, prof[:, 0], prof[:, 1]))
+            assert band - 1e-3 <= max(reach) <= band + 3e-4, (z, max(reach), band)
+        # widening upwards: the pads' top edge meets more than the radius at their centre
+        r_z = float(shape.outer_radius_at(shape.centroid_z_m))
+        assert float(np.interp(0.0, prof[:, 0], prof[:, 1])) > r_z + 0.002
+    finally:
+        p.disconnect(cid_)
