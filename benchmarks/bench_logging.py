@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from replay import schema as s
+from replay.calibration import from_world_from_camera
 from replay.log import RunLog, read_episode
 
 N_FRAMES = 300
@@ -116,7 +117,7 @@ def log_episode(out: Path, formats: tuple[str, ...], d: dict, images: str) -> tu
     with RunLog(out, recording_id="C1/bench", seed=0, formats=formats) as log:
         for view in s.VIEWS:
             log.log_static(s.entity(s.CAMERA, view=view),
-                           s.Calibration(np.eye(3), np.eye(4), W, H))  # fmt: skip
+                           from_world_from_camera(np.eye(3), np.eye(4), W, H))  # fmt: skip
         if images == "av1":
             for cam in cams:
                 log.log_static(cam, "av1")

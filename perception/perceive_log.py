@@ -80,7 +80,7 @@ class _Logger:
         codec = codec_for_log(rec)
         for v, view in enumerate(VIEWS):
             cam = schema.entity(schema.CAMERA, view=view)
-            log.log_static(cam, rec.calibrations[v].to_schema())
+            log.log_static(cam, rec.calibrations[v])
             by_frame: dict[int, list[bytes]] = defaultdict(list)
             if codec is not None:
                 log.log_static(schema.entity(schema.CAMERA_VIDEO, view=view), codec)

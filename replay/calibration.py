@@ -11,6 +11,12 @@ is refused with :class:`~replay.errors.InputError` before anything runs.
 The world frame is the calibration board (z up); ``world_from_camera`` is
 the inverse of the board → camera transform.
 
+:class:`CameraCalibration` is the one camera record of the project: the readers
+of CCM pickles return it, perception projects with it, and the logs take it as
+the value of a ``CALIBRATION`` entity (:data:`replay.schema.CAMERA`; the logs
+keep ``k``, ``world_from_camera`` and the size, and a log read back rebuilds
+``projection`` from them, :func:`from_world_from_camera`).
+
 >>> import numpy as np, tempfile, pathlib
 >>> d = pathlib.Path(tempfile.mkdtemp())
 >>> K = np.array([[900.0, 0, 640], [0, 900, 360], [0, 0, 1]])
@@ -34,9 +40,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from replay.dataset import atomic_write_bytes
 from replay.errors import InputError
-from replay.schema import Calibration
+from replay.files import atomic_write_bytes
 
 FloatArray = NDArray[np.float64]
 
@@ -69,15 +74,6 @@ class CameraCalibration:
     def center_m(self) -> FloatArray:
         """Camera centre in the world frame, m (3,)."""
         return np.asarray(self.world_from_camera[:3, 3], dtype=np.float64)
-
-    def to_schema(self) -> Calibration:
-        """The log contract's :class:`replay.schema.Calibration` for this camera."""
-        return Calibration(
-            k=self.k,
-            world_from_camera=self.world_from_camera,
-            width_px=self.width_px,
-            height_px=self.height_px,
-        )
 
     def project(self, points_m: FloatArray) -> FloatArray:
         """Project world points (N, 3) m to pixels (N, 2); NaN behind the camera."""
@@ -114,6 +110,20 @@ def from_extrinsics(
     cam_from_world[:3, 3] = t
     projection = k @ cam_from_world[:3, :]
     return CameraCalibration(k, invert_rigid(cam_from_world), projection, width_px, height_px)
+
+
+def from_world_from_camera(
+    k: FloatArray,
+    world_from_camera: FloatArray,
+    width_px: int = CCM_WIDTH_PX,
+    height_px: int = CCM_HEIGHT_PX,
+) -> CameraCalibration:
+    """Build a calibration from K (3×3 px) and ``world_from_camera`` (4×4 m), as a log
+    holds it: ``projection`` = K [R | t] of the inverse transform."""
+    k = np.asarray(k, dtype=np.float64).reshape(3, 3)
+    w = np.asarray(world_from_camera, dtype=np.float64).reshape(4, 4)
+    projection = k @ invert_rigid(w)[:3, :]
+    return CameraCalibration(k, w, projection, int(width_px), int(height_px))
 
 
 # --------------------------------------------------------------------------

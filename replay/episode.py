@@ -15,7 +15,7 @@ timeline), ``times_ns`` (int64, ``sim_time``) and ``values``:
 * variable-size arrays (POINTS3D without ``rows``, POLYGON2D, POSES):
   ``list[np.ndarray]`` (:meth:`Channel.stacked` stacks equal shapes);
 * TEXT ``list[str]``, EVENT ``list[Event]``, RECORD ``list[dict]``, MESH
-  ``list[Mesh]``, CALIBRATION ``list[Calibration]``, VIDEO/IMAGE ``list[bytes]``.
+  ``list[Mesh]``, CALIBRATION ``list[CameraCalibration]``, VIDEO/IMAGE ``list[bytes]``.
 
 Static entities have one row at frame 0 / time 0. Rows are ordered by sim
 time, ties in logging order. A VIDEO channel's ``info["codec"]`` is its codec.

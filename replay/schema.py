@@ -75,7 +75,8 @@ class Kind(enum.Enum):
     - POSES: float ``(L, 7)``, one pose per link → Boxes3D (centres + rotations);
       foxglove.FrameTransforms.
     - MESH: :class:`Mesh` → Mesh3D; foxglove.SceneUpdate (triangles).
-    - CALIBRATION: :class:`Calibration` → Pinhole + Transform3D;
+    - CALIBRATION: :class:`replay.calibration.CameraCalibration` (its ``k``,
+      ``world_from_camera`` and size are logged) → Pinhole + Transform3D;
       foxglove.CameraCalibration + FrameTransform.
     - VIDEO: ``bytes``, one encoded access unit → VideoStream;
       foxglove.CompressedVideo.
@@ -457,16 +458,6 @@ SIM_INPUTS: tuple[Entity, ...] = (
 again. Every other ``sim/``, ``robot/``, ``world/sim/`` entity, ``scores`` and ``events``
 are its outputs (:data:`SIM_OUTPUT_PREFIXES`)."""
 SIM_OUTPUT_PREFIXES: tuple[str, ...] = ("sim/", "robot/", "world/sim/", "scores", "events")
-
-
-@dataclasses.dataclass(frozen=True)
-class Calibration:
-    """One camera: intrinsics ``k`` (3×3, px), ``world_from_camera`` (4×4, m), size px."""
-
-    k: object  # np.ndarray (3, 3) float64
-    world_from_camera: object  # np.ndarray (4, 4) float64
-    width_px: int
-    height_px: int
 
 
 @dataclasses.dataclass(frozen=True)

@@ -139,6 +139,7 @@ def write_sample_log(out_dir, stem="run", n_frames=12, formats=("rrd", "mcap"),
     import numpy as np
 
     from replay import schema as s
+    from replay.calibration import from_world_from_camera
     from replay.log import RunLog
 
     rng = np.random.default_rng(seed)
@@ -172,7 +173,7 @@ def write_sample_log(out_dir, stem="run", n_frames=12, formats=("rrd", "mcap"),
             k = np.array([[900.0, 0, 640.1], [0, 901.5, 360.2], [0, 0, 1]])
             w = np.eye(4)
             w[:3, 3] = rng.normal(size=3)
-            put(log, s.entity(s.CAMERA, view=view), s.Calibration(k, w, 1280, 720))
+            put(log, s.entity(s.CAMERA, view=view), from_world_from_camera(k, w, 1280, 720))
         log.log_static(video, "av1")
         verts = rng.normal(size=(8, 3))
         put(log, s.CONTAINER_MESH, s.Mesh(verts, np.array([[0, 1, 2], [2, 3, 4], [5, 6, 7]])))

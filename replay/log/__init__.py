@@ -6,7 +6,7 @@ Writing (see :mod:`replay.log.api`)::
 
     with RunLog(out_dir, stem="run", recording_id="C1/s0_fi3_fu2_b0_l0",
                 metadata={"config": ..., "parameters": ...}, seed=0) as log:
-        log.log_static(schema.entity(schema.CAMERA, view="view1"), Calibration(...))
+        log.log_static(schema.entity(schema.CAMERA, view="view1"), CameraCalibration(...))
         log.log_static(schema.entity(schema.CAMERA_VIDEO, view="view1"), "av1")  # codec first
         log.log(schema.entity(schema.CAMERA_VIDEO, view="view1"), packet_bytes, frame=f)
         log.log(schema.ROBOT_JOINTS, q, step=s)

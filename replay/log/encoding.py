@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from replay.calibration import CameraCalibration, from_world_from_camera
 from replay.log.validate import nan_to_none, none_to_nan
-from replay.schema import Calibration, Entity, Event, Kind, Mesh, Timeline
+from replay.schema import Entity, Event, Kind, Mesh, Timeline
 
 
 def dumps(obj: object) -> str:
@@ -54,7 +55,7 @@ def entity_from_json(text: str) -> Entity:
     )
 
 
-def calibration_to_obj(cal: Calibration) -> dict[str, Any]:
+def calibration_to_obj(cal: CameraCalibration) -> dict[str, Any]:
     """A calibration as plain lists (exact floats)."""
     return {
         "k": np.asarray(cal.k).tolist(),
@@ -64,9 +65,9 @@ def calibration_to_obj(cal: Calibration) -> dict[str, Any]:
     }
 
 
-def calibration_from_obj(d: dict[str, Any]) -> Calibration:
+def calibration_from_obj(d: dict[str, Any]) -> CameraCalibration:
     """Inverse of :func:`calibration_to_obj`."""
-    return Calibration(
+    return from_world_from_camera(
         k=np.array(d["k"], dtype=np.float64),
         world_from_camera=np.array(d["world_from_camera"], dtype=np.float64),
         width_px=int(d["width_px"]),
@@ -106,7 +107,7 @@ def value_to_json(kind: Kind, value: object) -> str:
         assert isinstance(value, Mesh)
         return dumps(mesh_to_obj(value))
     if kind is Kind.CALIBRATION:
-        assert isinstance(value, Calibration)
+        assert isinstance(value, CameraCalibration)
         return dumps(calibration_to_obj(value))
     if isinstance(value, np.ndarray):
         return dumps(nan_to_none(value))

@@ -24,7 +24,9 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
-from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import (
+    CameraCalibration as FoxgloveCameraCalibration,
+)
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.CompressedVideo_pb2 import CompressedVideo
@@ -50,6 +52,7 @@ from mcap.writer import CompressionType
 from mcap_protobuf.schema import build_file_descriptor_set
 
 from replay import schema
+from replay.calibration import CameraCalibration
 from replay.log import mcap_wire as wire
 from replay.log.encoding import dumps, entity_to_json, event_to_text
 from replay.log.keys import (
@@ -65,7 +68,7 @@ from replay.log.keys import (
     WORLD_FROM_CAMERA_KEY,
 )
 from replay.log.validate import image_format, nan_to_none
-from replay.schema import Calibration, Entity, Event, Kind, Mesh
+from replay.schema import Entity, Event, Kind, Mesh
 
 CHUNK_SIZE = 4 * 1024 * 1024
 LIGHT, BULK, HEAVY = 0, 1, 2
@@ -88,7 +91,7 @@ PROTO_OF_KIND: dict[Kind, Any] = {
     Kind.POSE: FrameTransform,
     Kind.POSES: FrameTransforms,
     Kind.MESH: SceneUpdate,
-    Kind.CALIBRATION: CameraCalibration,
+    Kind.CALIBRATION: FoxgloveCameraCalibration,
     Kind.VIDEO: CompressedVideo,
     Kind.IMAGE: CompressedImage,
     Kind.TEXT: Log,
@@ -251,7 +254,7 @@ class McapSink:
             return
         extra: dict[str, str] | None = None
         if entity.kind is Kind.CALIBRATION:
-            assert isinstance(value, Calibration)
+            assert isinstance(value, CameraCalibration)
             w = np.asarray(value.world_from_camera)
             extra = {WORLD_FROM_CAMERA_KEY: dumps(w.tolist())}
             self._companion_transform(entity, w)
@@ -396,10 +399,10 @@ class McapSink:
             msg = CompressedImage(timestamp=stamp, frame_id=path.rsplit("/", 1)[0],
                                   data=value, format=image_format(value) or "jpeg")  # fmt: skip
         elif kind is Kind.CALIBRATION:
-            assert isinstance(value, Calibration)
+            assert isinstance(value, CameraCalibration)
             k = np.asarray(value.k)
             p = np.hstack([k, np.zeros((3, 1))])
-            msg = CameraCalibration(
+            msg = FoxgloveCameraCalibration(
                 timestamp=stamp, frame_id=path, width=value.width_px, height=value.height_px,
                 distortion_model="plumb_bob", D=[0.0] * 5, K=k.reshape(-1).tolist(),
                 R=np.eye(3).reshape(-1).tolist(), P=p.reshape(-1).tolist(),

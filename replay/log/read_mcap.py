@@ -21,7 +21,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import (
+    CameraCalibration as FoxgloveCameraCalibration,
+)
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.CompressedVideo_pb2 import CompressedVideo
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
@@ -36,6 +38,7 @@ from mcap.records import Message, Metadata
 from mcap.stream_reader import StreamReader
 from numpy.lib.stride_tricks import sliding_window_view
 
+from replay.calibration import from_world_from_camera
 from replay.episode import Channel, Episode
 from replay.errors import LogReadError
 from replay.log.encoding import entity_from_json, event_from_text
@@ -57,7 +60,7 @@ from replay.log.mcap_index import (
 )
 from replay.log.read_common import Rows, build_channel, check_header, read_hint, select
 from replay.log.validate import none_to_nan
-from replay.schema import META_RUN, Calibration, Entity, Event, Kind, Mesh
+from replay.schema import META_RUN, Entity, Event, Kind, Mesh
 
 _LEVEL = {Log.DEBUG: "debug", Log.INFO: "info", Log.WARNING: "warn", Log.ERROR: "error"}
 
@@ -291,11 +294,11 @@ def decode(entity: Entity, channel: McapChannel, data: bytes) -> Any:  # noqa: C
     if kind is Kind.IMAGE:
         return CompressedImage.FromString(data).data
     if kind is Kind.CALIBRATION:
-        cal = CameraCalibration.FromString(data)
+        cal = FoxgloveCameraCalibration.FromString(data)
         w = json.loads(channel.metadata[WORLD_FROM_CAMERA_KEY])
-        return Calibration(k=np.array(cal.K, dtype=np.float64).reshape(3, 3),
-                           world_from_camera=np.array(w, dtype=np.float64),
-                           width_px=cal.width, height_px=cal.height)  # fmt: skip
+        return from_world_from_camera(k=np.array(cal.K, dtype=np.float64).reshape(3, 3),
+                                      world_from_camera=np.array(w, dtype=np.float64),
+                                      width_px=cal.width, height_px=cal.height)  # fmt: skip
     if kind is Kind.MESH:
         tri = SceneUpdate.FromString(data).entities[0].triangles[0]
         v = np.array([(p.x, p.y, p.z) for p in tri.points], dtype=np.float64).reshape(-1, 3)

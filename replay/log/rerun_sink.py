@@ -25,11 +25,12 @@ import pyarrow as pa
 import rerun as rr
 
 from replay import schema
+from replay.calibration import CameraCalibration
 from replay.log.blueprint import default_blueprint
 from replay.log.encoding import dumps, entity_to_json, event_to_text, value_to_json
 from replay.log.keys import COMPONENT_PREFIX, RRD_APP_ID
 from replay.log.validate import image_format
-from replay.schema import Calibration, Entity, Event, Kind, Mesh
+from replay.schema import Entity, Event, Kind, Mesh
 
 HAND_CLASS_ID = 1
 LINK_HALF_SIZE_M = 0.03
@@ -106,7 +107,7 @@ class RerunSink:
             return
         parts: list[Any] = []
         if kind is Kind.CALIBRATION:
-            assert isinstance(value, Calibration)
+            assert isinstance(value, CameraCalibration)
             w = np.asarray(value.world_from_camera)
             parts = [
                 rr.Pinhole(image_from_camera=np.asarray(value.k),

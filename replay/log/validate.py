@@ -1,8 +1,9 @@
 """Value checks per :class:`replay.schema.Kind`, applied at the logging API.
 
 :func:`normalize` turns what a caller logs into the one canonical value the
-sinks write (float64 arrays of the documented shape, :class:`Calibration`
-with float64 arrays, ...) or raises :class:`SchemaError` naming the entity.
+sinks write (float64 arrays of the documented shape, a
+:class:`~replay.calibration.CameraCalibration` with float64 arrays, ...) or raises
+:class:`SchemaError` naming the entity.
 
 >>> from replay import schema
 >>> normalize(schema.ROBOT_JOINTS, [0, 1, 2, 3, 4, 5]).dtype
@@ -19,8 +20,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from replay.calibration import CameraCalibration
 from replay.errors import SchemaError
-from replay.schema import Calibration, Entity, Event, Kind, Mesh
+from replay.schema import Entity, Event, Kind, Mesh
 
 EVENT_LEVELS: tuple[str, ...] = ("debug", "info", "warn", "error")
 VIDEO_CODECS: tuple[str, ...] = ("av1", "h264")
@@ -106,19 +108,23 @@ def _check_finite(entity: Entity, arr: NDArray[Any]) -> None:
         raise _fail(entity, "NaN refused (this entity does not allow missing values)")
 
 
-def _calibration(entity: Entity, value: object) -> Calibration:
-    if not isinstance(value, Calibration):
-        raise _fail(entity, f"expected replay.schema.Calibration, got {type(value).__name__}")
+def _calibration(entity: Entity, value: object) -> CameraCalibration:
+    if not isinstance(value, CameraCalibration):
+        raise _fail(entity, "expected replay.calibration.CameraCalibration, got "
+                    f"{type(value).__name__}")  # fmt: skip
     k = np.array(value.k, dtype=np.float64)
     w = np.array(value.world_from_camera, dtype=np.float64)
-    if k.shape != (3, 3) or w.shape != (4, 4):
-        raise _fail(entity, f"k {k.shape} must be (3, 3), world_from_camera {w.shape} (4, 4)")
-    if not (np.isfinite(k).all() and np.isfinite(w).all()):
+    p = np.array(value.projection, dtype=np.float64)
+    if k.shape != (3, 3) or w.shape != (4, 4) or p.shape != (3, 4):
+        raise _fail(entity, f"k {k.shape} must be (3, 3), world_from_camera {w.shape} (4, 4), "
+                    f"projection {p.shape} (3, 4)")  # fmt: skip
+    if not (np.isfinite(k).all() and np.isfinite(w).all() and np.isfinite(p).all()):
         raise _fail(entity, "non-finite calibration")
     width, height = int(value.width_px), int(value.height_px)
     if width <= 0 or height <= 0:
         raise _fail(entity, f"image size {width}x{height} must be positive")
-    return Calibration(k=k, world_from_camera=w, width_px=width, height_px=height)
+    return CameraCalibration(k=k, world_from_camera=w, projection=p, width_px=width,
+                             height_px=height)  # fmt: skip
 
 
 def _mesh(entity: Entity, value: object) -> Mesh:

@@ -63,7 +63,7 @@ def write_gt_log(
         log.log_static(schema.GT_CONTAINER_SHAPE, gt.container_points_m)
         for v, cam in enumerate(cams):
             view = schema.VIEWS[v]
-            log.log_static(schema.entity(schema.CAMERA, view=view), cam.to_schema())
+            log.log_static(schema.entity(schema.CAMERA, view=view), cam)
             video = schema.entity(schema.CAMERA_VIDEO, view=view)
             log.log_static(video, codec)
             for frame, data, _key in iter_packets(rec.video(v + 1)):

@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from replay import schema
+from replay.calibration import from_world_from_camera
 from replay.episode_scores import Measurements, scores_from_measurements
 from replay.log import RunLog
-from replay.schema import Calibration, Event
+from replay.schema import Event
 from replay.scoring import ScoreParameters
 
 N_FRAMES = 90
@@ -123,7 +124,7 @@ def log_recording_video(log: RunLog, root: Path) -> str:
             w, h = box.streams.video[0].width, box.streams.video[0].height
         codec = "h264" if name == "h264" else "av1"
         cal = dataclasses.replace(load_calibration(rec.calibration(v)), width_px=w, height_px=h)
-        log.log_static(schema.entity(schema.CAMERA, view=view), cal.to_schema())
+        log.log_static(schema.entity(schema.CAMERA, view=view), cal)
         video = schema.entity(schema.CAMERA_VIDEO, view=view)
         log.log_static(video, codec)
         for frame, data, _key in iter_packets(rec.video(v)):
@@ -151,7 +152,7 @@ def write_case(out_dir: Path, name: str, faults: Faults | None = None,
                 t = np.eye(4)
                 t[:3, :3] = [[1, 0, 0], [0, 0, 1], [0, -1, 0]]
                 t[:3, 3] = [x, -1.0, 0.9]
-                log.log_static(schema.entity(schema.CAMERA, view=view), Calibration(
+                log.log_static(schema.entity(schema.CAMERA, view=view), from_world_from_camera(
                     np.array([[900.0, 0, 640], [0, 900.0, 360], [0, 0, 1]]), t, 1280, 720))
         est_mass, true_mass = 0.35, 0.38
         log.log_static(schema.MASSES, np.array([est_mass, true_mass]))

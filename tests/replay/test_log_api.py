@@ -11,6 +11,7 @@ import pytest
 import rerun as rr
 
 from replay import schema
+from replay.calibration import CameraCalibration
 from replay.errors import SchemaError
 from replay.log import RunLog, read_episode
 from tests.logcheck import check_mcap, verify_rrd, write_sample_log
@@ -67,8 +68,8 @@ def test_static_and_records_refused(log: RunLog) -> None:
     with pytest.raises(SchemaError, match="robot/joints: on the sim_time timeline"):
         log.log_static(schema.ROBOT_JOINTS, [0.0] * 6)
     with pytest.raises(SchemaError, match=r"world/cameras/view1 \(calibration\)"):
-        log.log_static(schema.entity(schema.CAMERA, view="view1"),
-                       schema.Calibration(np.eye(3), np.eye(3), 10, 10))  # fmt: skip
+        bad = CameraCalibration(np.eye(3), np.eye(3), np.zeros((3, 4)), 10, 10)  # w not 4x4
+        log.log_static(schema.entity(schema.CAMERA, view="view1"), bad)
     with pytest.raises(SchemaError, match="triangle index out of range"):
         log.log_static(schema.CONTAINER_MESH, schema.Mesh(np.zeros((3, 3)), [[0, 1, 3]]))
     with pytest.raises(SchemaError, match="video codec"):
