@@ -6,7 +6,7 @@ properties, the true mass, and in ``meta/run`` its configuration, seed and
 effort model. :func:`inputs_from_episode` turns them back into the
 :class:`replay.estimates.Estimates` record and the run's settings, so
 ``handover resimulate`` and ``handover branch`` need neither the recording nor
-perception. Pure: no I/O beyond the given :class:`replay.episode.Episode`.
+perception. Pure: no I/O beyond the given :class:`replay.log_contents.Episode`.
 
 >>> from replay.log import read_episode                       # doctest: +SKIP
 >>> inputs = inputs_from_episode(read_episode("recordings/golden/demo.mcap"))  # doctest: +SKIP
@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 
 from replay import schema
-from replay.episode import Episode
 from replay.errors import InputError
 from replay.estimates import Estimates
+from replay.log_contents import Episode
 
 FloatArray = np.ndarray
 

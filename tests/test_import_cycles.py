@@ -101,8 +101,7 @@ def test_every_log_module_imports_first_in_a_fresh_interpreter() -> None:
     """No partial-initialisation error whichever module of the log layer is imported first
     (a cycle through a package ``__init__`` is not an edge of the graph above)."""
     graph = grimp.build_graph("replay", cache_dir=None)
-    modules = sorted(m for m in graph.modules
-                     if m == "replay.episode" or m.startswith("replay.log"))  # fmt: skip
+    modules = sorted(m for m in graph.modules if m.startswith("replay.log"))  # + log_contents
     code = (
         "import importlib, sys\n"
         f"for name in {modules!r}:\n"

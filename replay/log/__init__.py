@@ -14,9 +14,9 @@ Writing (see :mod:`replay.log.api`)::
 
 ``formats=()`` keeps the API and writes nothing (to measure logging overhead).
 
-Reading (see :mod:`replay.log.read`; the model is :mod:`replay.episode`):
+Reading (see :mod:`replay.log.read`; the model is :mod:`replay.log_contents`):
 ``read_episode(path, entities=None, include_heavy=False, allow_truncated=False)`` gives the same
-:class:`~replay.episode.Episode` from a ``.rrd`` or an ``.mcap`` — exactly the
+:class:`~replay.log_contents.Episode` from a ``.rrd`` or an ``.mcap`` — exactly the
 values logged (float64 in both files), rows ordered by sim time.
 
 Modules: ``api`` (RunLog), ``validate`` (checks per Kind), ``rerun_sink`` /
@@ -28,8 +28,8 @@ and component names); sinks and readers share only ``keys``, ``encoding`` and
 ``validate``, and never import each other (tests/test_import_cycles.py).
 """
 
-from replay.episode import Channel, Episode
 from replay.log.api import RunLog
 from replay.log.read import read_episode
+from replay.log_contents import Channel, Episode
 
 __all__ = ["Channel", "Episode", "RunLog", "read_episode"]

@@ -1,4 +1,4 @@
-"""Read a run log, ``.rrd`` or ``.mcap``, into an :class:`~replay.episode.Episode`.
+"""Read a run log, ``.rrd`` or ``.mcap``, into an :class:`~replay.log_contents.Episode`.
 
 The format is told by the file's first bytes (:mod:`replay.log.keys`). Each
 reader is imported when a file of its format is read (so reading MCAP never
@@ -10,9 +10,9 @@ from __future__ import annotations
 from collections.abc import Iterable
 from pathlib import Path
 
-from replay.episode import Episode
 from replay.errors import LogReadError
 from replay.log.keys import MCAP_MAGIC, RRD_MAGIC
+from replay.log_contents import Episode
 from replay.schema import Entity
 
 

@@ -12,9 +12,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from replay import schema
-from replay.episode import Channel
 from replay.errors import LogReadError
 from replay.log.validate import is_fixed_shape, row_shape
+from replay.log_contents import Channel
 from replay.schema import HEAVY_KINDS, Entity, Kind, Timeline
 
 

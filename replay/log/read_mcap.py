@@ -39,7 +39,6 @@ from mcap.stream_reader import StreamReader
 from numpy.lib.stride_tricks import sliding_window_view
 
 from replay.calibration import from_world_from_camera
-from replay.episode import Channel, Episode
 from replay.errors import LogReadError
 from replay.log.encoding import entity_from_json, event_from_text
 from replay.log.keys import (
@@ -60,6 +59,7 @@ from replay.log.mcap_index import (
 )
 from replay.log.read_common import Rows, build_channel, check_header, read_hint, select
 from replay.log.validate import none_to_nan
+from replay.log_contents import Channel, Episode
 from replay.schema import META_RUN, Entity, Event, Kind, Mesh
 
 _LEVEL = {Log.DEBUG: "debug", Log.INFO: "info", Log.WARNING: "warn", Log.ERROR: "error"}

@@ -24,12 +24,12 @@ import pyarrow as pa
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from replay.episode import Channel, Episode
 from replay.errors import LogReadError
 from replay.log.encoding import entity_from_json, event_from_text, value_from_json
 from replay.log.keys import ENTITY_COMPONENT, JSON_COMPONENT, VALUES_COMPONENT
 from replay.log.read_common import Rows, build_channel, check_header, read_hint, select
 from replay.log.rrd_framing import complete_prefix
+from replay.log_contents import Channel, Episode
 from replay.schema import HEAVY_KINDS, META_RUN, Entity, Kind, Timeline
 
 _ROW_ID = "rerun.controls.RowId"

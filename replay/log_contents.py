@@ -1,4 +1,7 @@
-"""The episode model: what a run log reads back as, from ``.rrd`` or ``.mcap``.
+"""What a run log holds, read back from ``.rrd`` or ``.mcap``: an :class:`Episode`
+(its metadata and one :class:`Channel` per entity).
+
+(Not to be confused with :mod:`sim.episode`, which *runs* a simulated episode.)
 
 The readers (:func:`replay.log.read_episode`) build it; this module imports
 nothing of :mod:`replay.log`, so every layer may use the model.
