@@ -48,6 +48,7 @@ sys.path.insert(0, str(ROOT))
 from perception import lode  # noqa: E402
 from perception.silhouette import render_revolution_mask  # noqa: E402
 from replay.calibration import from_extrinsics, load_calibration, write_ccm_pickle  # noqa: E402
+from replay.schema import FRAME_RATE_HZ  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "corsmal"
 W, H = 1280, 720
@@ -84,7 +85,7 @@ def make_recording(root: Path, n_frames: int) -> Path:
         write_ccm_pickle(rec.calibration(v + 1), cam.k, r, cam.camera_from_world[:3, 3])
         rec.video(v + 1).parent.mkdir(parents=True, exist_ok=True)
         with av.open(str(rec.video(v + 1)), "w") as box:
-            s = box.add_stream("libx264", rate=30)
+            s = box.add_stream("libx264", rate=FRAME_RATE_HZ)
             s.width, s.height, s.pix_fmt = W, H, "yuv420p"
             s.options = {"preset": "veryfast", "crf": "23", "bf": "0"}
             for f in range(n_frames):
@@ -124,7 +125,7 @@ def real_recording(root: Path, n_frames: int) -> Path:
                          cam.camera_from_world[:3, 3])  # fmt: skip
         rec.video(v + 1).parent.mkdir(parents=True, exist_ok=True)
         with av.open(str(rec.video(v + 1)), "w") as box:
-            s = box.add_stream("libx264", rate=30)
+            s = box.add_stream("libx264", rate=FRAME_RATE_HZ)
             s.width, s.height, s.pix_fmt = W, H, "yuv420p"
             s.options = {"preset": "veryfast", "crf": "23", "bf": "0"}
             for f in range(n_frames):

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from replay.log import RunLog
+from replay.schema import PHYSICS_RATE_HZ
 from sim.episode import EpisodeConfig, run_episode
 from sim.scripted import scripted_case
 
@@ -45,7 +46,7 @@ def run_once(iterations: int, formats: tuple[str, ...], out: Path,
     cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
     if result.outcome != "delivered":
         raise SystemExit(f"benchmark episode ended {result.outcome}, expected delivered")
-    return result.n_steps / 240.0, cpu, wall
+    return result.n_steps / PHYSICS_RATE_HZ, cpu, wall
 
 
 def _capture_calls(log: RunLog, calls: list[tuple[Any, ...]]) -> None:

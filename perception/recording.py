@@ -43,6 +43,7 @@ from replay.calibration import CameraCalibration, load_calibration
 from replay.ccm import SplitRecordingPaths
 from replay.dataset import GroundTruth, RecordingPaths, annotation_for, resolve_recording
 from replay.errors import InputError
+from replay.schema import FRAME_RATE_HZ
 
 SPLITS = ("train", "test_pub", "test_priv")
 _NEW_ID = re.compile(r"^\d{6}$")
@@ -98,7 +99,7 @@ def probe_video(path: Path) -> tuple[int, int, int, float, str]:
             n = int(stream.frames or 0)
             if n == 0:  # container without a frame count: count packets
                 n = sum(1 for p in box.demux(stream) if p.size)
-            rate = float(stream.average_rate or 30)
+            rate = float(stream.average_rate or FRAME_RATE_HZ)
             return (
                 n,
                 stream.codec_context.width,

@@ -13,6 +13,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from replay.schema import FRAME_RATE_HZ
+
 
 def iter_packets(path: Path) -> Iterator[tuple[int, bytes, bool]]:
     """Encoded access units of a video in decode order: (frame index, bytes, keyframe).
@@ -36,7 +38,7 @@ def iter_packets(path: Path) -> Iterator[tuple[int, bytes, bool]]:
         if name in ("av1", "libdav1d", "libaom-av1") and len(extradata) > 4:
             seq_header = bytes(extradata[4:])  # av1C: 4-byte header, then config OBUs
         tb = stream.time_base
-        rate = stream.average_rate or 30
+        rate = stream.average_rate or FRAME_RATE_HZ  # a stream without a rate: ours
         start = stream.start_time or 0
         packets = list(box.demux(stream))
         out: list[Any] = []

@@ -6,9 +6,10 @@ acceleration. The episode turns the new velocity into a TCP point one frame ahea
 asks the IK for it (``sim.episode``).
 
 >>> import numpy as np
+>>> from replay.schema import FRAME_RATE_HZ
 >>> v = tcp_velocity(np.array([0.1, 0.0, 0.0]), np.zeros(3), np.zeros(3), gain=0.5,
-...                  max_speed_m_s=0.5, max_accel_m_s2=2.0, dt_s=1 / 30)
->>> bool(0 < v[0] <= 2.0 / 30 + 1e-12)    # the first step is acceleration-limited
+...                  max_speed_m_s=0.5, max_accel_m_s2=2.0, dt_s=1 / FRAME_RATE_HZ)
+>>> bool(0 < v[0] <= 2.0 / FRAME_RATE_HZ + 1e-12)    # the first step is acceleration-limited
 True
 """
 

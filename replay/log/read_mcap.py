@@ -60,7 +60,7 @@ from replay.log.mcap_index import (
 from replay.log.read_common import Rows, build_channel, check_header, read_hint, select
 from replay.log.validate import none_to_nan
 from replay.log_contents import Channel, Episode
-from replay.schema import META_RUN, Entity, Event, Kind, Mesh
+from replay.schema import FRAME_RATE_HZ, META_RUN, NS_PER_S, Entity, Event, Kind, Mesh
 
 _LEVEL = {Log.DEBUG: "debug", Log.INFO: "info", Log.WARNING: "warn", Log.ERROR: "error"}
 
@@ -188,7 +188,7 @@ def _decode_all(
                 values = decode_vectors(entity, msgs.payloads())
         else:
             values = [decode(entity, channels[cid], d) for d in msgs.payloads()]
-        rows[entity.path].add(t, (t * 30) // 1_000_000_000, seqs, values)
+        rows[entity.path].add(t, (t * FRAME_RATE_HZ) // NS_PER_S, seqs, values)  # ns_to_frame
     return rows
 
 

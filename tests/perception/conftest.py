@@ -17,6 +17,7 @@ from perception.lode import look_at
 from perception.silhouette import render_revolution_mask
 from replay.calibration import CameraCalibration, from_extrinsics, write_ccm_pickle
 from replay.dataset import GroundTruth, RecordingPaths
+from replay.schema import FRAME_RATE_HZ
 
 N_FRAMES = 12
 W, H = 320, 240
@@ -44,7 +45,7 @@ def write_video(path: Path, frames: list[np.ndarray], codec: str) -> None:
 
     path.parent.mkdir(parents=True, exist_ok=True)
     with av.open(str(path), "w") as box:
-        stream = box.add_stream(codec, rate=30)
+        stream = box.add_stream(codec, rate=FRAME_RATE_HZ)
         stream.width, stream.height, stream.pix_fmt = W, H, "yuv420p"
         if codec == "libx264":
             stream.options = {"preset": "ultrafast", "crf": "18"}

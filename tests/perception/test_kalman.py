@@ -7,6 +7,7 @@ from filterpy.kalman import KalmanFilter
 from numpy.typing import NDArray
 
 from perception.kalman import FilterConfig, PointFilterBank, axis_model, filter_track
+from replay.schema import FRAME_RATE_HZ
 
 FloatArray = NDArray[np.float64]
 
@@ -77,7 +78,7 @@ class PointFilter:
 
 
 def _track(rng: np.random.Generator, t: int = 90) -> np.ndarray:
-    s = np.arange(t) / 30.0
+    s = np.arange(t) / FRAME_RATE_HZ
     truth = np.stack([0.3 * np.sin(s), 0.1 * s, 0.7 + 0.05 * s**2], axis=1)
     return truth
 

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from replay.schema import FRAME_RATE_HZ
 from sim.controller import tcp_velocity
 
-LIMITS = {"gain": 0.5, "max_speed_m_s": 0.5, "max_accel_m_s2": 2.0, "dt_s": 1 / 30}
+LIMITS = {"gain": 0.5, "max_speed_m_s": 0.5, "max_accel_m_s2": 2.0,
+          "dt_s": 1 / FRAME_RATE_HZ}
 
 
 def test_steps_respect_the_acceleration_and_speed_limits_and_reach_the_target() -> None:
