@@ -233,24 +233,24 @@ def _cpu_s() -> float:
     return u.ru_utime + u.ru_stime
 
 
-def simulate_to_dir(inputs: Any, out: Path, safe_grasp: bool, seed: int,
+def simulate_to_dir(target: Any, estimates: Any, out: Path, safe_grasp: bool, seed: int,
                     formats: tuple[str, ...], extra_metadata: dict[str, Any]) -> dict[str, Any]:
-    """Simulate one handover from resolved inputs (``sim.commands.SimulateInputs``) into
-    ``out`` (run.rrd, run.mcap, scores.json), logged as ``handover simulate`` logs it plus
-    ``extra_metadata``; returns the scores document."""
+    """Simulate one handover of a resolved target (``sim.commands.SimulateTarget``) from its
+    estimates into ``out`` (run.rrd, run.mcap, scores.json), logged as ``handover simulate``
+    logs it plus ``extra_metadata``; returns the scores document."""
     from replay.log import RunLog
     from sim.commands import run_metadata, scores_doc, write_scores_json
     from sim.episode import run_episode
     from sim.episode_state import EpisodeConfig
 
-    cfg = EpisodeConfig(safe_grasp=safe_grasp, seed=int(seed), start_frame=inputs.start_frame,
-                        effort_override=inputs.effort_override)  # fmt: skip
-    metadata = {**run_metadata(cfg, inputs.estimates.source, "batch", inputs.true_mass_kg),
+    cfg = EpisodeConfig(safe_grasp=safe_grasp, seed=int(seed), start_frame=target.start_frame,
+                        effort_override=target.effort_override)  # fmt: skip
+    metadata = {**run_metadata(cfg, estimates.source, "batch", target.true_mass_kg),
                 **extra_metadata}  # fmt: skip
-    with RunLog(out, stem="run", recording_id=inputs.recording_id, metadata=metadata,
+    with RunLog(out, stem="run", recording_id=target.recording_id, metadata=metadata,
                 seed=int(seed), formats=formats) as log:  # fmt: skip
-        result = run_episode(inputs.estimates, inputs.true_mass_kg, cfg, log)
-    doc = scores_doc(inputs.recording_id, inputs.estimates.source, cfg, result)
+        result = run_episode(estimates, target.true_mass_kg, cfg, log)
+    doc = scores_doc(target.recording_id, estimates.source, cfg, result)
     write_scores_json(out, doc)
     return doc
 
@@ -296,7 +296,7 @@ def run_task(task: Task) -> TaskResult:
             try:
                 from sim.commands import resolve_inputs
 
-                inputs = resolve_inputs(str(rec_path), str(npz))
+                target, estimates = resolve_inputs(str(rec_path), str(npz))
                 row = annotation_for(RecordingPaths(Path(task.dataset_root),
                                                     *task.recording_id.split("/", 1))) or {}
                 meta = {
@@ -306,7 +306,8 @@ def run_task(task: Task) -> TaskResult:
                     "estimates": _estimates_summary(est),
                     "annotation": {k: _finite(v) for k, v in row.items()},
                 }  # fmt: skip
-                simulate_to_dir(inputs, rdir, safe_grasp=CONFIGURATIONS[configuration],
+                simulate_to_dir(target, estimates, rdir,
+                                safe_grasp=CONFIGURATIONS[configuration],
                                 seed=task.seed, formats=task.formats,
                                 extra_metadata=meta)  # fmt: skip
                 folders.append(FolderResult(key, "ok", "", _read_files(rdir), "run"))

@@ -52,17 +52,6 @@ def _simulate_args(parser: argparse.ArgumentParser) -> None:
     add_live_args(parser)
 
 
-@dataclasses.dataclass(frozen=True)
-class SimulateInputs:
-    """What ``simulate`` resolved its arguments to."""
-
-    estimates: Any  # replay.estimates.Estimates
-    true_mass_kg: float
-    start_frame: int
-    recording_id: str
-    effort_override: float | None = None
-
-
 def estimator_name(estimator: str | None, estimates: str | None) -> str:
     """The registered estimator that ``--estimator`` / the ``--estimates`` alias name."""
     if estimator is not None and estimates is not None:
@@ -88,7 +77,9 @@ class _Fixed:
 
 @dataclasses.dataclass(frozen=True)
 class SimulateTarget:
-    """What ``simulate`` resolved RECORDING and the estimator to (estimates not yet made)."""
+    """What ``simulate`` resolved RECORDING and the estimator to: the estimator (estimates
+    not yet made), the true mass (kg), the frame the handover starts, the recording id and
+    a scripted case's fixed gripper effort."""
 
     estimator: Any  # replay.estimator.Estimator
     true_mass_kg: float
@@ -139,13 +130,12 @@ def resolve_target(recording: str, estimator: str, seed: int = 0) -> SimulateTar
     return SimulateTarget(impl, true_mass, max(start_frame, 0), rec.recording_id)
 
 
-def resolve_inputs(recording: str, estimates: str) -> SimulateInputs:
-    """Resolve RECORDING and ``--estimates`` (FILE, oracle, scripted) to the estimates,
-    without a log; InputError with one line when they don't fit."""
+def resolve_inputs(recording: str, estimates: str) -> tuple[SimulateTarget, Any]:
+    """Resolve RECORDING and ``--estimates`` (FILE, oracle, scripted) to the target and its
+    estimates (``replay.estimates.Estimates``), made without a log; InputError with one
+    line when they don't fit."""
     target = resolve_target(recording, estimator_name(None, estimates))
-    est = _estimate(target, recording, None)
-    return SimulateInputs(est, target.true_mass_kg, target.start_frame, target.recording_id,
-                          target.effort_override)  # fmt: skip
+    return target, _estimate(target, recording, None)
 
 
 def _estimate(target: SimulateTarget, recording: str, log: Any) -> Any:
@@ -163,7 +153,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
     output_dir(args.out, "--out")  # a file or an unwritable place: say so before simulating
     recording = str(args.recording)
-    inputs = resolve_target(recording, estimator_name(args.estimator, args.estimates),
+    target = resolve_target(recording, estimator_name(args.estimator, args.estimates),
                             int(args.seed))  # fmt: skip
     from sim.episode import run_episode  # pybullet: after the input checks
     from sim.episode_state import EpisodeConfig
@@ -171,21 +161,21 @@ def _simulate(args: argparse.Namespace) -> int:
     cfg = EpisodeConfig(
         safe_grasp=not args.no_safe_grasp,
         seed=int(args.seed),
-        start_frame=inputs.start_frame,
-        effort_override=inputs.effort_override,
+        start_frame=target.start_frame,
+        effort_override=target.effort_override,
         effort_model_path=args.effort_model,
         cache_dir=args.cache_dir,
         **({"solver_iterations": args.solver_iterations} if args.solver_iterations else {}),
     )
-    metadata = run_metadata(cfg, inputs.estimator.source, "simulate", inputs.true_mass_kg)
+    metadata = run_metadata(cfg, target.estimator.source, "simulate", target.true_mass_kg)
     out = Path(args.out)
     formats = () if args.no_log else ("rrd", "mcap")
-    with RunLog(out, stem="run", recording_id=inputs.recording_id, metadata=metadata,
+    with RunLog(out, stem="run", recording_id=target.recording_id, metadata=metadata,
                 seed=int(args.seed), formats=formats,
                 live=live_config(args)) as log:  # fmt: skip
-        estimates = _estimate(inputs, recording, log)
-        result = run_episode(estimates, inputs.true_mass_kg, cfg, log)
-    write_scores(out, inputs.recording_id, estimates.source, cfg, result)
+        estimates = _estimate(target, recording, log)
+        result = run_episode(estimates, target.true_mass_kg, cfg, log)
+    write_scores(out, target.recording_id, estimates.source, cfg, result)
     return 0
 
 

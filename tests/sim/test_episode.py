@@ -168,11 +168,11 @@ def test_sample_recording_wine_glass_from_oracle_estimates(tmp_path: Path) -> No
     """A synthetic recording (C5 wine glass: concave, decomposed with CoACD) end to end."""
     from sim.commands import resolve_inputs
 
-    inputs = resolve_inputs(str(SAMPLES / "clear_region"), "oracle")
-    cfg = EpisodeConfig(solver_iterations=ITERATIONS, start_frame=inputs.start_frame,
+    target, estimates = resolve_inputs(str(SAMPLES / "clear_region"), "oracle")
+    cfg = EpisodeConfig(solver_iterations=ITERATIONS, start_frame=target.start_frame,
                         cache_dir=tmp_path / "cache")  # fmt: skip
-    with RunLog(tmp_path, recording_id=inputs.recording_id, formats=()) as log:
-        r = run_episode(inputs.estimates, inputs.true_mass_kg, cfg, log)
+    with RunLog(tmp_path, recording_id=target.recording_id, formats=()) as log:
+        r = run_episode(estimates, target.true_mass_kg, cfg, log)
     assert list((tmp_path / "cache").rglob("*.obj"))  # the glass was decomposed into hulls
     assert r.outcome == "delivered"
     assert r.scores["human_safety_1"] >= 0.9 and r.scores["delivery_1"] >= 0.8
