@@ -86,20 +86,22 @@ def detect_target_switching(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) ->
     target = channel(ep, schema.GRASP_TARGET)
     switches: list[tuple[int, dict[str, Any]]] = []
     if interval is not None and len(interval.frames) > 1:
-        v = column(interval, "z_min_m", "z_max_m", "n_parts_1")
+        z_min_m, z_max_m = column(interval, "z_min_m"), column(interval, "z_max_m")
+        n_parts = column(interval, "n_parts_1")
         frames = np.asarray(interval.frames)
-        valid = np.flatnonzero(~np.isnan(v[:, 0]))
+        valid = np.flatnonzero(~np.isnan(z_min_m))
         for a, b in zip(valid[:-1], valid[1:], strict=True):
-            lo_a, hi_a, lo_b, hi_b = v[a, 0], v[a, 1], v[b, 0], v[b, 1]
+            lo_a, hi_a, lo_b, hi_b = z_min_m[a], z_max_m[a], z_min_m[b], z_max_m[b]
             disjoint = lo_b > hi_a + th.region_gap_m or hi_b < lo_a - th.region_gap_m
-            several = max(v[a, 2], v[b, 2]) >= 2 or np.isnan(v[b, 2])
+            several = max(n_parts[a], n_parts[b]) >= 2 or np.isnan(n_parts[b])
             if disjoint and several:
                 switches.append((int(frames[b]), {
                     "from_interval_m": [lo_a, hi_a], "to_interval_m": [lo_b, hi_b],
-                    "n_parts": v[b, 2], "n_parts_before": v[a, 2]}))
+                    "n_parts": n_parts[b], "n_parts_before": n_parts[a]}))
     elif target is not None and len(target.frames) > 1:
-        g = np.asarray(target.values, dtype=np.float64).reshape(-1, 3)
-        jump = np.abs(np.diff(g[:, 2]))
+        g = np.asarray(target.values, dtype=np.float64).reshape(-1, 3)  # x, y, z m
+        target_z_m = g[:, 2]
+        jump = np.abs(np.diff(target_z_m))
         for i in np.flatnonzero(jump > th.target_jump_m):
             switches.append((int(target.frames[i + 1]), {"target_jump_m": float(jump[i])}))
     switches += [(f, {"event": ev.detail}) for f, _, ev in events(ep, "target_switch")
@@ -325,10 +327,10 @@ def detect_robot_collision(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> 
         return []
     frames = np.asarray(forces.frames)
     findings: list[Finding] = []
-    hands = column(forces, "left_hand_n", "right_hand_n")
+    hand_n = np.fmax(column(forces, "left_hand_n"), column(forces, "right_hand_n"))
     for what, force, limit, link_column in (
             ("table", column(forces, "table_n"), th.robot_contact_n, 0),
-            ("hand", np.fmax(hands[:, 0], hands[:, 1]), th.hand_collision_n, 1)):
+            ("hand", hand_n, th.hand_collision_n, 1)):
         hit = np.nan_to_num(force) > limit
         if not hit.any():
             continue

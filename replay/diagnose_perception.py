@@ -143,7 +143,8 @@ def _wrong_object_consistency(ep: Episode, th: Thresholds) -> list[Finding]:
         if box is None or len(box.frames) < 4:
             continue
         b = np.asarray(box.values, dtype=np.float64).reshape(-1, 4)
-        w, h = b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]
+        x0, y0, x1, y1 = b.T  # CONTAINER_BOX: x0, y0, x1, y1 px
+        w, h = x1 - x0, y1 - y0
         area, aspect = w * h, w / np.where(h > 0, h, np.nan)
         bad = np.zeros(len(b), dtype=bool)
         for i in range(1, len(b)):

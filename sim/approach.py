@@ -89,13 +89,13 @@ def approach_target(
         return goal + cfg.hold_standoff_m * u
     reach = float(np.linalg.norm(goal - shoulder))
     if reach > MAX_REACH_M or goal[2] < TABLE_TOP_Z_M + 0.02:
-        st.out_of_reach += 1
-        if st.out_of_reach >= 30:
+        st.out_of_reach_frames += 1
+        if st.out_of_reach_frames >= 30:
             flog.log.event("error", step=st.step, level="error",
                            message=f"grasp target {np.round(goal, 3).tolist()} out of reach")
             st.outcome = "unreachable"
         return t + cfg.hold_standoff_m * u
-    st.out_of_reach = 0
+    st.out_of_reach_frames = 0
     st.goal_m = goal
     pre = goal + cfg.standoff_m * u
     if st.stage == "pre":
@@ -121,12 +121,12 @@ def start_grasp(
     st.effort = cfg.effort_override if cfg.effort_override is not None else model.effort_for(
         st.predicted_force_n
     )
-    st.grasp_hand_distance_m = flog.min_distance_now
+    st.grasp_hand_distance_m = flog.hand_distance_now_m
     # first GRASP_FORCES row marks the grasp time (measured force follows after the hold)
-    flog.log.log(schema.GRASP_FORCES,
-                 [st.predicted_force_n, float(grasp_force_n(flog.true_mass)), math.nan, st.effort],
+    required_n = float(grasp_force_n(flog.true_mass_kg))
+    flog.log.log(schema.GRASP_FORCES, [st.predicted_force_n, required_n, math.nan, st.effort],
                  step=st.step)  # fmt: skip
-    flog.commanded_width, flog.effort = st.commanded_width_m, st.effort
+    flog.commanded_width_m, flog.effort = st.commanded_width_m, st.effort
     flog.log.event("grasp", step=st.step, width_m=width, commanded_width_m=st.commanded_width_m,
                    effort_n=st.effort, predicted_force_n=st.predicted_force_n)  # fmt: skip
     st.events.append("grasp")

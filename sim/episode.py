@@ -56,12 +56,12 @@ SPF = schema.STEPS_PER_FRAME
 
 
 def _finish(
-    log: RunLog, st: State, est: Estimates, true_mass: float, cfg: EpisodeConfig
+    log: RunLog, st: State, est: Estimates, true_mass_kg: float, cfg: EpisodeConfig
 ) -> EpisodeResult:
     executed = st.outcome in ("delivered", "dropped", "tipped_over", "missed")
     meas = Measurements(
         estimated_mass_kg=float(est.mass_kg),
-        true_mass_kg=float(true_mass),
+        true_mass_kg=float(true_mass_kg),
         measured_force_n=st.measured_force_n,
         min_hand_distance_m=(st.min_hand_distance_m if math.isfinite(st.min_hand_distance_m)
                              else math.nan),
@@ -121,27 +121,27 @@ def run_episode(
         scene.close()
 
 
-def _invalid_reason(est: Estimates, track: PersonTrack, true_mass: float) -> str:
+def _invalid_reason(est: Estimates, track: PersonTrack, true_mass_kg: float) -> str:
     if not track.usable:
         return "estimates: no frame with a valid container centroid"
     if not (math.isfinite(est.mass_kg) and est.mass_kg > 0):
         return f"estimates: mass {est.mass_kg} is not a positive number"
-    if not (math.isfinite(true_mass) and true_mass > 0):
-        return f"true mass {true_mass} is not a positive number"
+    if not (math.isfinite(true_mass_kg) and true_mass_kg > 0):
+        return f"true mass {true_mass_kg} is not a positive number"
     if not math.isfinite(est.width_max_m):
         return "estimates: no container width"
     return ""
 
 
 def _simulate(
-    scene: Scene, est: Estimates, track: PersonTrack, mesh: object, true_mass: float,
+    scene: Scene, est: Estimates, track: PersonTrack, mesh: object, true_mass_kg: float,
     cfg: EpisodeConfig, log: RunLog, st: State,
     switch: tuple[int, EpisodeConfig] | None = None,
 ) -> EpisodeResult:  # fmt: skip
     client = scene.client
     parts = convex_parts(mesh, cfg.cache_dir)  # type: ignore[arg-type]
     body = create_container_body(
-        client, parts, true_mass, track.centroid_m[0], track.orientation_xyzw[0]
+        client, parts, true_mass_kg, track.centroid_m[0], track.orientation_xyzw[0]
     )
     scene.container = body.body_id
     p.setCollisionFilterGroupMask(body.body_id, -1, G_CONTAINER, G_ROBOT, physicsClientId=client)
@@ -161,7 +161,7 @@ def _simulate(
         else:
             hands.append(None)
     model = load_effort_model(cfg.effort_model_path)
-    flog = FrameLogger(log, scene, body, hands, model, true_mass)
+    flog = FrameLogger(log, scene, body, hands, model, true_mass_kg)
     q_cmd = scene.joint_angles()
     base = np.asarray(scene.config.robot_base_m)
     shoulder = base + [0.0, 0.0, rm.UR5_DH[0][0]]
@@ -226,8 +226,8 @@ def _simulate(
     flog.frame_state(st.step, force=True)
     if st.phase != "done":
         flog.phase(st.step, "done")
-    st.min_hand_distance_m = min(st.min_hand_distance_m, flog.min_distance)
-    return _finish(log, st, est, true_mass, cfg)
+    st.min_hand_distance_m = min(st.min_hand_distance_m, flog.min_hand_distance_m)
+    return _finish(log, st, est, true_mass_kg, cfg)
 
 
 PLACE_CLEARANCE_M = 0.005
@@ -274,14 +274,14 @@ def _physics_step(
             immediate = scene.normal_force(scene.container)
             flog.log.event("release_constraint", step=st.step, immediate_force_n=immediate)
             st.events.append("release_constraint")
-            st.rel_pos = _relative(scene, body)
+            st.container_in_tcp_m = _relative(scene, body)
             st.phase = "hold"
             flog.phase(st.step, "hold")
     elif st.phase == "hold":
         flog.step_forces(st.step, st.commanded_width_m, st.effort)
         if st.step - flog.phase_step >= cfg.hold_steps:
             st.measured_force_n = scene.normal_force(scene.container)
-            required = float(grasp_force_n(flog.true_mass))
+            required = float(grasp_force_n(flog.true_mass_kg))
             flog.log.log(schema.GRASP_FORCES,
                          [st.predicted_force_n, required, st.measured_force_n, st.effort],
                          step=st.step)  # fmt: skip
@@ -315,9 +315,9 @@ def _relative(scene: Scene, body: ContainerBody) -> FloatArray:
 
 
 def _check_slip(st: State, scene: Scene, body: ContainerBody, flog: FrameLogger) -> None:
-    if st.rel_pos is None or st.dropped:
+    if st.container_in_tcp_m is None or st.dropped:
         return
-    moved = float(np.linalg.norm(_relative(scene, body) - st.rel_pos))
+    moved = float(np.linalg.norm(_relative(scene, body) - st.container_in_tcp_m))
     contacts = scene.finger_contacts()
     st.no_contact_frames = st.no_contact_frames + 1 if contacts == 0 else 0
     if moved > 0.01 and not st.slipped:
@@ -351,25 +351,25 @@ def _after_frame(
     frame: int, q_bottom: float,
 ) -> None:  # fmt: skip
     flog.frame_state(st.step)
-    if flog.hand_force_now > 0 and not st.hand_touched:
+    if flog.hand_force_now_n > 0 and not st.hand_touched:
         st.hand_touched = True
-        flog.log.event("hand_contact", step=st.step, level="warn", force_n=flog.hand_force_now)
+        flog.log.event("hand_contact", step=st.step, level="warn", force_n=flog.hand_force_now_n)
         st.events.append("hand_contact")
     st.phase_frames += 1
-    prev = st.prev_tcp
-    st.prev_tcp = scene.tcp_pose()[0]
+    prev = st.prev_tcp_m
+    st.prev_tcp_m = scene.tcp_pose()[0]
     if st.phase == "deliver":
         _check_slip(st, scene, body, flog)
         tcp, _ = scene.tcp_pose()
         near = len(st.waypoints) == 1 and np.linalg.norm(tcp - st.waypoints[0]) < 0.015
         still = float(np.linalg.norm(tcp - prev)) < 0.0005
-        touching = len(st.waypoints) == 1 and flog.table_force_now > TABLE_STOP_N
+        touching = len(st.waypoints) == 1 and flog.table_force_now_n > TABLE_STOP_N
         st.contact_stop = touching  # stop descending on contact (the loop holds the arm here)
         done_moving = (near and still) or touching
         timeout = (st.step - flog.phase_step) > cfg.deliver_timeout_s * schema.PHYSICS_RATE_HZ
         if st.phase == "deliver" and (done_moving or timeout):
             scene.command_gripper(rm.GRIPPER_STROKE_M, 20.0)
-            flog.commanded_width = rm.GRIPPER_STROKE_M
+            flog.commanded_width_m = rm.GRIPPER_STROKE_M
             st.waypoints = []
             st.phase = "release"
             flog.phase(st.step, "release")

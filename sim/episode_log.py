@@ -46,14 +46,14 @@ class FrameLogger:
         self.body = body
         self.hands = hands
         self.effort_model = effort_model
-        self.true_mass = true_mass_kg
-        self.min_distance = math.inf
-        self.min_distance_now = math.inf
-        self.hand_force_now = 0.0
-        self.link_forces_now = np.zeros(2 * len(_BOXES))
-        self.table_force_now = 0.0
+        self.true_mass_kg = true_mass_kg
+        self.min_hand_distance_m = math.inf
+        self.hand_distance_now_m = math.inf
+        self.hand_force_now_n = 0.0
+        self.link_forces_now_n = np.zeros(2 * len(_BOXES))
+        self.table_force_now_n = 0.0
         self.phase_step = 0
-        self.commanded_width = rm.GRIPPER_STROKE_M
+        self.commanded_width_m = rm.GRIPPER_STROKE_M
         self.effort = 0.0
         self._last_state_step = -1
         self._last_force_step = -1
@@ -100,23 +100,23 @@ class FrameLogger:
             by_body[other] = by_body.get(other, 0.0) + force
             if other in tables or other in hand_bodies:
                 per_link[0 if other in tables else 1, min(link + 1, len(_BOXES) - 1)] += force
-        self.link_forces_now = per_link.reshape(-1)
+        self.link_forces_now_n = per_link.reshape(-1)
         hands = [
             sum(by_body.get(b, 0.0) for b in h.body_ids) if h is not None else 0.0
             for h in self.hands
         ]
-        self.hand_force_now = hands[0] + hands[1]
+        self.hand_force_now_n = hands[0] + hands[1]
         table = sum(by_body.get(t, 0.0) for t in sc.tables)
-        self.table_force_now = table
+        self.table_force_now_n = table
         return [by_body.get(sc.container, 0.0), hands[0], hands[1], table]
 
     def _log_forces(self, step: int) -> None:
         self.log.log(schema.CONTACT_FORCES, self._forces(), step=step)
-        self.log.log(schema.ROBOT_LINK_CONTACT_FORCES, self.link_forces_now, step=step)
+        self.log.log(schema.ROBOT_LINK_CONTACT_FORCES, self.link_forces_now_n, step=step)
 
     def step_forces(self, step: int, commanded_width_m: float, effort: float) -> None:
         """Per-step log of contact forces and the gripper (grasp and hold phases)."""
-        self.commanded_width, self.effort = commanded_width_m, effort
+        self.commanded_width_m, self.effort = commanded_width_m, effort
         self._log_forces(step)
         self.log.log(
             schema.GRIPPER, [self.scene.gripper_width(), commanded_width_m, effort], step=step
@@ -141,11 +141,11 @@ class FrameLogger:
         if step != self._last_force_step:
             self._log_forces(step)
             self.log.log(
-                schema.GRIPPER, [sc.gripper_width(), self.commanded_width, self.effort], step=step
+                schema.GRIPPER, [sc.gripper_width(), self.commanded_width_m, self.effort], step=step
             )
         dist = self.distances()
-        self.min_distance_now = dist[2]
-        self.min_distance = min(self.min_distance, dist[2])
+        self.hand_distance_now_m = dist[2]
+        self.min_hand_distance_m = min(self.min_hand_distance_m, dist[2])
         self.log.log(schema.HAND_DISTANCE, dist, step=step)
         centroid, quat = self.body.centroid_pose()
         self.log.log(schema.SIM_CONTAINER_POSE, np.concatenate([centroid, quat]), step=step)

@@ -72,9 +72,9 @@ class State:
     step: int = 0
     events: list[str] = dataclasses.field(default_factory=list)
     goal_m: FloatArray | None = None
-    prev_part: tuple[int, float] | None = None
+    prev_part: tuple[int, float] | None = None  # (part index, its target z in m)
     had_region: bool | None = None
-    out_of_reach: int = 0
+    out_of_reach_frames: int = 0
     ik_bad_frames: int = 0  # consecutive frames whose IK residual exceeded IK_RESIDUAL_WARN_M
     ik_worst_m: float = 0.0  # largest IK residual of the run, m
     ik_blocked_grasp: bool = False  # a streak happened on the way to a grasp goal
@@ -82,9 +82,9 @@ class State:
     grasp_hand_distance_m: float = math.nan
     measured_force_n: float = math.nan
     predicted_force_n: float = math.nan
-    effort: float = math.nan
+    effort: float = math.nan  # gripper effort command (dimensionless, sim.effort)
     commanded_width_m: float = rm.GRIPPER_STROKE_M
-    rel_pos: FloatArray | None = None
+    container_in_tcp_m: FloatArray | None = None  # container centroid in the TCP frame, held
     slipped: bool = False
     dropped: bool = False
     no_contact_frames: int = 0
@@ -97,4 +97,4 @@ class State:
     contact_stop: bool = False  # the delivery descent touched a table: hold the arm there
     too_wide: bool = False
     velocity_m_s: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(3))
-    prev_tcp: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    prev_tcp_m: FloatArray = dataclasses.field(default_factory=lambda: np.zeros(3))
