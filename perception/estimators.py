@@ -5,7 +5,9 @@
 - ``csv:FILE``: a CORSMAL challenge CSV (2020 or 2021–22 format,
   :mod:`perception.importers`): the container's dimensions, filling and mass from the
   CSV row of the recording, the per-frame hands and container trajectory from the vision
-  baseline (the CSVs hold no trajectories).
+  baseline (the CSVs hold no trajectories): perceived (and logged), or asked of
+  ``options.settings["vision_estimates"]`` (a function recording → the vision
+  baseline's estimates, as ``handover batch`` gives) when that is given.
 
 Light module: torch and the models load inside :meth:`VisionEstimator.estimate`.
 """
@@ -13,6 +15,7 @@ Light module: torch and the models load inside :meth:`VisionEstimator.estimate`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -66,12 +69,26 @@ def _num(x: float) -> float | None:
 class CsvEstimator:
     """A challenge CSV's properties on the vision baseline's trajectories."""
 
-    def __init__(self, path: Path, vision: VisionEstimator) -> None:
+    def __init__(self, path: Path, vision: VisionEstimator,
+                 vision_estimates: Callable[[str | Path], Estimates] | None = None,
+                 ) -> None:  # fmt: skip
         if not path.is_file():
             raise InputError(f"--estimator csv:{path}: CSV not found")
         self.path = path
         self.vision = vision
+        self.vision_estimates = vision_estimates
         self.source = f"csv:{path.stem}"
+
+    def _trajectories(self, recording: str | Path, recording_id: str,
+                      log: RunLog | None) -> Estimates:  # fmt: skip
+        """The vision baseline's estimates: from the given function, else perceived (logged)."""
+        if self.vision_estimates is None:
+            return self.vision.estimate(recording, log)
+        est = self.vision_estimates(recording)
+        if est.recording_id and est.recording_id != recording_id:
+            raise InputError(f"--estimator {self.source}: the vision estimates given are of "
+                             f"{est.recording_id}, not of {recording_id}")  # fmt: skip
+        return est
 
     def estimate(self, recording: str | Path, log: RunLog | None = None) -> Estimates:
         """Vision estimates of ``recording`` with the properties of its CSV row; the
@@ -80,7 +97,7 @@ class CsvEstimator:
         from perception.recording import open_recording
 
         rec = open_recording(recording)
-        est = import_csv(self.path, self.vision.estimate(recording, log),
+        est = import_csv(self.path, self._trajectories(recording, rec.recording_id, log),
                          rec.annotation)  # fmt: skip
         if log is not None:
             log.event("estimates_imported", frame=max(est.n_frames - 1, 0), stage="import",
@@ -94,5 +111,9 @@ def csv(argument: str | None, options: EstimatorOptions) -> Estimator:
     """Factory of ``csv:FILE``."""
     if not argument:
         raise InputError("--estimator csv: give the challenge CSV, csv:FILE")
+    given = options.settings.get("vision_estimates")
+    if given is not None and not callable(given):
+        raise TypeError(f"settings['vision_estimates'] is a {type(given).__name__}, "
+                        "not a function recording -> Estimates")  # fmt: skip
     return CsvEstimator(Path(argument), VisionEstimator(_perception_config(options),
-                                                        options.progress))  # fmt: skip
+                                                        options.progress), given)  # fmt: skip

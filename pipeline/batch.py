@@ -15,6 +15,11 @@ results folder never holds a half-written file and a killed batch loses only
 the tasks in flight. Failed runs are finished too (``DONE.json`` with
 ``status: failed`` and the one-line reason); ``--retry-failed`` runs them again.
 
+Estimates come from the ``handover.estimators`` registry
+(:func:`replay.estimator.load_estimator`): the built-ins ``vision``, ``oracle``,
+``csv:FILE`` and ``npz:FILE``, and any estimator a user's package registers; each
+estimator logs its own stages into the recording's ``perception.rrd/.mcap``.
+
 The task function :func:`run_task` is the same for every executor: it works in
 a private temp folder and returns the files' bytes, which only the driver
 writes — so the local pool and a Ray cluster (shared filesystem or not) give
@@ -33,6 +38,7 @@ import fnmatch
 import json
 import math
 import os
+import re
 import resource
 import shutil
 import sys
@@ -43,7 +49,6 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from pipeline.estimators import check_estimator, estimate, estimator_dir
 from replay import schema
 from replay.dataset import RecordingPaths, annotation_for, atomic_write_bytes
 from replay.errors import InputError
@@ -82,7 +87,9 @@ class Task:
     """One unit of work: the estimates of one recording by one estimator, then its runs.
 
     ``estimates_npz`` holds finished estimates (perception is skipped) or None;
-    ``runs`` pairs each configuration to simulate with its folder key.
+    ``vision_npz`` the vision baseline's finished estimates of the recording (offered to
+    other estimators) or None; ``runs`` pairs each configuration to simulate with its
+    folder key.
     """
 
     dataset_root: str
@@ -145,6 +152,64 @@ def one_line(exc: BaseException) -> str:
     if isinstance(exc, InputError):
         return text or type(exc).__name__
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def estimator_dir(name: str) -> str:
+    """The folder name of an estimator's runs inside a results folder: the name, with a
+    file argument's stem (``csv:teams/BIT.csv`` → ``csv-BIT``, ``npz:FILE``) or any other
+    argument made a safe folder name (``mine:a/b`` → ``mine-a_b``).
+
+    >>> estimator_dir("csv:teams/BIT.csv"), estimator_dir("vision"), estimator_dir("toy:1.5")
+    ('csv-BIT', 'vision', 'toy-1.5')
+    """
+    base, sep, argument = name.partition(":")
+    if not sep:
+        return name
+    if base in ("csv", "npz"):
+        argument = Path(argument).stem
+    return f"{base}-" + re.sub(r"[^A-Za-z0-9._-]+", "_", argument)
+
+
+def check_estimators(names: Sequence[str], seed: int) -> None:
+    """Load each named estimator once (``replay.estimator.load_estimator``): an unknown name,
+    a missing CSV, a plug-in that does not import — InputError (one line) before any work."""
+    from replay.estimator import EstimatorOptions, load_estimator
+
+    for name in names:
+        load_estimator(name, EstimatorOptions(seed=seed))
+
+
+def estimate_to_dir(name: str, recording: Path, recording_id: str, out_dir: Path, seed: int,
+                    formats: tuple[str, ...], vision_npz: Path | None = None) -> Any:  # fmt: skip
+    """Estimates (``replay.estimates.Estimates``) of one recording by the registered
+    estimator ``name``, its stages logged into ``out_dir/perception.rrd/.mcap`` and the
+    estimates saved as ``out_dir/estimates.npz``.
+
+    The estimator is offered the vision baseline's estimates of the recording
+    (``settings["vision_estimates"]``, asked only when needed: ``csv:FILE`` builds on
+    them): ``vision_npz`` when a finished vision folder holds them, else perceived here
+    without a log.
+    """
+    from replay.estimates import Estimates
+    from replay.estimator import EstimatorOptions, load_estimator
+    from replay.log import RunLog
+
+    def vision_estimates(rec: str | Path) -> Estimates:
+        if vision_npz is not None:
+            return Estimates.load(vision_npz)
+        return load_estimator("vision", EstimatorOptions(seed=seed)).estimate(rec, None)
+
+    impl = load_estimator(name, EstimatorOptions(seed=seed,
+                                                 settings={"vision_estimates": vision_estimates}))
+    meta = {"source": impl.source, "estimator": name, "stage": "perception"}
+    with RunLog(out_dir, stem="perception", recording_id=recording_id, metadata=meta,
+                seed=seed, formats=formats) as log:  # fmt: skip
+        est = impl.estimate(recording, log)
+    if est.recording_id and est.recording_id != recording_id:
+        raise InputError(f"--estimator {name}: estimates of {est.recording_id}, "
+                         f"not of {recording_id}")  # fmt: skip
+    est.save(out_dir / "estimates.npz")
+    return est
 
 
 def perception_key(estimator: str, recording_id: str) -> str:
@@ -275,7 +340,8 @@ def run_task(task: Task) -> TaskResult:
                 if task.vision_npz is not None:
                     vision = tmp / "vision.npz"
                     vision.write_bytes(task.vision_npz)
-                est = estimate(task.estimator, rec_path, pdir, task.seed, task.formats, vision)
+                est = estimate_to_dir(task.estimator, rec_path, task.recording_id, pdir,
+                                      task.seed, task.formats, vision)  # fmt: skip
                 folders.append(FolderResult(task.perception_key, "ok", "", _read_files(pdir),
                                             "perception"))  # fmt: skip
             else:
@@ -404,8 +470,8 @@ def plan_tasks(cfg: BatchConfig, recs: Sequence[RecordingPaths], summary: BatchS
                 npz = (out / pkey / "estimates.npz").read_bytes()
             vision: bytes | None = None
             vkey = out / perception_key("vision", rec.recording_id)
-            if est_name.startswith("csv:") and is_finished(vkey) and \
-                    (vkey / "estimates.npz").exists():
+            if est_name != "vision" and is_finished(vkey) and (vkey / "estimates.npz").exists():
+                # offered to the estimator (csv:FILE builds on them instead of perceiving)
                 vision = (vkey / "estimates.npz").read_bytes()
             tasks.append(Task(str(Path(cfg.dataset).resolve()), rec.recording_id, est_name,
                               pkey, tuple(left), cfg.seed, cfg.formats, npz, vision))
@@ -420,8 +486,7 @@ def run_batch(cfg: BatchConfig, executor: Any = None,
     yielding results as they finish (see :mod:`pipeline.executors`).
     """
     t0 = time.perf_counter()
-    for name in cfg.estimators:
-        check_estimator(name)
+    check_estimators(cfg.estimators, cfg.seed)
     if cfg.safe_grasp not in SAFE_GRASP_CHOICES:
         raise InputError(f"--safe-grasp {cfg.safe_grasp}: use on, off or both")
     if cfg.workers < 1:

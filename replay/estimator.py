@@ -53,7 +53,12 @@ class EstimatorOptions:
 
     ``seed`` for anything random, ``progress`` whether to show progress bars;
     ``settings`` verb-specific extras an estimator may read and others ignore
-    (``run`` passes its perception options as ``settings["perception"]``).
+    (``run`` passes its perception options as ``settings["perception"]``; ``batch``
+    passes ``settings["vision_estimates"]``, a function recording → the vision
+    baseline's :class:`Estimates` of it — a finished folder's, else perceived without a
+    log — which ``csv:FILE`` builds on instead of perceiving and logging itself, so a
+    batch perceives each recording once and a csv run's log does not depend on whether
+    the vision run had finished).
     """
 
     seed: int = 0

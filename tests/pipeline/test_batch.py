@@ -20,7 +20,9 @@ import pyarrow.parquet as pq
 import pytest
 
 from pipeline.batch import BatchConfig, run_batch
+from replay import schema
 from replay.cli import main
+from replay.log import read_episode
 from replay.results_table import COLUMNS
 from tests.pipeline.conftest import make_dataset, without_view
 
@@ -150,7 +152,8 @@ def test_bad_input_one_line_exit_2_nothing_lost(case: str, sample_dataset: Path,
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert len(err.splitlines()) == 1 and err.startswith("handover batch: error:"), err
-    expected = {"no_recordings": "no recordings found", "unknown_estimator": "unknown estimator",
+    expected = {"no_recordings": "no recordings found",
+                "unknown_estimator": "--estimator telepathy: unknown estimator; known: csv:FILE",
                 "ray_address": "no Ray head answers", "other_version": "another version"}[case]
     assert expected in err
     if case != "ray_address":
@@ -168,6 +171,57 @@ def test_ray_executor_gives_the_local_table(sample_dataset: Path, tmp_path: Path
     local, ray = table(tmp_path / "local"), table(tmp_path / "ray")
     assert len(local) == 4 and all(r["seed"] == 3 for r in local)
     assert ray == local
+
+
+HEAD_2021 = (
+    "Configuration ID,Container capacity,Container mass,Filling mass,None,Pasta,Rice,Water,"
+    "Filling type,Empty,Half-full,Full,Filling level,Width at the top,Width at the bottom,"
+    "Height,Object safety,Distance,Angle difference,Execution time"
+)
+
+
+@pytest.mark.slow
+def test_csv_estimator_through_the_registry_reaches_scores_and_table(tmp_path: Path) -> None:
+    """``--estimator csv:FILE`` (the registry's, hands and trajectories from the vision
+    baseline) on the demo recording with a CORSMAL 2021–22 challenge CSV written here:
+    the CSV's capacity, dimensions and masses are the run's estimates, in scores.json, the
+    scores and the results table."""
+    from replay.scoring import ScoreParameters, grasp_force_n, object_safety
+
+    ds = make_dataset(tmp_path / "ds", ("demo",))
+    team = tmp_path / "teams" / "BIT.csv"
+    team.parent.mkdir()
+    # config id, capacity mL, container mass g, filling mass g, type probs, type, level
+    # probs, level, width top / bottom mm, height mm, then the columns we do not read
+    team.write_text(HEAD_2021 + "\n0,300,90,0,1,0,0,0,0,1,0,0,0,85,57,95,-1,-1,-1,-1\n")
+    out = tmp_path / "res"
+    code = main(["batch", str(ds), "--out", str(out), "--estimator", f"csv:{team}",
+                 "--safe-grasp", "on", "--no-progress"])  # fmt: skip
+    assert code == 0
+    run = out / "runs" / "csv-BIT" / "sg" / "C4" / "s0_fi0_fu0_b0_l0"
+    doc = json.loads((run / "scores.json").read_text())
+    m = doc["measurements"]
+    assert doc["source"] == "csv:BIT" and doc["outcome"] == "delivered"
+    assert m["estimated_mass_kg"] == pytest.approx(0.090) and m["true_mass_kg"] == 0.086
+    p = ScoreParameters()
+    psi_f = float(object_safety(grasp_force_n(0.090, p.a_max, p.mu, p.g),
+                                grasp_force_n(0.086, p.a_max, p.mu, p.g), p.c))  # fmt: skip
+    assert doc["scores"]["object_safety_1"] == pytest.approx(psi_f, rel=1e-9)
+    (row,) = table(out)
+    assert row["estimator"] == "csv-BIT" and row["configuration"] == "SG"
+    assert row["est_capacity_ml"] == 300.0 and row["est_filling"] == "empty"
+    assert row["est_width_top_m"] == pytest.approx(0.085)
+    assert row["est_width_bottom_m"] == pytest.approx(0.057)
+    assert row["est_height_m"] == pytest.approx(0.095)
+    assert row["est_container_mass_kg"] == pytest.approx(0.090)
+    assert row["est_mass_kg"] == pytest.approx(0.090)
+    assert row["psi_f"] == pytest.approx(psi_f, rel=1e-9)
+    # the estimator logged its stage into the recording's perception log
+    pdir = out / "perception" / "csv-BIT" / "C4" / "s0_fi0_fu0_b0_l0"
+    ep = read_episode(pdir / "perception.mcap")
+    imported = [e for e in ep.require(schema.EVENTS).values if e.name == "estimates_imported"]
+    assert len(imported) == 1 and imported[0].detail["mass_kg"] == pytest.approx(0.090)
+    assert ep.metadata["estimator"] == f"csv:{team}"
 
 
 @pytest.mark.slow

@@ -19,6 +19,7 @@ from replay.errors import InputError
 from replay.estimates import Estimates
 from replay.estimator import Estimator, OracleEstimator, available, load_estimator
 from replay.log import read_episode
+from tests.pipeline.conftest import make_dataset
 
 REPO = Path(__file__).resolve().parents[2]
 DEMO = REPO / "recordings" / "demo"
@@ -94,6 +95,19 @@ def test_a_plugin_estimator_through_simulate_and_run(plugin_env: dict[str, str],
     oracle = load_estimator("oracle").estimate(DEMO)
     est = Estimates.load(tmp_path / "r" / "estimates.npz")
     assert est.mass_kg == pytest.approx(2 * oracle.mass_kg)
+
+    # the same plug-in over a dataset: handover batch resolves it through the registry
+    ds = make_dataset(tmp_path / "ds", ("demo",))
+    batch = _handover("batch", ds, "--out", tmp_path / "b", "--estimator", "toy:1.5",
+                      "--safe-grasp", "on", "--no-progress", env=plugin_env)  # fmt: skip
+    assert batch.returncode == 0, batch.stderr[-2000:]
+    rid = "C4/s0_fi0_fu0_b0_l0"
+    bdoc = json.loads((tmp_path / "b" / "runs" / "toy-1.5" / "sg" / rid / "scores.json"
+                       ).read_text())  # fmt: skip
+    assert bdoc["source"] == "toy"
+    assert bdoc["measurements"]["estimated_mass_kg"] == pytest.approx(1.5 * oracle.mass_kg)
+    plog = read_episode(tmp_path / "b" / "perception" / "toy-1.5" / rid / "perception.mcap")
+    assert len(plog.require(schema.MASS_ESTIMATE)) > 0  # its own logging, in the batch's log
 
 
 HEAD_2021 = (
