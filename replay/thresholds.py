@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from replay.schema import FRAME_RATE_HZ
+
 
 @dataclasses.dataclass(frozen=True)
 class Thresholds:
@@ -43,7 +45,7 @@ class Thresholds:
     hand_collision_n: float = 1.0  # a robot–hand contact above this is a collision (error)
     # perception–simulation mismatch
     hand_container_far_m: float = 0.20  # container centroid to the closest hand keypoint
-    handover_window_frames: int = 30  # frames before the grasp (or the end) examined
+    handover_window_frames: int = FRAME_RATE_HZ  # frames before the grasp (or the end): 1 s
 
 
 DEFAULT_THRESHOLDS = Thresholds()

@@ -90,7 +90,7 @@ def approach_target(
     reach = float(np.linalg.norm(goal - shoulder))
     if reach > MAX_REACH_M or goal[2] < TABLE_TOP_Z_M + 0.02:
         st.out_of_reach_frames += 1
-        if st.out_of_reach_frames >= 30:
+        if st.out_of_reach_frames >= schema.FRAME_RATE_HZ:  # out of reach for a second
             flog.log.event("error", step=st.step, level="error",
                            message=f"grasp target {np.round(goal, 3).tolist()} out of reach")
             st.outcome = "unreachable"

@@ -51,7 +51,7 @@ if TYPE_CHECKING:
     from replay.log.live import LiveConfig
 
 FORMATS: tuple[str, ...] = ("rrd", "mcap")
-FLUSH_EVERY_FRAMES = 30
+FLUSH_EVERY_FRAMES = schema.FRAME_RATE_HZ  # one second of frames
 """MCAP chunks are cut every this many frames of logged sim time."""
 RRD_FLUSH_EVERY_S = 1.0
 """Rerun rows reach the file at most this many wall-clock seconds after they were logged."""

@@ -30,6 +30,7 @@ from replay.containers import (
     total_mass_kg,
 )
 from replay.dataset import GroundTruth, RecordingPaths, write_annotations
+from replay.schema import FRAME_RATE_HZ
 from sim.synth.motion import Motion, ScriptParams, build_motion, sample_params
 
 REGION_CASES = ("clear_region", "disjoint_regions", "no_region")
@@ -40,7 +41,7 @@ PHASE_NAMES = (
 """Names of ``ScriptParams.timing`` (see :func:`sim.synth.motion.default_timing`)."""
 CROSSING_OCCLUSION = 0.25  # jug hides >= 25 % of the container's points in one view
 DEFAULT_SIZE = (640, 360)
-DEFAULT_FRAMES = 240
+DEFAULT_FRAMES = 8 * FRAME_RATE_HZ  # 8 s per recording
 
 
 @dataclasses.dataclass(frozen=True)
