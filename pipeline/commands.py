@@ -142,7 +142,8 @@ def _batch_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--address", default=None,
                    help="Ray cluster address (HOST:PORT or auto; default: a local instance)")
     p.add_argument("--estimator", nargs="+", default=["vision"], metavar="NAME",
-                   help="vision, oracle or csv:FILE (several: one set of runs each)")
+                   help="registered estimators (handover.estimators: vision, oracle, csv:FILE, "
+                        "npz:FILE, yours; several: one set of runs each)")  # fmt: skip
     p.add_argument("--safe-grasp", choices=("on", "off", "both"), default="both",
                    help="configurations: safe grasp on (sg), off (nosg) or both")
     p.add_argument("--seed", type=int, default=0)
