@@ -137,3 +137,32 @@ def test_csv_estimator_through_run(tiny_recording: RecordingPaths, tmp_path: Pat
     missing = _handover("run", tiny_recording.root, "--estimator", f"csv:{tmp_path}/no.csv",
                         "--out", out)  # fmt: skip
     assert missing.returncode == 2 and "no.csv: CSV not found" in missing.stderr
+
+
+def test_csv_estimator_builds_on_the_vision_estimates_it_is_given(tmp_path: Path) -> None:
+    """``settings["vision_estimates"]`` (what ``handover batch`` passes): the CSV's
+    properties on the trajectories it returns, asked once, nothing perceived; estimates of
+    another recording are refused in one line."""
+    import dataclasses
+
+    from replay.estimator import EstimatorOptions
+
+    given = load_estimator("oracle").estimate(DEMO)
+    asked: list[object] = []
+
+    def vision_estimates(recording: object) -> Estimates:
+        asked.append(recording)
+        return given
+
+    csv = tmp_path / "BIT.csv"
+    csv.write_text(HEAD_2021 + "\n0,300,90,0,1,0,0,0,0,1,0,0,0,85,57,95,-1,-1,-1,-1\n")
+    options = EstimatorOptions(settings={"vision_estimates": vision_estimates})
+    est = load_estimator(f"csv:{csv}", options).estimate(DEMO)
+    assert asked == [DEMO]
+    assert est.source == "csv:BIT" and est.volume_ml == 300.0
+    assert est.mass_kg == pytest.approx(0.090) and est.height_m == pytest.approx(0.095)
+    np.testing.assert_array_equal(est.centroid_m, given.centroid_m)  # the given trajectories
+    other = dataclasses.replace(given, recording_id="C1/s0_fi0_fu0_b0_l0")
+    wrong = EstimatorOptions(settings={"vision_estimates": lambda recording: other})
+    with pytest.raises(InputError, match="vision estimates given are of C1/s0_fi0_fu0_b0_l0"):
+        load_estimator(f"csv:{csv}", wrong).estimate(DEMO)
