@@ -26,6 +26,7 @@ from perception.perceive import FrameTrace, PerceptionConfig, PerceptionResult, 
 from perception.recording import Recording, codec_for_log, open_recording
 from replay import schema
 from replay.containers import CONTAINERS, parse_ccm_name
+from replay.jug import jug_mesh
 from replay.log import RunLog
 from replay.log.live import LiveConfig
 from replay.schema import SIDES, VIEWS, Mesh
@@ -97,6 +98,8 @@ class _Logger:
             log.log_static(schema.META_GROUND_TRUTH, _gt_record(rec))
             if len(self.gt.container_points_m):
                 log.log_static(schema.GT_CONTAINER_SHAPE, self.gt.container_points_m)
+            if np.isfinite(self.gt.jug_pose).all(axis=1).any():  # drawn at GT_JUG_POSE
+                log.log_static(schema.GT_JUG_MESH, jug_mesh())
         elif rec.annotation is not None:
             log.log_static(schema.META_GROUND_TRUTH, _gt_record(rec))
 

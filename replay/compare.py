@@ -111,6 +111,8 @@ def _element_units(entity: schema.Entity, shape: tuple[int, ...]) -> NDArray[np.
     if kind in (schema.Kind.POSE, schema.Kind.POSES) and shape and shape[-1] == 7:
         units[..., :3] = "_m"
         units[..., 3:] = "_1"
+    if kind is schema.Kind.BOXES3D and shape and shape[-1] == 10:  # centre, half sizes: m
+        units[..., :6] = "_m"
     return units.astype(str)
 
 

@@ -1,7 +1,8 @@
 """The Foxglove layout shipped with the product (``replay/foxglove_layout.json``).
 
 It arranges what the Rerun blueprint (:mod:`replay.log.blueprint`) does: left, the 3D
-scene above the two camera views (video with the tracked and ground-truth masks, the
+scene (the arm, the tables, the person's body and hands, the containers, the jug) above
+the two camera views (video with the tracked and ground-truth masks, the
 boxes and the 2D hand keypoints as annotations); right, plots of the scores, contact
 forces, robot–hand distance, joints and gripper, and the event log. Topics come from
 :mod:`replay.schema`, so a renamed entity cannot leave the layout behind (a test compares
@@ -53,9 +54,10 @@ def _image_panel(view: str) -> dict[str, Any]:
 
 
 def _scene_panel() -> dict[str, Any]:
-    scenes = [schema.ROBOT_LINKS.topic + ROBOT_SCENE_SUFFIX, schema.SIM_CONTAINER_MESH.topic,
-              schema.CONTAINER_MESH.topic, schema.SAFE_REGION_POINTS.topic,
-              schema.GRASP_TARGET.topic]  # fmt: skip
+    scenes = [schema.ROBOT_LINKS.topic + ROBOT_SCENE_SUFFIX, schema.SIM_TABLES.topic,
+              schema.SIM_PERSON.topic, schema.SIM_CONTAINER_MESH.topic,
+              schema.CONTAINER_MESH.topic, schema.GT_JUG_MESH.topic,
+              schema.SAFE_REGION_POINTS.topic, schema.GRASP_TARGET.topic]  # fmt: skip
     scenes += [schema.entity(t, side=s).topic for t in (schema.SIM_HAND_KEYPOINTS,
                                                        schema.HAND_KEYPOINTS,
                                                        schema.GT_HAND_KEYPOINTS)

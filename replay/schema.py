@@ -38,8 +38,9 @@ import enum
 import string
 from collections.abc import Iterator
 
-SCHEMA_VERSION = "1.0"
-"""Bumped when a path, kind or field changes; readers refuse other majors."""
+SCHEMA_VERSION = "1.1"
+"""Bumped when a path, kind or field changes; readers refuse other majors (1.1: the
+BOXES3D kind, the tables, the person's body and the jug mesh)."""
 
 FRAME_RATE_HZ = 30
 PHYSICS_RATE_HZ = 240
@@ -74,6 +75,9 @@ class Kind(enum.Enum):
       foxglove.FrameTransform.
     - POSES: float ``(L, 7)``, one pose per link → Boxes3D (centres + rotations);
       foxglove.FrameTransforms.
+    - BOXES3D: float ``(N, 10)``, one box per row: centre x, y, z m, half sizes x, y, z m,
+      quaternion xyzw; a row of NaN is a box not shown → Boxes3D; foxglove.SceneUpdate
+      (cubes).
     - MESH: :class:`Mesh` → Mesh3D; foxglove.SceneUpdate (triangles).
     - CALIBRATION: :class:`Calibration` → Pinhole + Transform3D;
       foxglove.CameraCalibration + FrameTransform.
@@ -93,6 +97,7 @@ class Kind(enum.Enum):
     POLYGON2D = "polygon2d"
     POSE = "pose"
     POSES = "poses"
+    BOXES3D = "boxes3d"
     MESH = "mesh"
     CALIBRATION = "calibration"
     VIDEO = "video"
@@ -315,6 +320,11 @@ GT_CONTAINER_POSE = Entity(
     "world/gt/container/pose", Kind.POSE, F, "True container pose (centroid).", allow_nan=True
 )
 GT_JUG_POSE = Entity("world/gt/jug/pose", Kind.POSE, F, "True jug pose.", allow_nan=True)
+GT_JUG_MESH = Entity(
+    "world/gt/jug/pose/mesh", Kind.MESH, S,
+    "The jug's surface (replay.jug.jug_mesh) in the jug frame (origin at the centroid, z up, "
+    "spout at +x), m; drawn at GT_JUG_POSE.",
+)  # fmt: skip
 GT_HAND_KEYPOINTS = Entity(
     "world/gt/hands/{side}/keypoints", Kind.KEYPOINTS3D, F,
     "True hand keypoints, m.", rows=N_HAND_KEYPOINTS, allow_nan=True,
@@ -368,6 +378,18 @@ SIM_CONTAINER_POSE = Entity(
 SIM_CONTAINER_MESH = Entity(
     "world/sim/container/pose/mesh", Kind.MESH, S, "Collision mesh of the simulated container."
 )
+SIM_TABLES = Entity(
+    "world/sim/tables", Kind.BOXES3D, S,
+    "The simulated tables as boxes: the handover table (the person's), then the delivery "
+    "table the robot puts the container on.", rows=2,
+)  # fmt: skip
+SIM_PERSON = Entity(
+    "world/sim/person/body", Kind.BOXES3D, F,
+    "The person's body as boxes (sim.person_body): torso, head, then left upper arm, left "
+    "forearm, right upper arm, right forearm, the arms ending at the wrists the simulated "
+    "hands are posed from (NaN rows: a hand never seen); logged when the hands move.",
+    rows=6, allow_nan=True,
+)  # fmt: skip
 SIM_HAND_KEYPOINTS = Entity(
     "world/sim/hands/{side}/keypoints", Kind.KEYPOINTS3D, F,
     "Keypoints the simulated hand is posed from (estimates, held after the recording ends).",

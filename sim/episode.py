@@ -48,6 +48,7 @@ from sim.scene import (
     Scene,
     SceneConfig,
     build_scene,
+    table_boxes,
 )  # fmt: skip
 
 FloatArray = NDArray[np.float64]
@@ -100,6 +101,7 @@ def run_episode(
         {"links": [dataclasses.asdict(b) for b in rm.link_boxes()],
          "frames": "ROBOT_LINKS rows are link frames; draw each box at pose * offset_m"},
     )
+    log.log_static(schema.SIM_TABLES, table_boxes())
     track = person_track(est, cfg.hold_after_end_s)
     problem = _invalid_reason(est, track, true_mass_kg)
     mesh = None

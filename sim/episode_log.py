@@ -5,7 +5,8 @@ joint angles, link frame poses (ROBOT_LINK_GEOMETRY gives each link's box: half
 sizes and the box centre's offset in the link frame), gripper
 width/command/effort, contact normal forces, closest robot–hand distances,
 the container pose; per frame on the ``frame`` timeline: the keypoints the
-hands are posed from and the safe region's points (both only when they change:
+hands are posed from with the person's body around them (sim.person_body) and the safe
+region's points (both only when they change:
 held poses are not repeated), and, while approaching, the region's interval and
 the target every frame.
 During grasp and hold the forces and gripper are logged every physics step.
@@ -25,6 +26,7 @@ from sim import robot_model as rm
 from sim.container_body import ContainerBody
 from sim.effort import EffortModel
 from sim.hand_body import HandBody
+from sim.person_body import body_boxes
 from sim.safe_region import SafeRegion
 from sim.scene import CLOSEST_QUERY_M, Scene
 
@@ -67,13 +69,18 @@ class FrameLogger:
         self.log.event("phase", step=step, phase=name)
 
     def log_hands(self, frame: int, hands_m: FloatArray) -> None:
-        """Log the keypoints (2, 21, 3) the simulated hands are posed from (on change)."""
+        """Log the keypoints (2, 21, 3) the simulated hands are posed from and the person's
+        body around them (on change)."""
+        moved = False
         for side in range(2):
             last = self._last_hands[side]
             if last is not None and np.array_equal(last, hands_m[side], equal_nan=True):
                 continue  # unchanged (held): the viewer keeps showing the latest row
             self._last_hands[side] = np.array(hands_m[side], dtype=np.float64)
             self.log.log(_HAND_KP[side], hands_m[side], frame=frame)
+            moved = True
+        if moved:
+            self.log.log(schema.SIM_PERSON, body_boxes(hands_m), frame=frame)
 
     def region(self, frame: int, region: SafeRegion) -> None:
         """Log the safe region of a frame: interval and target every frame, the region's points

@@ -230,6 +230,14 @@ class Scene:
         p.disconnect(physicsClientId=self.client)
 
 
+def table_boxes() -> FloatArray:
+    """The handover table and the delivery table as box rows (2, 10): centre x, y, z m, half
+    sizes x, y, z m, quaternion xyzw (the bodies :func:`build_scene` makes)."""
+    return np.array([[cx, cy, TABLE_TOP_Z_M - TABLE_HEIGHT_M / 2, hx, hy, TABLE_HEIGHT_M / 2,
+                      0.0, 0.0, 0.0, 1.0]
+                     for (cx, cy), (hx, hy) in (HANDOVER_TABLE, DELIVERY_TABLE)])  # fmt: skip
+
+
 def _table(client: int, centre_xy: tuple[float, float], half_xy: tuple[float, float]) -> int:
     half = [half_xy[0], half_xy[1], TABLE_HEIGHT_M / 2]
     col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=client)

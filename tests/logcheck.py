@@ -178,6 +178,7 @@ def write_sample_log(out_dir, stem="run", n_frames=12, formats=("rrd", "mcap"),
         put(log, s.CONTAINER_MESH, s.Mesh(verts, np.array([[0, 1, 2], [2, 3, 4], [5, 6, 7]])))
         put(log, s.GT_CONTAINER_SHAPE, rng.normal(size=(50, 3)))
         put(log, s.MASSES, np.array([0.25, np.nan]))
+        put(log, s.SIM_TABLES, np.c_[rng.normal(size=(2, 6)), np.tile([0.0, 0, 0, 1], (2, 1))])
         put(log, s.META_GROUND_TRUTH, {"container_id": "C1", "mass_kg": 0.31, "dims": [1, 2]})
         for f in range(n_frames):
             put(log, video, packets[f], frame=f)
@@ -197,6 +198,9 @@ def write_sample_log(out_dir, stem="run", n_frames=12, formats=("rrd", "mcap"),
             pose = np.r_[rng.normal(size=3), 0.0, 0.0, 0.0, 1.0]
             put(log, s.CONTAINER_POSE, pose if f != 2 else np.full(7, np.nan), frame=f)
             put(log, s.CONTAINER_DIMENSIONS, rng.random(5), frame=f)
+            body = np.c_[rng.normal(size=(6, 6)), np.tile([0.0, 0.6, 0, 0.8], (6, 1))]
+            body[4 + f % 2] = np.nan  # a box not shown
+            put(log, s.SIM_PERSON, body, frame=f)
             put(log, s.FILLING_DECISION, s.FILLING_CLASSES[f % 8], frame=f)
             put(log, record_entity, {"frame": f, "nested": {"x": [f, 0.5]}}, frame=f)
             for step in range(f * s.STEPS_PER_FRAME, (f + 1) * s.STEPS_PER_FRAME):

@@ -19,6 +19,7 @@ No wall clock is read, so the same inputs give the same bytes.
 from __future__ import annotations
 
 import base64
+import functools
 import math
 from pathlib import Path
 from typing import IO, Any
@@ -64,6 +65,7 @@ from replay.log.keys import (
     WORLD_FRAME,
     WORLD_FROM_CAMERA_KEY,
 )
+from replay.log.palette import ARM_COLOR, GRIPPER_COLOR, RGBA, color_of
 from replay.log.validate import image_format, nan_to_none
 from replay.schema import Calibration, Entity, Event, Kind, Mesh
 
@@ -77,7 +79,8 @@ COMPRESSION_OF_GROUP = (CompressionType.LZ4, CompressionType.LZ4, CompressionTyp
 zstd, at ~1.7× the bytes of a small part of the file) and bulk arrays, none for
 already-encoded media."""
 GROUP_OF_KIND = {Kind.VIDEO: HEAVY, Kind.IMAGE: HEAVY, Kind.POINTS3D: BULK, Kind.KEYPOINTS3D: BULK,
-                 Kind.POINTS2D: BULK, Kind.POLYGON2D: BULK, Kind.POSES: BULK, Kind.MESH: BULK}
+                 Kind.POINTS2D: BULK, Kind.POLYGON2D: BULK, Kind.POSES: BULK, Kind.MESH: BULK,
+                 Kind.BOXES3D: BULK}
 
 PROTO_OF_KIND: dict[Kind, Any] = {
     Kind.POINTS3D: PointCloud,
@@ -87,6 +90,7 @@ PROTO_OF_KIND: dict[Kind, Any] = {
     Kind.POLYGON2D: ImageAnnotations,
     Kind.POSE: FrameTransform,
     Kind.POSES: FrameTransforms,
+    Kind.BOXES3D: SceneUpdate,
     Kind.MESH: SceneUpdate,
     Kind.CALIBRATION: CameraCalibration,
     Kind.VIDEO: CompressedVideo,
@@ -101,35 +105,20 @@ _XYZ_FIELDS = [
 ]
 
 
-RGBA = tuple[float, float, float, float]
-COLORS: tuple[tuple[str, RGBA], ...] = (
-    ("/gt/jug/", (1.0, 0.2, 0.8, 1.0)),          # ground-truth jug: magenta
-    ("/gt/container/", (0.0, 0.8, 1.0, 1.0)),    # ground-truth container: cyan
-    ("/gt/hands/", (0.9, 0.9, 0.9, 1.0)),        # ground-truth hands: white
-    ("/container/", (0.1, 0.9, 0.2, 1.0)),       # tracked container (mask, box): green
-    ("keypoints_raw", (1.0, 0.6, 0.1, 1.0)),     # triangulated hands: orange
-    ("/sim/hands/", (0.3, 0.5, 1.0, 1.0)),       # the simulated hands: blue
-    ("/sim/container/", (0.6, 0.8, 1.0, 0.7)),   # simulated container mesh: light blue
-    ("/perception/container/", (0.1, 0.9, 0.2, 0.7)),  # LoDE mesh: green
-    ("/hands/", (1.0, 0.85, 0.1, 1.0)),          # filtered / 2D hand keypoints: yellow
-)
-"""Foxglove colour (r, g, b, a in 0..1) of an entity: the first pattern its path contains."""
-DEFAULT_COLOR: RGBA = (0.8, 0.8, 0.8, 1.0)
-ARM_COLOR: RGBA = (0.62, 0.66, 0.72, 1.0)
-GRIPPER_COLOR: RGBA = (0.25, 0.25, 0.3, 1.0)
 ROBOT_SCENE_SUFFIX = "/scene"
 """Companion topic of ROBOT_LINKS: one SceneUpdate (at t = 0) of a cube per link, each
 frame-locked to its link's frame, so Foxglove's 3D panel moves the boxes with the link
 FrameTransforms (readers skip companion channels)."""
 
 
-def color_of(path: str) -> RGBA:
-    """The colour an entity is drawn with in Foxglove (see :data:`COLORS`)."""
-    return next((c for key, c in COLORS if key in path), DEFAULT_COLOR)
-
-
 def _color_bytes(rgba: RGBA) -> bytes:
     return b"".join(wire.double(i + 1, v) for i, v in enumerate(rgba))
+
+
+@functools.lru_cache(maxsize=256)
+def _path_color_bytes(path: str) -> bytes:
+    """The ``foxglove.Color`` payload of an entity's colour (once per path)."""
+    return _color_bytes(color_of(path))
 
 
 _Pending = tuple[int, int, int, Entity | None, object]
@@ -372,6 +361,8 @@ class McapSink:
             return wire.frame_transforms(t_ns, WORLD_FRAME, children, arr)
         if kind is Kind.KEYPOINTS3D:
             return _keypoints3d(path, t_ns, np.asarray(value))
+        if kind is Kind.BOXES3D:
+            return _boxes3d(path, t_ns, np.asarray(value))
         if kind is Kind.POINTS2D:
             return _points2d(path, t_ns, np.asarray(value))
         if kind is Kind.RECORD:
@@ -420,6 +411,16 @@ class McapSink:
             msg = _encode_array(entity, stamp, np.asarray(value))
         data: bytes = msg.SerializeToString()
         return data
+
+
+def _boxes3d(path: str, t_ns: int, arr: np.ndarray) -> bytes:
+    """SceneUpdate: one entity with a cube per box row (rows with NaN are not drawn), in the
+    entity's colour, the exact (N, 10) array in the entity's metadata."""
+    shown = arr if math.isfinite(arr.sum()) else arr[np.isfinite(arr).all(axis=1)]
+    entity = (wire.field(1, wire.timestamp(t_ns)) + wire.field(2, frame_id_of(path).encode())
+              + wire.field(3, path.encode()) + b"\x28\x01" + wire.field(6, _values_kv(arr))
+              + wire.repeated_cubes(8, shown, _path_color_bytes(path)))  # fmt: skip
+    return wire.field(2, entity)
 
 
 def _values_kv(arr: np.ndarray) -> bytes:

@@ -174,6 +174,28 @@ def repeated_point2(number: int, points: np.ndarray) -> bytes:
     return rec.tobytes()
 
 
+_CUBE_BYTES = 2 + (2 + 27) + (2 + 36) + (2 + 27) + (2 + 36)
+"""A CubePrimitive's length: pose { position, orientation }, size, color."""
+_CUBE = struct.Struct("<3s4s" + "Bd" * 3 + "2s" + "Bd" * 4 + "2s" + "Bd" * 3 + "38s")
+
+
+def repeated_cubes(number: int, boxes: np.ndarray, color: bytes) -> bytes:
+    """Field ``number`` repeated as ``foxglove.CubePrimitive`` for each row of ``boxes``
+    (N, 10): centre x, y, z, half sizes (the cube's size is twice), quaternion xyzw; every
+    cube in ``color`` (a ``foxglove.Color`` payload of four doubles, 36 bytes)."""
+    assert len(color) == 36, "a Color payload is four doubles"
+    head = varint(number << 3 | 2) + varint(_CUBE_BYTES)
+    assert len(head) == 3, "a field number below 16"
+    pose = b"\x0a" + varint(2 + 27 + 2 + 36) + b"\x0a\x1b"  # pose { position {
+    tail = b"\x1a\x24" + color
+    pack = _CUBE.pack
+    return b"".join(
+        pack(head, pose, 0x09, x, 0x11, y, 0x19, z, b"\x12\x24", 0x09, qx, 0x11, qy, 0x19, qz,
+             0x21, qw, b"\x12\x1b", 0x09, 2 * hx, 0x11, 2 * hy, 0x19, 2 * hz, tail)
+        for x, y, z, hx, hy, hz, qx, qy, qz, qw in boxes.tolist()
+    )  # fmt: skip
+
+
 def packed_fixed32(number: int, values: np.ndarray) -> bytes:
     """A packed repeated fixed32 field."""
     return field(number, np.asarray(values, dtype="<u4").tobytes()) if len(values) else b""

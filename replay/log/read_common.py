@@ -74,7 +74,7 @@ def build_channel(entity: Entity, rows: Rows, info: Mapping[str, str] | None = N
     idx = np.lexsort((order, times))
     stack = entity.kind in (Kind.VECTOR, Kind.POSE, Kind.BOX2D) or (
         entity.kind in (Kind.POINTS3D, Kind.KEYPOINTS3D, Kind.POINTS2D, Kind.POLYGON2D,
-                        Kind.POSES) and is_fixed_shape(entity)
+                        Kind.POSES, Kind.BOXES3D) and is_fixed_shape(entity)
     )  # fmt: skip
     values: Any
     if stack and None in row_shape(entity):  # a VECTOR without field names: any length

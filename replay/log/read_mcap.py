@@ -305,6 +305,8 @@ def decode(entity: Entity, channel: McapChannel, data: bytes) -> Any:  # noqa: C
         return np.frombuffer(cloud.data, dtype="<f8").reshape(-1, 3).copy()
     if kind is Kind.KEYPOINTS3D:
         return _kv(SceneUpdate.FromString(data).entities[0].metadata).reshape(-1, 3)
+    if kind is Kind.BOXES3D:
+        return _kv(SceneUpdate.FromString(data).entities[0].metadata).reshape(-1, 10)
     if kind is Kind.POINTS2D:
         return _kv(ImageAnnotations.FromString(data).metadata).reshape(-1, 3)
     if kind is Kind.POSE:

@@ -287,6 +287,6 @@ def _decode(entity: Entity, rb: pa.RecordBatch) -> tuple[Any, np.ndarray | None]
             return flat[offsets[0] : offsets[-1]].reshape(n, width), None
         return [flat[a:b].copy() for a, b in zip(offsets[:-1], offsets[1:], strict=True)
                 if b > a], keep  # fmt: skip
-    cols = {Kind.POLYGON2D: 2, Kind.POSES: 7}.get(kind, 3)
+    cols = {Kind.POLYGON2D: 2, Kind.POSES: 7, Kind.BOXES3D: 10}.get(kind, 3)
     return [flat[a:b].reshape(-1, cols).copy()
             for a, b in zip(offsets[:-1].tolist(), offsets[1:].tolist(), strict=True)], None

@@ -28,6 +28,7 @@ from replay import schema
 from replay.log.blueprint import default_blueprint
 from replay.log.encoding import dumps, entity_to_json, event_to_text, value_to_json
 from replay.log.keys import COMPONENT_PREFIX, RRD_APP_ID
+from replay.log.palette import color_of, rgba8
 from replay.log.validate import image_format
 from replay.schema import Calibration, Entity, Event, Kind, Mesh
 
@@ -95,6 +96,10 @@ class RerunSink:
             self._rec.log(entity.path, rr.Points3D.from_fields(show_labels=False), static=True)
         elif entity.kind is Kind.POINTS2D:
             self._rec.log(entity.path, rr.Points2D.from_fields(show_labels=False), static=True)
+        elif entity.kind is Kind.BOXES3D:  # colour and fill once; rows send only the boxes
+            self._rec.log(entity.path, rr.Boxes3D.from_fields(
+                colors=[rgba8(color_of(entity.path))], fill_mode=rr.components.FillMode.Solid),
+                static=True)  # fmt: skip
 
     def write_static(self, entity: Entity, value: object) -> None:
         """Log a static value (or a VIDEO entity's codec string)."""
@@ -116,9 +121,11 @@ class RerunSink:
             ]  # fmt: skip
         elif kind is Kind.MESH:
             assert isinstance(value, Mesh)
+            v, t = np.asarray(value.vertices_m), np.asarray(value.triangles)
             parts = [
-                rr.Mesh3D(vertex_positions=np.asarray(value.vertices_m),
-                          triangle_indices=np.asarray(value.triangles)),
+                rr.Mesh3D(vertex_positions=v, triangle_indices=t,
+                          vertex_normals=vertex_normals(v, t),
+                          albedo_factor=rgba8(color_of(path))),
                 _handover(json=value_to_json(kind, value)),
             ]  # fmt: skip
         elif kind is Kind.RECORD:
@@ -151,6 +158,11 @@ class RerunSink:
                                half_sizes=[LINK_HALF_SIZE_M] * 3)]  # fmt: skip
         if kind is Kind.POSE:
             return [rr.Transform3D(translation=arr[:3], quaternion=rr.Quaternion(xyzw=arr[3:]))]
+        if kind is Kind.BOXES3D:
+            shown = arr[np.isfinite(arr).all(axis=1)]
+            return [rr.Boxes3D(centers=shown[:, :3], half_sizes=shown[:, 3:6],
+                               quaternions=shown[:, 6:], colors=[rgba8(color_of(entity.path))],
+                               fill_mode=rr.components.FillMode.Solid)]  # fmt: skip
         return []
 
     # -- time series --------------------------------------------------------
@@ -204,6 +216,21 @@ def link_boxes(geometry: object) -> tuple[np.ndarray, np.ndarray] | None:
     except (KeyError, TypeError, ValueError):
         return None
     return (half, offset) if half.ndim == 2 and half.shape[1:] == (3,) == offset.shape[1:] else None
+
+
+def vertex_normals(vertices_m: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Unit vertex normals (V, 3) of a triangle mesh: the area-weighted sum of the normals
+    of the triangles around each vertex (zero for a vertex on none), for Rerun's shading."""
+    v = np.asarray(vertices_m, dtype=np.float64).reshape(-1, 3)
+    t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    out = np.zeros_like(v)
+    if len(t):
+        face = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+        for k in range(3):
+            np.add.at(out, t[:, k], face)
+    norm = np.linalg.norm(out, axis=1, keepdims=True)
+    unit: np.ndarray = np.divide(out, norm, out=np.zeros_like(out), where=norm > 0)
+    return unit
 
 
 def rotate(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -266,6 +293,11 @@ def _columns(entity: Entity, values: list[Any], n: int,  # noqa: C901
         view = rr.LineStrips2D.columns(
             strips=[np.vstack([a, a[:1]]) if len(a) else a.reshape(0, 2) for a in arrays]
         )
+    elif kind is Kind.BOXES3D:
+        ok = [np.isfinite(a).all(axis=1) for a in arrays]  # rows with NaN are not drawn
+        shown = rows.reshape(-1, 10)[np.concatenate(ok)] if ok else np.zeros((0, 10))
+        view = rr.Boxes3D.columns(centers=shown[:, :3], half_sizes=shown[:, 3:6],
+                                  quaternions=shown[:, 6:]).partition([int(k.sum()) for k in ok])
     elif kind is Kind.POSES:
         half = np.full((len(rows), 3), LINK_HALF_SIZE_M)
         centers = rows[:, :3]

@@ -38,6 +38,7 @@ ARRAY_COLUMNS: dict[Kind, int | None] = {
     Kind.POLYGON2D: 2,
     Kind.POSE: None,
     Kind.POSES: 7,
+    Kind.BOXES3D: 10,
 }
 FIXED_LENGTH: dict[Kind, int] = {Kind.BOX2D: 4, Kind.POSE: 7}
 

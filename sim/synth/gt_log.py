@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from replay import schema
 from replay.calibration import CameraCalibration
 from replay.dataset import GroundTruth, RecordingPaths
+from replay.jug import jug_mesh
 
 NAN_POLYGON = np.full((1, 2), np.nan)
 
@@ -61,6 +62,7 @@ def write_gt_log(
                 metadata=meta, seed=None) as log:  # fmt: skip
         log.log_static(schema.META_GROUND_TRUTH, ground_truth_record(row))
         log.log_static(schema.GT_CONTAINER_SHAPE, gt.container_points_m)
+        log.log_static(schema.GT_JUG_MESH, jug_mesh())  # drawn at GT_JUG_POSE
         for v, cam in enumerate(cams):
             view = schema.VIEWS[v]
             log.log_static(schema.entity(schema.CAMERA, view=view), cam.to_schema())

@@ -30,18 +30,14 @@ from scipy.interpolate import PchipInterpolator
 from scipy.spatial.transform import Rotation
 
 from replay.container_shape import container_shape
+from replay.jug import JUG_HANDLE_RADIUS_M, JUG_HANDLE_X_M, JUG_HEIGHT_M, JUG_SPOUT_M
 from replay.schema import FRAME_RATE_HZ
 from sim.hand_pose import grip_pose, open_pose
 
 FloatArray = NDArray[np.float64]
 
-# Jug geometry (jug frame: origin at the centroid = axis at half height, z up, spout at +x).
-JUG_HEIGHT_M = 0.15
-JUG_RADIUS_BOTTOM_M = 0.043
-JUG_RADIUS_TOP_M = 0.039
-JUG_SPOUT_M = np.array([0.052, 0.0, 0.5 * JUG_HEIGHT_M + 0.006])
-JUG_HANDLE_X_M = -0.068
-JUG_HANDLE_RADIUS_M = 0.011
+# Jug geometry (jug frame: origin at the centroid = axis at half height, z up, spout at +x):
+# the catalog numbers of replay.jug.
 SIDES = ("left", "right")
 CASES = ("clear_region", "disjoint_regions", "no_region", "jug_crossing")
 

@@ -21,27 +21,30 @@ import pybullet as p
 import trimesh
 from numpy.typing import NDArray
 
+from replay import jug as jug_spec
 from replay.container_shape import ContainerShape, filling_profile
 from sim.container_mesh import container_mesh, revolve
 from sim.hand_body import HandBody
-from sim.synth import looks
-from sim.synth.motion import (
-    JUG_HANDLE_RADIUS_M,
-    JUG_HANDLE_X_M,
-    JUG_HEIGHT_M,
-    JUG_RADIUS_BOTTOM_M,
-    JUG_RADIUS_TOP_M,
-    JUG_SPOUT_M,
-    Motion,
+from sim.person_body import (
+    FOREARM_M,
+    FOREARM_RADIUS_M,
+    HEAD_CENTRE_M,
+    HEAD_RADIUS_M,
+    TORSO_CENTRE_M,
+    TORSO_HALF_M,
+    UPPER_ARM_M,
+    UPPER_ARM_RADIUS_M,
+    arm_points,
+    segment_pose,
 )
+from sim.synth import looks
+from sim.synth.motion import Motion
 
 FloatArray = NDArray[np.float64]
 PARK = (0.0, 0.0, -50.0)  # far below the floor: out of every view
 N_LEVEL_MESHES = 10
 TABLE_HALF_M = (0.75, 0.48, 0.02)
 TABLE_CENTRE_XY_M = (0.0, -0.05)
-SHOULDERS_M = {"left": (-0.19, -0.60, 0.34), "right": (0.19, -0.60, 0.34)}
-FOREARM_M, UPPER_ARM_M = 0.25, 0.27
 STREAM_LENGTH_M = 0.055
 
 
@@ -74,24 +77,29 @@ def write_obj_uv(path: Path, z_m: FloatArray, r_m: FloatArray, sections: int = 4
 
 
 def jug_mesh() -> trimesh.Trimesh:
-    """The jug in its frame (origin at the centroid, spout at +x, handle at -x)."""
-    hz = 0.5 * JUG_HEIGHT_M
-    z = np.array([0.0, 0.0, JUG_HEIGHT_M, JUG_HEIGHT_M, 0.008, 0.008]) - hz
-    r = np.array([0.0, JUG_RADIUS_BOTTOM_M, JUG_RADIUS_TOP_M, JUG_RADIUS_TOP_M - 0.003,
-                  JUG_RADIUS_BOTTOM_M - 0.003, 0.0])  # fmt: skip
+    """The jug in its frame (origin at the centroid, spout at +x, handle at -x), from the
+    catalog numbers of :mod:`replay.jug` (whose ``jug_mesh`` is the logged twin of this one)."""
+    js = jug_spec
+    h, rb, rt, wall, base = (js.JUG_HEIGHT_M, js.JUG_RADIUS_BOTTOM_M, js.JUG_RADIUS_TOP_M,
+                             js.JUG_WALL_M, js.JUG_BASE_M)  # fmt: skip
+    z = np.array([0.0, 0.0, h, h, base, base]) - 0.5 * h
+    r = np.array([0.0, rb, rt, rt - wall, rb - wall, 0.0])
     body = revolve(z, r, 40)
-    spout = trimesh.creation.cone(radius=0.016, height=0.03, sections=16)
+    spout = trimesh.creation.cone(radius=js.JUG_SPOUT_RADIUS_M, height=js.JUG_SPOUT_LENGTH_M,
+                                  sections=16)  # fmt: skip
     spout.apply_transform(
         trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0])  # type: ignore[no-untyped-call]
         @ trimesh.transformations.translation_matrix([0, 0, 0])  # type: ignore[no-untyped-call]
     )
-    spout.apply_translation([JUG_SPOUT_M[0] - 0.03, 0.0, JUG_SPOUT_M[2] - 0.012])
-    handle = trimesh.creation.cylinder(radius=JUG_HANDLE_RADIUS_M, height=0.10, sections=12)
-    handle.apply_translation([JUG_HANDLE_X_M, 0.0, 0.0])
-    top = trimesh.creation.box([0.035, 0.016, 0.012])
-    top.apply_translation([JUG_HANDLE_X_M + 0.022, 0.0, 0.045])
+    spout.apply_translation([js.JUG_SPOUT_M[0] - js.JUG_SPOUT_LENGTH_M, 0.0,
+                             js.JUG_SPOUT_M[2] - js.JUG_SPOUT_DROP_M])  # fmt: skip
+    handle = trimesh.creation.cylinder(radius=js.JUG_HANDLE_RADIUS_M,
+                                       height=js.JUG_HANDLE_LENGTH_M, sections=12)  # fmt: skip
+    handle.apply_translation([js.JUG_HANDLE_X_M, 0.0, 0.0])
+    top = trimesh.creation.box(list(js.JUG_HANDLE_ARM_M))
+    top.apply_translation([js.JUG_HANDLE_ARM_X_M, 0.0, js.JUG_HANDLE_ARM_Z_M])
     bottom = top.copy()
-    bottom.apply_translation([0.0, 0.0, -0.09])
+    bottom.apply_translation([0.0, 0.0, -2 * js.JUG_HANDLE_ARM_Z_M])
     jug = trimesh.util.concatenate([body, spout, handle, top, bottom])
     assert isinstance(jug, trimesh.Trimesh)  # meshes concatenate to a mesh
     return jug
@@ -178,10 +186,10 @@ def _static_set(
         _box(client, (0.01, 0.95, 0.85), (sx * 1.6, -0.40, 0.50), wall_rgba)
     shirt = looks.SHIRT_RGBA[int(rng.integers(len(looks.SHIRT_RGBA)))]
     skin = looks.SKIN_RGBA[int(rng.integers(len(looks.SKIN_RGBA)))]
-    _box(client, (0.19, 0.11, 0.36), (0.0, -0.66, 0.05), shirt)
-    head = p.createVisualShape(p.GEOM_SPHERE, radius=0.095, rgbaColor=list(skin),
+    _box(client, TORSO_HALF_M, TORSO_CENTRE_M, shirt)
+    head = p.createVisualShape(p.GEOM_SPHERE, radius=HEAD_RADIUS_M, rgbaColor=list(skin),
                                physicsClientId=client)  # fmt: skip
-    p.createMultiBody(0.0, -1, head, [0.0, -0.66, 0.56], physicsClientId=client)
+    p.createMultiBody(0.0, -1, head, list(HEAD_CENTRE_M), physicsClientId=client)
     return shirt, skin
 
 
@@ -209,9 +217,10 @@ def build_render_scene(
     cid = shape.container_id
     static_client = client if static_client is None else static_client
     shirt, skin = _static_set(static_client, background, rng, cache)
-    forearms = (_capsule(client, 0.03, FOREARM_M, shirt), _capsule(client, 0.03, FOREARM_M, shirt))
-    uppers = (_capsule(client, 0.036, UPPER_ARM_M, shirt),
-              _capsule(client, 0.036, UPPER_ARM_M, shirt))  # fmt: skip
+    forearms = (_capsule(client, FOREARM_RADIUS_M, FOREARM_M, shirt),
+                _capsule(client, FOREARM_RADIUS_M, FOREARM_M, shirt))  # fmt: skip
+    uppers = (_capsule(client, UPPER_ARM_RADIUS_M, UPPER_ARM_M, shirt),
+              _capsule(client, UPPER_ARM_RADIUS_M, UPPER_ARM_M, shirt))  # fmt: skip
 
     # container and fillings
     look = looks.CONTAINER_LOOKS[cid]
@@ -273,45 +282,6 @@ def render_shape(shape: ContainerShape, n: int = 36) -> ContainerShape:
     return dataclasses.replace(shape, outer_z_m=oz, outer_r_m=orr, inner_z_m=iz, inner_r_m=ir)
 
 
-def _quat_z_to(v: FloatArray) -> FloatArray:
-    """Quaternion xyzw rotating +z onto the unit vector ``v``."""
-    c = float(v[2])
-    if c < -1.0 + 1e-9:
-        return np.array([1.0, 0.0, 0.0, 0.0])
-    q = np.array([-v[1], v[0], 0.0, 1.0 + c])  # axis z x v, w = 1 + cos
-    unit: FloatArray = q / np.linalg.norm(q)
-    return unit
-
-
-def _segment_pose(a: FloatArray, b: FloatArray) -> tuple[list[float], list[float]]:
-    d = b - a
-    n = float(np.linalg.norm(d))
-    q = _quat_z_to(d / n) if n > 1e-9 else np.array([0.0, 0.0, 0.0, 1.0])
-    return (0.5 * (a + b)).tolist(), q.tolist()
-
-
-def arm_points(side: str, hand_m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Wrist, elbow and shoulder (world, m) of an arm ending at a hand's keypoints."""
-    wrist = np.asarray(hand_m[0], float)
-    knuckles = np.asarray(hand_m[[5, 9, 13, 17]], float).mean(axis=0)
-    back = wrist - knuckles
-    back /= max(float(np.linalg.norm(back)), 1e-9)
-    shoulder = np.asarray(SHOULDERS_M[side], float)
-    to_sh = shoulder - wrist
-    to_sh /= max(float(np.linalg.norm(to_sh)), 1e-9)
-    # two-link arm: the elbow bends down and outwards, the links keep their lengths
-    d = float(np.linalg.norm(shoulder - wrist))
-    l1, l2 = UPPER_ARM_M, FOREARM_M + 0.03
-    u = (wrist - shoulder) / max(d, 1e-9)
-    a = (l1**2 - l2**2 + d**2) / (2 * max(d, 1e-9))
-    bend = np.sqrt(max(l1**2 - a**2, 0.0))
-    out = np.array([1.0 if side == "right" else -1.0, 0.0, -1.2]) + 0.3 * back
-    out -= u * float(out @ u)
-    out /= max(float(np.linalg.norm(out)), 1e-9)
-    elbow = shoulder + u * min(a, l1) + out * bend
-    return wrist, elbow, shoulder
-
-
 def pose_scene(bodies: SceneBodies, motion: Motion, frame: int) -> None:
     """Re-pose every moving body to ``frame``."""
     c = bodies.client
@@ -335,7 +305,7 @@ def pose_scene(bodies: SceneBodies, motion: Motion, frame: int) -> None:
     if np.all(np.isfinite(st)):
         # fixed-length cylinder hanging from the spout (the spout stays 4.5 cm above the rim)
         down = np.array([0.0, 0.0, -STREAM_LENGTH_M])
-        pos, q = _segment_pose(st[0] + down, st[0])
+        pos, q = segment_pose(st[0] + down, st[0])
         p.resetBasePositionAndOrientation(bodies.stream, pos, q, physicsClientId=c)
     else:
         p.resetBasePositionAndOrientation(bodies.stream, list(PARK), [0, 0, 0, 1],
@@ -344,9 +314,9 @@ def pose_scene(bodies: SceneBodies, motion: Motion, frame: int) -> None:
         kp = motion.hands_m[frame, i]
         bodies.hands[i].pose(kp)
         wrist, elbow, shoulder = arm_points(side, kp)
-        pos, q = _segment_pose(wrist, elbow)
+        pos, q = segment_pose(wrist, elbow)
         p.resetBasePositionAndOrientation(bodies.forearms[i], pos, q, physicsClientId=c)
-        pos, q = _segment_pose(shoulder, elbow)
+        pos, q = segment_pose(shoulder, elbow)
         p.resetBasePositionAndOrientation(bodies.upper_arms[i], pos, q, physicsClientId=c)
 
 

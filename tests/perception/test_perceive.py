@@ -58,6 +58,7 @@ def test_every_stage_is_logged_with_ground_truth(perceived, fmt: str) -> None:  
         schema.entity(schema.FILLING_PROBS_VIEW, view="view1").path, schema.FILLING_PROBS.path,
         schema.FILLING_DECISION.path, schema.MASS_ESTIMATE.path,
         schema.GT_CONTAINER_POSE.path, schema.entity(schema.GT_CONTAINER_MASK, view="view1").path,
+        schema.GT_JUG_POSE.path, schema.GT_JUG_MESH.path,  # the jug drawn at its true pose
     ]  # fmt: skip
     missing = [p for p in want if p not in ep.channels]
     assert not missing

@@ -72,3 +72,19 @@ def test_layout_structure_and_topics() -> None:
     plotted = {doc["configById"][p]["paths"][0]["value"].rsplit(".", 1)[0]
                for p in leaves if p.startswith("Plot")}  # fmt: skip
     assert plotted == {e.topic for _, e in foxglove_layout.PLOTS}  # the blueprint's plots
+
+
+SCENE_ENTITIES = (schema.SIM_TABLES, schema.SIM_PERSON, schema.GT_JUG_MESH,
+                  schema.SIM_CONTAINER_MESH)  # fmt: skip
+
+
+def test_tables_person_and_jug_are_in_both_3d_views() -> None:
+    from replay.log.blueprint import default_blueprint
+
+    scene = json.loads(foxglove_layout.LAYOUT_PATH.read_text(encoding="utf-8"))
+    topics = scene["configById"]["3D!scene"]["topics"]
+    assert all(topics[e.topic] == {"visible": True} for e in SCENE_ENTITIES)
+    left = default_blueprint().root_container.contents[0]
+    view = left.contents[0]
+    assert type(view).__name__ == "Spatial3DView" and view.contents == "$origin/**"
+    assert all(e.path.startswith(f"{view.origin}/") for e in SCENE_ENTITIES)

@@ -17,6 +17,7 @@ import pytest
 from scipy.ndimage import binary_dilation
 from scipy.spatial.transform import Rotation
 
+from replay import schema
 from replay.calibration import load_calibration
 from replay.containers import CONTAINERS, total_mass_kg
 from replay.dataset import (
@@ -26,6 +27,7 @@ from replay.dataset import (
     read_annotations,
     resolve_recording,
 )
+from replay.jug import jug_mesh
 from sim.synth.generate import RecordingSpec, generate_batch
 
 CORSMAL = Path(__file__).resolve().parents[2].parent / "shared" / "corsmal"
@@ -300,6 +302,8 @@ def test_gt_logs_written_and_verified(tmp_path: Path) -> None:
         np.testing.assert_allclose(keypoints, gt.hands_m[:, 0], atol=1e-5)
         assert len(ep.channels["world/cameras/view1/video"].values) == 10
         assert "world/cameras/view2/gt/container/mask" in ep.channels
+        jug = ep.require(schema.GT_JUG_MESH).values[0]  # drawn at the jug's true pose
+        np.testing.assert_array_equal(jug.triangles, jug_mesh().triangles)
     exe = Path(sys.executable).with_name("rerun")
     out = subprocess.run([str(exe), "rrd", "verify", str(rrd)], capture_output=True, timeout=120)
     assert out.returncode == 0, out.stderr
