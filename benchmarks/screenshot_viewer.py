@@ -36,7 +36,7 @@ def main() -> int:
     """Take the screenshot; returns the exit status."""
     from PIL import Image
 
-    from replay.view import rerun_binary
+    from replay.view import rerun_binary, viewer_env
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("log", nargs="?", type=Path, default=Path("out/demo/run.rrd"))
@@ -66,6 +66,7 @@ def main() -> int:
             os.environ.update(DISPLAY=f":{display}", WGPU_BACKEND="vulkan",
                               VK_ICD_FILENAMES=str(LAVAPIPE), XDG_RUNTIME_DIR=str(runtime))
             os.environ.pop("WAYLAND_DISPLAY", None)
+            os.environ.update(viewer_env(Path(tmp)))  # an ffmpeg for the H.264 camera views
             shot = Path(tmp) / "viewer.png"
             _screenshot(args.log.resolve(), args.frame, shot)
             img = Image.open(shot).convert("RGB")

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from replay import schema
+from replay.log.blueprint import SCENE_TARGET_M
 from replay.log.keys import WORLD_FRAME
 from replay.log.mcap_sink import ROBOT_SCENE_SUFFIX
 
@@ -67,8 +68,8 @@ def _scene_panel() -> dict[str, Any]:
         "followTf": WORLD_FRAME,
         "followMode": "follow-none",
         "scene": {"enableStats": False, "transforms": {"showLabel": False, "axisScale": 0.3}},
-        "cameraState": {"distance": 2.5, "perspective": True, "phi": 55, "thetaOffset": 45,
-                        "target": [0, 0, 0.7], "targetOffset": [0, 0, 0],
+        "cameraState": {"distance": 1.8, "perspective": True, "phi": 60, "thetaOffset": 45,
+                        "target": list(SCENE_TARGET_M), "targetOffset": [0, 0, 0],
                         "targetOrientation": [0, 0, 0, 1], "fovy": 45, "near": 0.01,
                         "far": 100},  # fmt: skip
         "topics": {topic: {"visible": True} for topic in scenes},

@@ -11,6 +11,12 @@ import rerun.blueprint as rrb
 
 from replay import schema
 
+SCENE_EYE_M = (1.15, -0.95, 0.75)
+"""Where the 3D view's camera starts, world m: beside the handover table, above it, the
+person on the left and the robot on the right."""
+SCENE_TARGET_M = (0.05, 0.0, 0.1)
+"""What it looks at, world m: just above the table top between the person and the robot."""
+
 
 def default_blueprint() -> rrb.Blueprint:
     """Blueprint: 3D scene, both camera views, time series and the event log."""
@@ -31,7 +37,8 @@ def default_blueprint() -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
-                rrb.Spatial3DView(name="scene", origin="world"),
+                rrb.Spatial3DView(name="scene", origin="world", eye_controls=rrb.EyeControls3D(
+                    position=SCENE_EYE_M, look_target=SCENE_TARGET_M, eye_up=(0.0, 0.0, 1.0))),
                 rrb.Horizontal(*cameras),
                 row_shares=[3, 2],
             ),

@@ -19,12 +19,17 @@ COLORS: tuple[tuple[str, RGBA], ...] = (
     ("/sim/hands/", (0.3, 0.5, 1.0, 1.0)),       # the simulated hands: blue
     ("/hands/", (1.0, 0.85, 0.1, 1.0)),          # filtered / 2D hand keypoints: yellow
     ("/sim/tables", (0.55, 0.42, 0.30, 1.0)),    # the tables: wood brown
-    ("/sim/person/", (0.80, 0.52, 0.42, 0.85)),  # the person's body: terracotta
+    ("/sim/person/", (0.80, 0.52, 0.42, 0.45)),  # the person's body: see-through terracotta
 )  # fmt: skip
 """Colour (r, g, b, a in 0..1) of an entity: the first pattern its path contains."""
 DEFAULT_COLOR: RGBA = (0.8, 0.8, 0.8, 1.0)
 ARM_COLOR: RGBA = (0.62, 0.66, 0.72, 1.0)
 GRIPPER_COLOR: RGBA = (0.25, 0.25, 0.3, 1.0)
+
+
+SEE_THROUGH: tuple[str, ...] = ("/sim/person/",)
+"""Box entities drawn see-through (a filled outline) so what they hide stays visible: the
+person's body stands between the usual viewpoints and the hands."""
 
 
 def color_of(path: str) -> RGBA:

@@ -28,7 +28,7 @@ from replay import schema
 from replay.log.blueprint import default_blueprint
 from replay.log.encoding import dumps, entity_to_json, event_to_text, value_to_json
 from replay.log.keys import COMPONENT_PREFIX, RRD_APP_ID
-from replay.log.palette import color_of, rgba8
+from replay.log.palette import ARM_COLOR, GRIPPER_COLOR, SEE_THROUGH, color_of, rgba8
 from replay.log.validate import image_format
 from replay.schema import Calibration, Entity, Event, Kind, Mesh
 
@@ -98,7 +98,7 @@ class RerunSink:
             self._rec.log(entity.path, rr.Points2D.from_fields(show_labels=False), static=True)
         elif entity.kind is Kind.BOXES3D:  # colour and fill once; rows send only the boxes
             self._rec.log(entity.path, rr.Boxes3D.from_fields(
-                colors=[rgba8(color_of(entity.path))], fill_mode=rr.components.FillMode.Solid),
+                colors=[rgba8(color_of(entity.path))], fill_mode=_fill_mode(entity.path)),
                 static=True)  # fmt: skip
 
     def write_static(self, entity: Entity, value: object) -> None:
@@ -132,6 +132,7 @@ class RerunSink:
             parts = [rr.TextDocument(dumps(value), media_type="text/plain")]
             if path == schema.ROBOT_LINK_GEOMETRY.path:
                 self._link_boxes = link_boxes(value)
+                self._link_colors(value)
         elif kind is Kind.TEXT:
             parts = [rr.TextLog(str(value))]
         elif kind is Kind.VECTOR:
@@ -146,6 +147,18 @@ class RerunSink:
             arr = np.asarray(value)
             parts = [*self._array_archetype(entity, arr), _handover(values=arr.reshape(-1))]
         self._rec.log(path, *parts, static=True)
+
+    def _link_colors(self, geometry: object) -> None:
+        """The arm's boxes solid, in the colours Foxglove draws them with (logged once,
+        static: the 240 Hz rows carry only the boxes)."""
+        try:
+            names = [str(link.get("name", "")) for link in geometry["links"]]  # type: ignore[index]
+        except (KeyError, TypeError, AttributeError):
+            return
+        colors = [rgba8(GRIPPER_COLOR if ("gripper" in n or "finger" in n) else ARM_COLOR)
+                  for n in names]  # fmt: skip
+        self._rec.log(schema.ROBOT_LINKS.path, rr.Boxes3D.from_fields(
+            colors=colors, fill_mode=rr.components.FillMode.Solid), static=True)  # fmt: skip
 
     def _array_archetype(self, entity: Entity, arr: np.ndarray) -> list[Any]:
         kind = entity.kind
@@ -162,7 +175,7 @@ class RerunSink:
             shown = arr[np.isfinite(arr).all(axis=1)]
             return [rr.Boxes3D(centers=shown[:, :3], half_sizes=shown[:, 3:6],
                                quaternions=shown[:, 6:], colors=[rgba8(color_of(entity.path))],
-                               fill_mode=rr.components.FillMode.Solid)]  # fmt: skip
+                               fill_mode=_fill_mode(entity.path))]  # fmt: skip
         return []
 
     # -- time series --------------------------------------------------------
@@ -201,6 +214,13 @@ class RerunSink:
         boxes = self._link_boxes if entity.path == schema.ROBOT_LINKS.path else None
         columns = list(_columns(entity, values, n, boxes))
         self._rec.send_columns(entity.path, indexes=indexes, columns=columns)
+
+
+def _fill_mode(path: str) -> rr.components.FillMode:
+    """Solid boxes, or a see-through fill with the edges for :data:`palette.SEE_THROUGH`."""
+    if any(key in path for key in SEE_THROUGH):
+        return rr.components.FillMode.TransparentFillMajorWireframe
+    return rr.components.FillMode.Solid
 
 
 def _media_type(data: bytes) -> str:
