@@ -172,11 +172,12 @@ class RunLog:
         }
         normalize(schema.META_RUN, self.metadata)  # refuse bad metadata before any file exists
         live_sinks: list[_Sink] = []
+        mirror: Any = None  # the Foxglove server's writer, fed by the .mcap's sink
         if live is not None and live.enabled:  # first: a live sink that cannot open leaves no file
             from replay.log.live import open_live_sinks
 
             rec_id = f"{recording_id}/{self.run_id}" if recording_id else self.run_id
-            live_sinks = open_live_sinks(live, rec_id)
+            live_sinks, mirror = open_live_sinks(live, rec_id, foxglove_mirror="mcap" in formats)
         if formats:
             self.out_dir.mkdir(parents=True, exist_ok=True)
         try:
@@ -188,10 +189,13 @@ class RunLog:
             if "mcap" in formats:
                 from replay.log.mcap_sink import McapSink
 
-                self._sinks.append(McapSink(self.paths["mcap"], header))
+                self._sinks.append(McapSink(self.paths["mcap"], header, mirror=mirror))
+                mirror = None  # the sink finishes it
             self._sinks.extend(live_sinks)  # after the files' sinks; every sink gets the same rows
         except Exception:
             _close_sinks(self._sinks + [k for k in live_sinks if k not in self._sinks])
+            if mirror is not None:
+                mirror.finish()
             raise
         # Close on garbage collection, and at exit before rerun's own exit handler (registered
         # when the sink imported rerun; exit handlers run last-registered first).

@@ -123,17 +123,27 @@ def _can_spawn_viewer() -> bool:
                                            or os.environ.get("WAYLAND_DISPLAY"))  # fmt: skip
 
 
-def open_live_sinks(config: LiveConfig, recording_id: str) -> list[Any]:
-    """The live sinks of ``config`` for a run whose Rerun recording id is ``recording_id``.
+def open_live_sinks(config: LiveConfig, recording_id: str, foxglove_mirror: bool = False
+                    ) -> tuple[list[Any], _FoxgloveWriter | None]:  # fmt: skip
+    """The live sinks of ``config`` for a run whose Rerun recording id is ``recording_id``,
+    and with ``foxglove_mirror`` the Foxglove server's writer instead of a sink of its own
+    (for the ``.mcap``'s sink to mirror: each message is encoded once for both).
 
     Raises :class:`~replay.errors.InputError` (one line) when a viewer cannot be
     spawned (no display) or the Foxglove port cannot be bound."""
     sinks: list[Any] = []
+    writer: _FoxgloveWriter | None = None
     try:
         if config.foxglove_port is not None:
-            sink = foxglove_sink(config.host, config.foxglove_port, config.wait_for_client_s)
-            sinks.append(sink)
-            print(f"live: Foxglove WebSocket server on {sink.path.as_posix().replace(':/', '://')}"
+            if foxglove_mirror:
+                writer = _FoxgloveWriter(config.host, config.foxglove_port,
+                                         config.wait_for_client_s)  # fmt: skip
+                where = f"ws://{writer.host}:{writer.port}"
+            else:
+                sink = foxglove_sink(config.host, config.foxglove_port, config.wait_for_client_s)
+                sinks.append(sink)
+                where = sink.path.as_posix().replace(":/", "://")
+            print(f"live: Foxglove WebSocket server on {where}"
                   " (open it in Foxglove: Open connection → Foxglove WebSocket)",
                   file=sys.stderr, flush=True)  # fmt: skip
         if config.rerun_url is not None:
@@ -146,8 +156,10 @@ def open_live_sinks(config: LiveConfig, recording_id: str) -> list[Any]:
     except BaseException:
         for sink in sinks:
             sink.close()
+        if writer is not None:
+            writer.finish()
         raise
-    return sinks
+    return sinks, writer
 
 
 def live_rerun_sink(recording_id: str, url: str) -> RerunSink:
@@ -167,9 +179,11 @@ def live_rerun_sink(recording_id: str, url: str) -> RerunSink:
     return RerunSink(Path(url), recording_id, connect=connect)
 
 
-LINGER_S = 0.5
+LINGER_S = 0.15
 """At the end of a run with a Foxglove client, wait this long before stopping the server
-(the SDK drops what is still queued for a client when it stops)."""
+(the SDK drops what is still queued for a client when it stops). A localhost client got its
+last message 8–31 ms after the end (5 runs of bench_live's episode, load average ≈ 9 on 2
+cores, 2026-12-18); 0.5 s before, a third of a short run's wall time."""
 BACKLOG_MESSAGES = 1 << 16
 """Messages buffered per Foxglove client (the SDK drops the oldest beyond it): a simulated
 second is ~2,000 messages sent at once."""

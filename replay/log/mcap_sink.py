@@ -179,16 +179,19 @@ class McapSink:
 
     wall_clock_flush = False  # chunks cut at sim-time marks: the bytes depend on the rows only
 
-    def __init__(self, path: Path, header: dict[str, str], writer: Any = None) -> None:
+    def __init__(self, path: Path, header: dict[str, str], writer: Any = None,
+                 mirror: Any = None) -> None:  # fmt: skip
         """``writer`` replaces the file's :class:`~replay.log.mcap_wire.FastWriter` (a live
-        sink passes one with the same methods that publishes each message instead)."""
+        sink passes one with the same methods that publishes each message instead);
+        ``mirror`` (such a writer) gets every record the file gets as well: a live
+        Foxglove server fed from the file's own encoding, each message encoded once."""
         self.path = path
         self._file: IO[bytes] | None = None
         if writer is None:
             self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
             writer = wire.FastWriter(self._file, chunk_size=CHUNK_SIZE,
                                      compression=CompressionType.ZSTD, enable_data_crcs=True)
-        self._writer = writer
+        self._writer = writer if mirror is None else _Tee(writer, mirror)
         self._writer.start(profile="", library="handover-replay")
         self._writer.add_metadata(MCAP_METADATA_NAME, header)
         self._schemas: dict[str, int] = {}
@@ -421,6 +424,58 @@ def _boxes3d(path: str, t_ns: int, arr: np.ndarray) -> bytes:
               + wire.field(3, path.encode()) + b"\x28\x01" + wire.field(6, _values_kv(arr))
               + wire.repeated_cubes(8, shown, _path_color_bytes(path)))  # fmt: skip
     return wire.field(2, entity)
+
+
+class _Tee:
+    """The writer interface of :class:`McapSink` over two writers: every schema, channel
+    and message goes to both (ids are the first's; the second's are mapped)."""
+
+    def __init__(self, first: Any, second: Any) -> None:
+        self._first, self._second = first, second
+        self._schema_ids: dict[int, int] = {}
+        self._channel_ids: dict[int, int] = {}
+        self._add_second = second.add_message_fast
+
+    def start(self, profile: str, library: str) -> None:
+        """Start both."""
+        self._first.start(profile=profile, library=library)
+        self._second.start(profile=profile, library=library)
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A metadata record in both."""
+        self._first.add_metadata(name, data)
+        self._second.add_metadata(name, data)
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        """Register in both; the first's id."""
+        sid: int = self._first.register_schema(name, encoding, data)
+        self._schema_ids[sid] = self._second.register_schema(name, encoding, data)
+        return sid
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: dict[str, str]) -> int:  # fmt: skip
+        """Register in both; the first's id."""
+        cid: int = self._first.register_channel(topic, message_encoding, schema_id, metadata)
+        self._channel_ids[cid] = self._second.register_channel(
+            topic, message_encoding, self._schema_ids[schema_id], metadata)  # fmt: skip
+        return cid
+
+    def add_message_fast(self, channel_id: int, t_ns: int, data: bytes, sequence: int) -> None:
+        """One message to both."""
+        self._first.add_message_fast(channel_id, t_ns, data, sequence)
+        self._add_second(self._channel_ids[channel_id], t_ns, data, sequence)
+
+    def end_chunk(self, compression: Any) -> None:
+        """End the chunk in both."""
+        self._first.end_chunk(compression)
+        self._second.end_chunk(compression)
+
+    def finish(self) -> None:
+        """Finish the first (the file's footer), then the second, even if the first fails."""
+        try:
+            self._first.finish()
+        finally:
+            self._second.finish()
 
 
 def _values_kv(arr: np.ndarray) -> bytes:
