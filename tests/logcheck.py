@@ -104,9 +104,11 @@ def _av1_packets(n: int, width: int = 128, height: int = 64) -> list[bytes]:
     import av
     import numpy as np
 
+    from replay.schema import FRAME_RATE_HZ
+
     ctx = av.CodecContext.create("libsvtav1", "w")
     ctx.width, ctx.height, ctx.pix_fmt = width, height, "yuv420p"
-    ctx.time_base, ctx.framerate = Fraction(1, 30), Fraction(30)
+    ctx.time_base, ctx.framerate = Fraction(1, FRAME_RATE_HZ), Fraction(FRAME_RATE_HZ)
     ctx.options = {"preset": "12", "svtav1-params": "pred-struct=1"}
     packets: list[bytes] = []
     for i in range(n):
