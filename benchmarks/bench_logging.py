@@ -63,7 +63,7 @@ def encode_av1(view: int) -> list[bytes]:
 
     ctx = av.CodecContext.create("libsvtav1", "w")
     ctx.width, ctx.height, ctx.pix_fmt = W, H, "yuv420p"
-    ctx.time_base, ctx.framerate = Fraction(1, 30), Fraction(30)
+    ctx.time_base, ctx.framerate = Fraction(1, s.FRAME_RATE_HZ), Fraction(s.FRAME_RATE_HZ)
     ctx.options = {"preset": "12", "svtav1-params": "pred-struct=1:lp=2", "crf": "40"}
     packets: list[bytes] = []
     for i, img in enumerate(_frames(view)):
