@@ -6,7 +6,7 @@ Writing (see :mod:`replay.log.api`)::
 
     with RunLog(out_dir, stem="run", recording_id="C1/s0_fi3_fu2_b0_l0",
                 metadata={"config": ..., "parameters": ...}, seed=0) as log:
-        log.log_static(schema.entity(schema.CAMERA, view="view1"), Calibration(...))
+        log.log_static(schema.entity(schema.CAMERA, view="view1"), CameraCalibration(...))
         log.log_static(schema.entity(schema.CAMERA_VIDEO, view="view1"), "av1")  # codec first
         log.log(schema.entity(schema.CAMERA_VIDEO, view="view1"), packet_bytes, frame=f)
         log.log(schema.ROBOT_JOINTS, q, step=s)
@@ -14,9 +14,9 @@ Writing (see :mod:`replay.log.api`)::
 
 ``formats=()`` keeps the API and writes nothing (to measure logging overhead).
 
-Reading (see :mod:`replay.log.read`; the model is :mod:`replay.episode`):
+Reading (see :mod:`replay.log.read`; the model is :mod:`replay.log_contents`):
 ``read_episode(path, entities=None, include_heavy=False, allow_truncated=False)`` gives the same
-:class:`~replay.episode.Episode` from a ``.rrd`` or an ``.mcap`` — exactly the
+:class:`~replay.log_contents.Episode` from a ``.rrd`` or an ``.mcap`` — exactly the
 values logged (float64 in both files), rows ordered by sim time.
 
 Modules: ``api`` (RunLog), ``validate`` (checks per Kind), ``rerun_sink`` /
@@ -28,8 +28,8 @@ and component names); sinks and readers share only ``keys``, ``encoding`` and
 ``validate``, and never import each other (tests/test_import_cycles.py).
 """
 
-from replay.episode import Channel, Episode
 from replay.log.api import RunLog
 from replay.log.read import read_episode
+from replay.log_contents import Channel, Episode
 
 __all__ = ["Channel", "Episode", "RunLog", "read_episode"]
