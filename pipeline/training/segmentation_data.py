@@ -12,7 +12,8 @@ renderer:
 - :func:`augment` randomises one training patch the way real footage differs from
   our renders: the jug's look (white paper with dark tape, as CCM's real jug, or
   any colour), opaque containers' colour, the background (procedural walls, tables,
-  clothes, chairs; never real images), distractor shapes, zoom, white balance,
+  clothes, chairs; never real images) — seen through the container's body too, as
+  through a clear glass, sometimes — distractor shapes, zoom, white balance,
   exposure/gamma/saturation, blur (defocus and motion), sensor noise, chroma
   subsampling and JPEG blocking (a stand-in for H.264 artefacts).
 
@@ -48,6 +49,8 @@ class AugmentConfig:
     p_jug_white: float = 0.6
     p_container_recolour: float = 0.25
     p_background: float = 0.5
+    p_see_through: float = 0.4  # with a new background: the container shows it through
+    see_through: tuple[float, float] = (0.3, 0.8)  # how much of the new background shows
     p_distractors: float = 0.5
     zoom: tuple[float, float] = (0.7, 2.2)
     p_zoom: float = 0.6
@@ -230,6 +233,13 @@ def augment(img_bgr: UInt8Image, labels: NDArray[np.uint8], rng: np.random.Gener
     if rng.random() < cfg.p_background:
         bg = room_background(rng, h, w)
         img = np.where(keep[..., None], img, bg)
+        # a clear glass shows what is behind it: the new background through the body,
+        # the outline (1 px band) kept — else the network learns "a glass is where the
+        # old background is", which real footage never shows
+        a = np.float32(rng.uniform(*cfg.see_through)) if cont.any() else np.float32(0)
+        if cont.any() and rng.random() < cfg.p_see_through:
+            body = cv2.erode(cont.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+            img[body] = a * bg[body] + (1 - a) * img[body]
     if rng.random() < cfg.p_distractors:
         _paste_shapes(img, keep, rng, int(rng.integers(1, 5)))
     lab[lab == PERSON] = 0

@@ -41,3 +41,18 @@ def test_room_background_is_a_picture() -> None:
     bg = room_background(np.random.default_rng(0), 90, 160)
     assert bg.shape == (90, 160, 3) and bg.min() >= 0 and bg.max() <= 1
     assert bg.std() > 0.01
+
+
+def test_see_through_shows_the_new_background_inside_the_container_only() -> None:
+    img, lab = _patch()
+    base = dict(p_zoom=0.0, p_jug_recolour=0.0, p_container_recolour=0.0, p_background=1.0,
+                p_distractors=0.0, wb_gain=0.0, p_blur=0.0, p_motion_blur=0.0,
+                noise_sigma=(0.0, 0.0), p_jpeg=0.0)
+    plain, _ = augment(img, lab, np.random.default_rng(3), AugmentConfig(**base, p_see_through=0.0))
+    clear, y = augment(img, lab, np.random.default_rng(3), AugmentConfig(**base, p_see_through=1.0))
+    body = np.zeros_like(lab, bool)
+    body[31:69, 51:69] = True  # inside the container, off its 1 px outline
+    diff = np.abs(clear.astype(int) - plain.astype(int)).sum(axis=2)
+    assert diff[body].mean() > 3  # the background shows through the body
+    assert diff[lab == 2].max() == 0 and diff[lab == 0].max() == 0  # nothing else moves
+    assert np.array_equal(y, np.where(lab == PERSON, 0, lab))

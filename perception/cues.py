@@ -1,0 +1,319 @@
+"""Cues for the container's pixels that do not depend on its appearance.
+
+The segmenter (:mod:`perception.segmentation`) only knows what things look like, and
+real footage looks unlike our renders (a clear glass looks like whatever is behind it).
+Three facts of the scene hold whatever the container looks like; each is a pure
+function here, and :func:`fuse_cues` combines them with the network's probabilities
+(3, h, w) at the segmenter's resolution (1/``scale`` of the frame):
+
+- **the holding hand** (:func:`grip_prior`): a held container is where the hand's
+  fingers close. From the 21 2D keypoints of a hand (OpenPose layout, px) the grip
+  centre is the mean of the finger joints beyond the knuckles (PIP, DIP, tips and the
+  thumb's IP/tip), and the prior an upright Gaussian there, ``grip_sigma_palm`` palm
+  lengths wide (palm = wrist to middle knuckle) and ``grip_elongation`` times taller
+  (a container is taller than the hand is wide). In :func:`fuse_cues` the odds of
+  *object* (container or jug) are multiplied by ``1 + grip_gain · prior``, the
+  container/jug split left to the network: the other hand holds the jug.
+- **the table plane** (:func:`ray_segments`): in the calibrated world frame (the
+  calibration board on the table, z up, DESIGN §5) containers and the jug stand on or
+  above the table top ``z = 0`` and inside a working volume (:class:`Workspace`). A
+  pixel whose ray never enters that volume (the floor below the table's edge, the wall
+  far above it) sees no container.
+- **stereo consistency** (:func:`epipolar_lookup`, :func:`stereo_support`): a pixel of
+  the container in view 1 is the image of a 3D point on its ray, inside the working
+  volume; that point projects into view 2 somewhere on the ray's epipolar segment, and
+  view 2 must see an object (or a hand that hides it) somewhere on that segment. The support of a pixel is the largest object
+  probability of the other view along the segment — the visual-hull agreement of the
+  two masks, at the network's resolution. Pixels without support are scaled down to
+  ``stereo_floor`` of their object probability.
+
+The lookups depend only on the calibrations and the frame size: build them once per
+recording (:class:`StereoCue`).
+
+>>> import numpy as np
+>>> kp = np.full((21, 2), np.nan); kp[0] = (40, 60); kp[9] = (40, 40)
+>>> kp[[6, 7, 8, 10, 11, 12]] = (52, 32)
+>>> prior = grip_prior(kp[None], (24, 32), scale=4)
+>>> prior.shape, int(np.argmax(prior.max(axis=0))), round(float(prior.max()), 2)
+((24, 32), 13, 1.0)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+WRIST, MIDDLE_MCP = 0, 9
+GRIP_JOINTS = (3, 4, 6, 7, 8, 10, 11, 12, 14, 15, 16, 18, 19, 20)
+"""Finger joints beyond the knuckles (thumb IP and tip; PIP, DIP and tip of the others):
+where a gripping hand's fingers close around the container."""
+MIN_GRIP_JOINTS = 4
+OUTSIDE = -1
+"""Lookup index of a ray sample that the other camera does not see (outside its image or
+behind it); its support is ``CueParams.outside_support`` (0 by default: the visual hull of
+two views is bounded by both cameras' fields of view)."""
+MISSING = -2
+"""Lookup index of a sample slot where the ray has left the working volume."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Workspace:
+    """Where containers and the jug can be: an axis-aligned box of the world frame
+    (calibration board on the table, z up, m); its floor is the table plane (a small
+    margin below z = 0 absorbs calibration error)."""
+
+    lo_m: tuple[float, float, float] = (-0.6, -0.6, -0.03)
+    hi_m: tuple[float, float, float] = (0.6, 0.6, 0.7)
+
+
+@dataclasses.dataclass(frozen=True)
+class CueParams:
+    """Weights of the cues in :func:`fuse_cues` (0 gain / floor 1 switches a cue off)."""
+
+    grip_gain: float = 3.0  # object odds × (1 + gain · prior) at the grip
+    grip_sigma_palm: float = 1.0  # horizontal std of the grip prior, × palm length
+    grip_elongation: float = 1.6  # vertical std ÷ horizontal std
+    stereo_floor: float = 0.2  # object probability kept where the other view gives no support
+    stereo_samples: int = 160  # at most this many other-view pixels per epipolar segment
+    stereo_tolerance_px: int = 1  # other view's object map dilated by this (low-res px)
+    outside_support: float = 0.0  # support of ray points the other camera does not see
+    workspace: Workspace = dataclasses.field(default_factory=Workspace)
+
+
+# ------------------------------------------------------------------------------ the hand
+def palm_length_px(hand_xy: FloatArray) -> float:
+    """Wrist to middle knuckle (px) of one hand's keypoints (21, 2); when either is
+    missing, the spread of the visible keypoints / 2; NaN with fewer than 2 keypoints."""
+    xy = np.asarray(hand_xy, np.float64)[:, :2]
+    ok = np.isfinite(xy).all(axis=1)
+    if ok[WRIST] and ok[MIDDLE_MCP]:
+        return float(np.linalg.norm(xy[MIDDLE_MCP] - xy[WRIST]))
+    if ok.sum() < 2:
+        return float("nan")
+    pts = xy[ok]
+    return float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) / 2
+
+
+def grip_centre_px(hand_xy: FloatArray) -> FloatArray:
+    """Where one hand's fingers close (x, y px): mean of its visible :data:`GRIP_JOINTS`;
+    NaN×2 with fewer than :data:`MIN_GRIP_JOINTS` of them."""
+    xy = np.asarray(hand_xy, np.float64)[list(GRIP_JOINTS), :2]
+    ok = np.isfinite(xy).all(axis=1)
+    if ok.sum() < MIN_GRIP_JOINTS:
+        return np.full(2, np.nan)
+    return np.asarray(xy[ok].mean(axis=0), np.float64)
+
+
+def grip_prior(hands_px: FloatArray, shape_lowres: tuple[int, int], scale: int,
+               sigma_palm: float = 1.0, elongation: float = 1.6) -> NDArray[np.float32]:
+    """Prior (h, w) in [0, 1] that a low-res pixel belongs to an object held by a hand:
+    the largest, over the hands, of an upright Gaussian at the hand's
+    :func:`grip_centre_px`, std ``sigma_palm`` × palm length across and ``elongation``
+    times that vertically. ``hands_px``: (..., 21, 2 or 3) full-resolution keypoints, NaN
+    = missing; ``scale``: the low-res reduction. Zero everywhere without a usable hand.
+    Pure."""
+    h, w = shape_lowres
+    out = np.zeros((h, w), np.float32)
+    kp = np.asarray(hands_px, np.float64)
+    if kp.size == 0:
+        return out
+    kp = kp.reshape(-1, 21, kp.shape[-1])[..., :2]
+    ys = (np.arange(h) * scale + (scale - 1) / 2.0)[:, None]
+    xs = (np.arange(w) * scale + (scale - 1) / 2.0)[None, :]
+    for hand in kp:
+        c = grip_centre_px(hand)
+        palm = palm_length_px(hand)
+        if not (np.isfinite(c).all() and np.isfinite(palm) and palm > 1.0):
+            continue
+        sx = sigma_palm * palm
+        sy = elongation * sx
+        g = np.exp(-0.5 * (((xs - c[0]) / sx) ** 2 + ((ys - c[1]) / sy) ** 2))
+        np.maximum(out, g.astype(np.float32), out=out)
+    return out
+
+
+# ---------------------------------------------------------------- table plane and stereo
+def pixel_rays(projection: FloatArray, shape_lowres: tuple[int, int], scale: int
+               ) -> tuple[FloatArray, FloatArray]:
+    """Camera centre (3,) and unit ray directions (h·w, 3), world frame, of the low-res
+    pixels' centres of a camera with 3×4 ``projection`` (full-resolution px)."""
+    p = np.asarray(projection, np.float64)
+    m, p4 = p[:, :3], p[:, 3]
+    minv = np.linalg.inv(m)
+    centre = -minv @ p4
+    h, w = shape_lowres
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    pix = np.stack([u.ravel() * scale + (scale - 1) / 2.0,
+                    v.ravel() * scale + (scale - 1) / 2.0, np.ones(h * w)], axis=1)
+    d = pix @ minv.T
+    # the direction in front of the camera: depth (third row of P·X) grows along it
+    d *= np.sign(d @ m[2])[:, None]
+    return centre, d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def ray_segments(projection: FloatArray, shape_lowres: tuple[int, int], scale: int,
+                 workspace: Workspace) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Where each low-res pixel's ray crosses the working volume (slab intersection with
+    the :class:`Workspace` box): entry and exit points (h·w, 3) world m, and whether it
+    crosses at all (h·w,) — False is the table-plane cue: nothing the pixel sees can be a
+    container (the points of such rays are zeros). Pure."""
+    centre, d = pixel_rays(projection, shape_lowres, scale)
+    lo, hi = np.asarray(workspace.lo_m), np.asarray(workspace.hi_m)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lo - centre) / d
+        t2 = (hi - centre) / d
+    near = np.maximum(np.nanmax(np.minimum(t1, t2), axis=1), 0.0)
+    far = np.nanmin(np.maximum(t1, t2), axis=1)
+    hit = far > near
+    a = np.where(hit[:, None], centre + near[:, None] * d, 0.0)
+    b = np.where(hit[:, None], centre + far[:, None] * d, 0.0)
+    return a, b, hit
+
+
+def epipolar_lookup(p_from: FloatArray, p_to: FloatArray, shape_from: tuple[int, int],
+                    scale_from: int, shape_to: tuple[int, int], scale_to: int,
+                    workspace: Workspace, max_samples: int = 160) -> NDArray[np.int32]:
+    """For every low-res pixel of the ``from`` view, the low-res pixels of the ``to`` view
+    on its epipolar segment — the image of the part of its ray inside the working volume
+    — as flat indices (h·w, ``max_samples``) int32, sampled every low-res pixel along the
+    segment (longer segments more sparsely); :data:`OUTSIDE` where the ``to`` camera does
+    not see the point (outside its image or behind it), :data:`MISSING` in unused slots
+    and for rays that miss the volume. Pure."""
+    a, b, hit = ray_segments(p_from, shape_from, scale_from, workspace)
+    p = np.asarray(p_to, np.float64)
+    ha, hb = a @ p[:, :3].T + p[:, 3], b @ p[:, :3].T + p[:, 3]
+    front = hit & (ha[:, 2] > 0) & (hb[:, 2] > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ua = np.where(front[:, None], ha[:, :2] / ha[:, 2:3], 0.0) / scale_to
+        ub = np.where(front[:, None], hb[:, :2] / hb[:, 2:3], 0.0) / scale_to
+    length = np.linalg.norm(ub - ua, axis=1)
+    n = np.clip(np.ceil(length).astype(np.int64) + 1, 2, max_samples)
+    k = np.arange(max_samples)[None, :]
+    frac = (k / np.maximum(n - 1, 1)[:, None]).astype(np.float32)
+    used = (k < n[:, None]) & front[:, None]
+    u = ua[:, 0:1].astype(np.float32) + frac * (ub - ua)[:, 0:1].astype(np.float32)
+    v = ua[:, 1:2].astype(np.float32) + frac * (ub - ua)[:, 1:2].astype(np.float32)
+    h, w = shape_to
+    # low-res pixel j covers full-res [j·s, (j+1)·s): centre-based coordinates + 0.5
+    col = np.floor(u + 0.5 / scale_to)
+    row = np.floor(v + 0.5 / scale_to)
+    seen = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+    idx = np.full(used.shape, MISSING, np.int32)
+    idx[used] = OUTSIDE
+    ok = used & seen
+    idx[ok] = (row[ok] * w + col[ok]).astype(np.int32)
+    idx[hit & ~front, 0] = OUTSIDE  # the volume part of the ray is behind the other camera
+    return idx
+
+
+def stereo_support(lookup: NDArray[np.int32], other_object_prob: NDArray[np.float32],
+                   shape_from: tuple[int, int],
+                   other_unknown: NDArray[np.bool_] | None = None,
+                   tolerance_px: int = 1,
+                   active: NDArray[np.bool_] | None = None,
+                   outside: float = 0.0) -> NDArray[np.float32]:
+    """Support (h, w) in [0, 1] of each pixel of one view by the other view: the largest
+    object probability of the other view (dilated by ``tolerance_px`` low-res px for
+    calibration and quantisation error) along the pixel's epipolar segment
+    (``lookup`` from :func:`epipolar_lookup`). A sample that falls on ``other_unknown``
+    pixels (e.g. a hand in front of the container) counts as 1 (it cannot refute), one
+    the other camera does not see as ``outside``; a ray outside the working volume gets
+    0. With
+    ``active`` (h, w) only those pixels are computed (the others get 1: the cost is
+    then proportional to the object's area, not the frame's). Pure."""
+    prob = np.asarray(other_object_prob, np.float32)
+    if tolerance_px > 0:
+        k = np.ones((2 * tolerance_px + 1, 2 * tolerance_px + 1), np.uint8)
+        prob = cv2.dilate(prob, k)
+    if other_unknown is not None:
+        prob = np.where(other_unknown, np.float32(1.0), prob)
+    flat = np.concatenate([prob.ravel(), np.array([outside, 0.0], np.float32)])
+    if active is None:
+        lk = lookup
+    else:
+        sel = np.flatnonzero(np.asarray(active).ravel())
+        lk = lookup[sel]
+    # OUTSIDE (-1) → the ``outside`` slot, MISSING (-2) → the 0.0 slot
+    best = flat[np.where(lk >= 0, lk, flat.size + lk)].max(axis=1)
+    if active is None:
+        return np.asarray(best.reshape(shape_from), np.float32)
+    out = np.ones(shape_from[0] * shape_from[1], np.float32)
+    out[sel] = best
+    return out.reshape(shape_from)
+
+
+@dataclasses.dataclass(frozen=True)
+class StereoCue:
+    """The epipolar lookups of one calibrated pair at one low-res frame size (build once
+    per recording with :meth:`build`); :meth:`supports` gives both views' supports."""
+
+    lookups: tuple[NDArray[np.int32], NDArray[np.int32]]
+    shape_lowres: tuple[int, int]
+    tolerance_px: int = 1
+    outside_support: float = 0.0
+    min_object_prob: float = 0.02  # pixels below this are left as they are (not computed)
+
+    @classmethod
+    def build(cls, projections: tuple[FloatArray, FloatArray], shape_lowres: tuple[int, int],
+              scale: int, params: CueParams | None = None) -> StereoCue:
+        """Lookups view 1 → 2 and 2 → 1 for frames of ``shape_lowres`` at ``scale``."""
+        c = params or CueParams()
+        p1, p2 = projections
+        args = (shape_lowres, scale, shape_lowres, scale, c.workspace, c.stereo_samples)
+        return cls((epipolar_lookup(p1, p2, *args), epipolar_lookup(p2, p1, *args)),
+                   shape_lowres, c.stereo_tolerance_px, c.outside_support)
+
+    def supports(self, object_probs: tuple[NDArray[np.float32], NDArray[np.float32]],
+                 unknown: tuple[NDArray[np.bool_] | None, NDArray[np.bool_] | None]
+                 = (None, None)) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Support of view 1 by view 2 and of view 2 by view 1 (see :func:`stereo_support`),
+        computed where a view's object probability reaches ``min_object_prob`` (1
+        elsewhere); ``unknown[v]``: pixels of view v that cannot refute (hands)."""
+        a1, a2 = (np.asarray(p) >= self.min_object_prob for p in object_probs)
+        s1 = stereo_support(self.lookups[0], object_probs[1], self.shape_lowres, unknown[1],
+                            self.tolerance_px, a1, self.outside_support)
+        s2 = stereo_support(self.lookups[1], object_probs[0], self.shape_lowres, unknown[0],
+                            self.tolerance_px, a2, self.outside_support)
+        return s1, s2
+
+
+def workspace_support(projection: FloatArray, shape_lowres: tuple[int, int], scale: int,
+                      workspace: Workspace) -> NDArray[np.float32]:
+    """1 where a low-res pixel's ray crosses the working volume, else 0 (h, w): the
+    table-plane cue of a single calibrated view. Pure."""
+    _, _, hit = ray_segments(projection, shape_lowres, scale, workspace)
+    return hit.reshape(shape_lowres).astype(np.float32)
+
+
+# ------------------------------------------------------------------------- combination
+def fuse_cues(probs: NDArray[np.float32], grip: NDArray[np.float32] | None = None,
+              support: NDArray[np.float32] | None = None,
+              params: CueParams | None = None) -> NDArray[np.float32]:
+    """The network's probabilities (3, h, w: background, container, jug) with the cues:
+    the object probability (container + jug) is scaled by
+    ``stereo_floor + (1 − stereo_floor) · support`` and its odds multiplied by
+    ``1 + grip_gain · grip``; container and jug keep their ratio, background takes the
+    rest. ``None`` skips a cue. Pure; the result sums to 1 per pixel."""
+    c = params or CueParams()
+    p = np.asarray(probs, np.float32)
+    if support is None and (grip is None or c.grip_gain <= 0):
+        return p.copy()
+    obj = p[1] + p[2]
+    new = obj.copy()
+    if support is not None:
+        new = new * (c.stereo_floor + (1.0 - c.stereo_floor) * np.clip(support, 0, 1))
+    if grip is not None and c.grip_gain > 0:
+        odds = new / np.maximum(1.0 - new, 1e-6)
+        odds = odds * (1.0 + c.grip_gain * np.clip(grip, 0, 1))
+        new = odds / (1.0 + odds)
+    new = np.clip(new, 0.0, 1.0).astype(np.float32)
+    ratio = np.where(obj > 1e-6, new / np.maximum(obj, 1e-6), 0.0).astype(np.float32)
+    out = np.empty_like(p)
+    out[1] = p[1] * ratio
+    out[2] = p[2] * ratio
+    out[0] = 1.0 - out[1] - out[2]
+    return out
