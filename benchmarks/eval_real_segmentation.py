@@ -11,9 +11,16 @@ image (prediction of ``--overlay-method`` tinted red; labels: container green, j
 ``real_segmentation.png`` (figure) and prints the summary::
 
     .venv/bin/python benchmarks/eval_real_segmentation.py --out out/real_seg
+    .venv/bin/python benchmarks/eval_real_segmentation.py --hands none --cues none  # before
     .venv/bin/python benchmarks/eval_real_segmentation.py --labels-only --out out/labels
 
-(``--labels-only``: overlays of the labels alone, to check them by eye.)
+(``--labels-only``: overlays of the labels alone, to check them by eye.) ``--hands
+detect`` (default) runs the real hand detector (:class:`perception.mediapipe_hands.
+HandTracker`: palm search, then one tracking step, as on a video's next frame) on each
+CCM frame; its keypoints go to the tracker's initialisation and, with ``--cues hands``
+(default), to the grip cue of :mod:`perception.cues`. Single images have no second
+calibrated view, so the stereo and table-plane cues cannot be scored here (they are on
+the synthetic recordings: ``handover evaluate recordings``).
 The real images are CC BY-NC 4.0 (CORSMAL): they are read, never copied into the repo.
 """
 
@@ -148,6 +155,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("out/real_seg"))
     p.add_argument("--labels-only", action="store_true")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--hands", choices=("detect", "none"), default="detect",
+                   help="2D hands of the CCM frames: the real detector, or none")
+    p.add_argument("--cues", default="hands",
+                   help="cues combined with the network (perception.cues): hands or none")
     args = p.parse_args(argv)
 
     import cv2
@@ -172,6 +183,20 @@ def main(argv: list[str] | None = None) -> int:
             seg = (ContainerSegmenter.load(args.weights) if args.weights
                    else ContainerSegmenter.load_default())
         methods = tuple(m for m in args.methods.split(",") if m)
+        from perception.pixels import parse_cues
+
+        try:
+            cues = parse_cues(args.cues)
+        except ValueError as exc:
+            raise InputError(f"--cues: {exc}") from None
+        if cues - {"hands"}:
+            raise InputError("--cues: single images have no second calibrated view; only "
+                             "'hands' (or none) applies here")
+        hand_models = None
+        if args.hands == "detect" and not args.labels_only:
+            from perception.mediapipe_hands import HandModels
+
+            hand_models = HandModels()
         args.out.mkdir(parents=True, exist_ok=True)
         rows: list[dict[str, Any]] = []
         tiles: list[Any] = []
@@ -189,10 +214,19 @@ def main(argv: list[str] | None = None) -> int:
                 d = dims.get(int(mid.group(1))) if mid else None
                 if img.container == "C1":
                     d = (119.0, 98.0)  # DESIGN §6: C1 height, top width
-                r, preds = evaluate_image(img, frame, seg, methods, d)
+                hands = None
+                if hand_models is not None and not img.is_crop:
+                    from perception.mediapipe_hands import HandTracker
+
+                    tracker = HandTracker(hand_models)
+                    tracker.step(frame)  # palm search, then one tracking step
+                    found = tracker.step(frame)
+                    hands = (np.stack([h.keypoints_px[:, :2] for h in found]) if found
+                             else None)
+                r, preds = evaluate_image(img, frame, seg, methods, d, hands, cues)
                 rows.extend(r)
                 pred = preds.get(args.overlay_method)
-                print(f"{img.path}: " + "  ".join(
+                print(f"{img.path} ({0 if hands is None else len(hands)} hands): " + "  ".join(
                     f"{x['method']} IoU {x['iou']:.2f}" + (" JUG" if x["jug_taken"] else "")
                     for x in r), flush=True)
             ov = overlay(frame, img, pred)

@@ -38,6 +38,10 @@ def perception_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-frames", type=int, default=None,
                    help="perceive only the first N frames (default: all)")
     p.add_argument("--segmentation-weights", default=None, help="segmenter .pt (default: ours)")
+    p.add_argument("--cues", default="hands,stereo",
+                   help="appearance-independent cues combined with the segmenter "
+                        "(perception.cues): comma-separated subset of hands, stereo "
+                        "(includes the table plane), table; 'none' = the network alone")
     p.add_argument("--filling-weights", default=None, help="filling classifier .pt")
     p.add_argument("--filling-every", type=int, default=1, help="classify every N-th frame")
     p.add_argument("--no-log", action="store_true", help="write estimates only, no .rrd/.mcap")
@@ -52,6 +56,7 @@ def perception_config(args: argparse.Namespace) -> Any:
         masks=args.masks, hands=args.hands, seed=args.seed, max_frames=args.max_frames,
         segmentation_weights=args.segmentation_weights, filling_weights=args.filling_weights,
         filling_every=max(1, args.filling_every), mask_refine=args.mask_refine,
+        cues=args.cues,
     )  # fmt: skip
 
 

@@ -11,9 +11,12 @@ function here, and :func:`fuse_cues` combines them with the network's probabilit
   centre is the mean of the finger joints beyond the knuckles (PIP, DIP, tips and the
   thumb's IP/tip), and the prior an upright Gaussian there, ``grip_sigma_palm`` palm
   lengths wide (palm = wrist to middle knuckle) and ``grip_elongation`` times taller
-  (a container is taller than the hand is wide). In :func:`fuse_cues` the odds of
-  *object* (container or jug) are multiplied by ``1 + grip_gain · prior``, the
-  container/jug split left to the network: the other hand holds the jug.
+  (a container is taller than the hand is wide). Each hand is weighted by how much the
+  network's objects in its grip are container rather than jug
+  (:func:`holding_weights`: in CCM the other hand pours from the jug), and in
+  :func:`fuse_cues` the container's odds are multiplied by ``1 + grip_gain · prior``;
+  the hand's own pixels (:func:`hand_pixels`: its bones, drawn thick) are not the
+  container, whose probability there is cut by ``hand_suppress``.
 - **the table plane** (:func:`ray_segments`): in the calibrated world frame (the
   calibration board on the table, z up, DESIGN §5) containers and the jug stand on or
   above the table top ``z = 0`` and inside a working volume (:class:`Workspace`). A
@@ -22,8 +25,9 @@ function here, and :func:`fuse_cues` combines them with the network's probabilit
 - **stereo consistency** (:func:`epipolar_lookup`, :func:`stereo_support`): a pixel of
   the container in view 1 is the image of a 3D point on its ray, inside the working
   volume; that point projects into view 2 somewhere on the ray's epipolar segment, and
-  view 2 must see an object (or a hand that hides it) somewhere on that segment. The support of a pixel is the largest object
-  probability of the other view along the segment — the visual-hull agreement of the
+  view 2 must see an object (or a hand that hides it) somewhere on that segment. The
+  support of a pixel is the largest object probability of the other view along the
+  segment — the visual-hull agreement of the
   two masks, at the network's resolution. Pixels without support are scaled down to
   ``stereo_floor`` of their object probability.
 
@@ -33,7 +37,7 @@ recording (:class:`StereoCue`).
 >>> import numpy as np
 >>> kp = np.full((21, 2), np.nan); kp[0] = (40, 60); kp[9] = (40, 40)
 >>> kp[[6, 7, 8, 10, 11, 12]] = (52, 32)
->>> prior = grip_prior(kp[None], (24, 32), scale=4)
+>>> prior = grip_prior(kp[None], (24, 32), scale=4)  # the object in this hand's grip
 >>> prior.shape, int(np.argmax(prior.max(axis=0))), round(float(prior.max()), 2)
 ((24, 32), 13, 1.0)
 """
@@ -77,6 +81,8 @@ class CueParams:
     grip_gain: float = 3.0  # object odds × (1 + gain · prior) at the grip
     grip_sigma_palm: float = 1.0  # horizontal std of the grip prior, × palm length
     grip_elongation: float = 1.6  # vertical std ÷ horizontal std
+    hand_suppress: float = 0.8  # container probability removed on the hand's own pixels
+    finger_width_of_palm: float = 0.25  # bone thickness of those pixels, × palm length
     stereo_floor: float = 0.2  # object probability kept where the other view gives no support
     stereo_samples: int = 160  # at most this many other-view pixels per epipolar segment
     stereo_tolerance_px: int = 1  # other view's object map dilated by this (low-res px)
@@ -108,32 +114,68 @@ def grip_centre_px(hand_xy: FloatArray) -> FloatArray:
     return np.asarray(xy[ok].mean(axis=0), np.float64)
 
 
-def grip_prior(hands_px: FloatArray, shape_lowres: tuple[int, int], scale: int,
-               sigma_palm: float = 1.0, elongation: float = 1.6) -> NDArray[np.float32]:
-    """Prior (h, w) in [0, 1] that a low-res pixel belongs to an object held by a hand:
-    the largest, over the hands, of an upright Gaussian at the hand's
-    :func:`grip_centre_px`, std ``sigma_palm`` × palm length across and ``elongation``
-    times that vertically. ``hands_px``: (..., 21, 2 or 3) full-resolution keypoints, NaN
-    = missing; ``scale``: the low-res reduction. Zero everywhere without a usable hand.
-    Pure."""
+def grip_priors(hands_px: FloatArray, shape_lowres: tuple[int, int], scale: int,
+                sigma_palm: float = 1.0, elongation: float = 1.6) -> NDArray[np.float32]:
+    """Per hand, the prior (n_hands, h, w) in [0, 1] that a low-res pixel belongs to the
+    object the hand holds: an upright Gaussian at the hand's :func:`grip_centre_px`, std
+    ``sigma_palm`` × palm length across and ``elongation`` times that vertically.
+    ``hands_px``: (..., 21, 2 or 3) full-resolution keypoints, NaN = missing; ``scale``:
+    the low-res reduction. A hand without a usable grip gives zeros. Pure."""
     h, w = shape_lowres
-    out = np.zeros((h, w), np.float32)
     kp = np.asarray(hands_px, np.float64)
     if kp.size == 0:
-        return out
+        return np.zeros((0, h, w), np.float32)
     kp = kp.reshape(-1, 21, kp.shape[-1])[..., :2]
+    out = np.zeros((len(kp), h, w), np.float32)
     ys = (np.arange(h) * scale + (scale - 1) / 2.0)[:, None]
     xs = (np.arange(w) * scale + (scale - 1) / 2.0)[None, :]
-    for hand in kp:
+    for i, hand in enumerate(kp):
         c = grip_centre_px(hand)
         palm = palm_length_px(hand)
         if not (np.isfinite(c).all() and np.isfinite(palm) and palm > 1.0):
             continue
         sx = sigma_palm * palm
         sy = elongation * sx
-        g = np.exp(-0.5 * (((xs - c[0]) / sx) ** 2 + ((ys - c[1]) / sy) ** 2))
-        np.maximum(out, g.astype(np.float32), out=out)
+        out[i] = np.exp(-0.5 * (((xs - c[0]) / sx) ** 2 + ((ys - c[1]) / sy) ** 2))
     return out
+
+
+def grip_prior(hands_px: FloatArray, shape_lowres: tuple[int, int], scale: int,
+               sigma_palm: float = 1.0, elongation: float = 1.6) -> NDArray[np.float32]:
+    """The largest of :func:`grip_priors` over the hands (h, w); zeros without a usable
+    hand. Pure."""
+    g = grip_priors(hands_px, shape_lowres, scale, sigma_palm, elongation)
+    return g.max(axis=0) if len(g) else np.zeros(shape_lowres, np.float32)
+
+
+def holding_weights(probs: NDArray[np.float32], priors: NDArray[np.float32],
+                    prior_evidence: float = 0.05) -> NDArray[np.float64]:
+    """How much each hand holds the *container* rather than the jug (n_hands,) in [0, 1]:
+    the network's container share of the object probability inside the hand's grip,
+    ``(Σ g·p_c + ε) / (Σ g·(p_c + p_j) + 2ε)`` with ε = ``prior_evidence`` × Σ g (so an
+    empty grip, e.g. a clear glass the network misses, is 0.5). ``probs`` (3, h, w),
+    ``priors`` (n_hands, h, w) from :func:`grip_priors`. The hand pouring from the jug
+    gets ≈ 0: the grip cue then leaves its object to the network. Pure."""
+    g = np.asarray(priors, np.float64).reshape(len(priors), -1)
+    pc = np.asarray(probs[1], np.float64).ravel()
+    pj = np.asarray(probs[2], np.float64).ravel()
+    eps = prior_evidence * g.sum(axis=1)
+    num = g @ pc + eps
+    den = g @ (pc + pj) + 2 * eps
+    return np.asarray(np.where(den > 0, num / np.maximum(den, 1e-12), 0.0), np.float64)
+
+
+def container_grip(probs: NDArray[np.float32], hands_px: FloatArray, scale: int,
+                   sigma_palm: float = 1.0, elongation: float = 1.6) -> NDArray[np.float32]:
+    """The grip prior of the hands that hold the container (h, w): each hand's
+    :func:`grip_priors` map weighted by its :func:`holding_weights`, the largest over the
+    hands. Pure."""
+    shape = (int(probs.shape[1]), int(probs.shape[2]))
+    g = grip_priors(hands_px, shape, scale, sigma_palm, elongation)
+    if not len(g):
+        return np.zeros(shape, np.float32)
+    w = holding_weights(probs, g)
+    return np.asarray((g * w[:, None, None].astype(np.float32)).max(axis=0), np.float32)
 
 
 # ---------------------------------------------------------------- table plane and stereo
@@ -290,30 +332,50 @@ def workspace_support(projection: FloatArray, shape_lowres: tuple[int, int], sca
 
 
 # ------------------------------------------------------------------------- combination
+def hand_pixels(hands_px: FloatArray, shape_lowres: tuple[int, int], scale: int,
+                width_of_palm: float = 0.25) -> NDArray[np.bool_]:
+    """The hands' own pixels (h, w) at low resolution: thick segments along the bones of
+    the 21-keypoint skeleton (``width_of_palm`` × palm length), without the convex hull —
+    a finger in front of the container is hand, not container (the labels and the
+    renders' masks alike show the container around the fingers). Pure."""
+    from perception.occlusion import hand_occlusion_mask
+
+    kp = np.asarray(hands_px, np.float64)
+    if kp.size == 0:
+        return np.zeros(shape_lowres, bool)
+    low = kp.reshape(-1, 21, kp.shape[-1])[..., :2] / scale
+    return hand_occlusion_mask(low, shape_lowres, width_of_palm=width_of_palm, hull=False)
+
+
 def fuse_cues(probs: NDArray[np.float32], grip: NDArray[np.float32] | None = None,
               support: NDArray[np.float32] | None = None,
-              params: CueParams | None = None) -> NDArray[np.float32]:
+              params: CueParams | None = None,
+              hand: NDArray[np.bool_] | None = None) -> NDArray[np.float32]:
     """The network's probabilities (3, h, w: background, container, jug) with the cues:
     the object probability (container + jug) is scaled by
-    ``stereo_floor + (1 − stereo_floor) · support`` and its odds multiplied by
-    ``1 + grip_gain · grip``; container and jug keep their ratio, background takes the
-    rest. ``None`` skips a cue. Pure; the result sums to 1 per pixel."""
+    ``stereo_floor + (1 − stereo_floor) · support`` (container and jug alike), then the
+    container's odds are multiplied by ``1 + grip_gain · grip`` (``grip`` from
+    :func:`container_grip`: the holding hand's fingers), jug and background sharing the
+    rest as before; on the ``hand`` pixels (:func:`hand_pixels`) the container keeps
+    ``1 − hand_suppress`` of its probability, the rest going to background. ``None``
+    skips a cue. Pure; the result sums to 1 per pixel."""
     c = params or CueParams()
     p = np.asarray(probs, np.float32)
-    if support is None and (grip is None or c.grip_gain <= 0):
+    if support is None and hand is None and (grip is None or c.grip_gain <= 0):
         return p.copy()
-    obj = p[1] + p[2]
-    new = obj.copy()
+    out = p.copy()
     if support is not None:
-        new = new * (c.stereo_floor + (1.0 - c.stereo_floor) * np.clip(support, 0, 1))
+        keep = c.stereo_floor + (1.0 - c.stereo_floor) * np.clip(support, 0, 1)
+        out[1] = p[1] * keep
+        out[2] = p[2] * keep
     if grip is not None and c.grip_gain > 0:
-        odds = new / np.maximum(1.0 - new, 1e-6)
-        odds = odds * (1.0 + c.grip_gain * np.clip(grip, 0, 1))
+        pc = np.clip(out[1], 0.0, 1.0 - 1e-6)
+        odds = pc / (1.0 - pc) * (1.0 + c.grip_gain * np.clip(grip, 0, 1))
         new = odds / (1.0 + odds)
-    new = np.clip(new, 0.0, 1.0).astype(np.float32)
-    ratio = np.where(obj > 1e-6, new / np.maximum(obj, 1e-6), 0.0).astype(np.float32)
-    out = np.empty_like(p)
-    out[1] = p[1] * ratio
-    out[2] = p[2] * ratio
+        rest = (1.0 - new) / np.maximum(1.0 - pc, 1e-6)  # jug's share of the rest is kept
+        out[1] = new
+        out[2] = out[2] * rest
+    if hand is not None and c.hand_suppress > 0:
+        out[1] = np.where(hand, out[1] * (1.0 - c.hand_suppress), out[1])
     out[0] = 1.0 - out[1] - out[2]
-    return out
+    return np.asarray(out, np.float32)

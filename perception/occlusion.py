@@ -34,12 +34,14 @@ def hand_occlusion_mask(
     shape: tuple[int, int],
     min_confidence: float = MIN_CONFIDENCE,
     width_of_palm: float = BONE_WIDTH_OF_PALM,
+    hull: bool = True,
 ) -> NDArray[np.bool_]:
     """Bool (H, W) mask of the pixels covered by the hands of one view.
 
     ``keypoints_px``: (n_hands, 21, 3) rows (x px, y px, confidence) or (n_hands, 21, 2);
     NaN or low-confidence keypoints are skipped. A hand whose wrist or middle knuckle is
-    missing takes its width from the longest visible bone. Pure.
+    missing takes its width from the longest visible bone. ``hull=False``: the bones
+    alone, without the convex hull (the hand's own pixels, not what it may hide). Pure.
     """
     h, w = shape
     out = np.zeros((h, w), np.uint8)
@@ -56,7 +58,7 @@ def hand_occlusion_mask(
         width = _bone_width_px(xy, ok, width_of_palm)
         pts = np.zeros(xy.shape, np.int32)
         pts[ok] = np.round(xy[ok]).astype(np.int32)
-        if ok.sum() >= 3:
+        if hull and ok.sum() >= 3:
             cv2.fillPoly(out, [cv2.convexHull(pts[ok])], 1)
         for i, j in HAND_SKELETON:
             if ok[i] and ok[j]:

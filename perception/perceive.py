@@ -90,6 +90,8 @@ class PerceptionConfig:
     torch_threads: int = 1  # intra-op threads for the small CNNs (more only contend)
     max_frames: int | None = None
     segmentation_weights: str | None = None  # default: perception/models/segmentation.pt
+    cues: str = "hands,stereo"  # appearance-independent cues (perception.cues): any of
+    # hands, stereo (includes the table plane), table; "none" = the network alone
     filling_weights: str | None = None  # default: perception/models/filling.pt
     lode: lode_mod.LodeConfig = dataclasses.field(default_factory=lode_mod.LodeConfig)
 
@@ -359,12 +361,18 @@ class _Masker:
             self.packed = np.load(rec.ground_truth_path)["container_masks"]
             self.width = rec.width_px
         else:
-            from perception.pixels import PixelStage
+            from perception.pixels import PixelStage, parse_cues
             from perception.segmentation import ContainerSegmenter
 
             w = config.segmentation_weights
             seg = ContainerSegmenter.load(w) if w else ContainerSegmenter.load_default()
-            self.stage = PixelStage(seg, None)  # filling is classified by the runner
+            try:
+                cues = parse_cues(config.cues)
+            except ValueError as exc:
+                raise InputError(f"--cues {config.cues!r}: {exc}") from None
+            projs = (rec.calibrations[0].projection, rec.calibrations[1].projection)
+            # filling is classified by the runner
+            self.stage = PixelStage(seg, None, cues=cues, projections=projs)
         self.fine_boxes = config.fine_boxes
         self.container_only = config.fine_container_only
         self.threshold = config.fine_threshold

@@ -7,6 +7,10 @@ I/O and logs nothing): both views are segmented in one forward pass
 (:func:`perception.filling.model.square_crop`) and classified in one batch
 (:class:`perception.filling.model.FillingClassifier`), and the two views'
 probabilities are fused with the previous status (:func:`perception.filling.fuse`).
+With ``cues`` set, the network's probabilities are first combined with the
+appearance-independent cues of :mod:`perception.cues` (the holding hand's grip, the
+table plane and the two calibrated views' consistency; ``projections`` needed for the
+last two) before the candidates are extracted and tracked.
 
 >>> stage = PixelStage.load_default()                          # doctest: +SKIP
 >>> out = stage.step(view1_bgr, view2_bgr)                      # doctest: +SKIP
@@ -20,14 +24,93 @@ import dataclasses
 import numpy as np
 from numpy.typing import NDArray
 
+from perception.cues import (
+    CueParams,
+    StereoCue,
+    container_grip,
+    fuse_cues,
+    hand_pixels,
+    workspace_support,
+)
 from perception.filling.fusion import fuse
 from perception.filling.model import FillingClassifier, square_crop
-from perception.segmentation import ContainerSegmenter, Segmentation
+from perception.occlusion import hand_occlusion_mask
+from perception.segmentation import ContainerSegmenter, Segmentation, candidates_from_probs
 from perception.tracking import ContainerTracker, TrackerParams, TrackResult
 from replay.schema import FILLING_CLASSES
 
 MIN_CROP_AREA_PX = 200.0
 """Tracked masks smaller than this (full-resolution px) are not classified."""
+CUES = ("hands", "stereo", "table")
+"""Names of the cues :class:`PixelStage` can use (``stereo`` includes the table plane)."""
+FloatArray = NDArray[np.float64]
+
+
+def parse_cues(text: str) -> frozenset[str]:
+    """``"hands,stereo"`` → the set of cue names; ``""``/``"none"`` → none.
+    :class:`ValueError` naming the unknown ones."""
+    names = frozenset(t.strip() for t in text.split(",") if t.strip() and t.strip() != "none")
+    bad = sorted(names - set(CUES))
+    if bad:
+        raise ValueError(f"unknown cue(s) {', '.join(bad)}; expected a comma-separated "
+                         f"subset of {', '.join(CUES)} or none")
+    return names
+
+
+class CueCombiner:
+    """Applies the cues of :mod:`perception.cues` to both views' segmentations of a pair
+    (stateless apart from the epipolar lookups, built on first use per frame size)."""
+
+    def __init__(self, cues: frozenset[str], projections: tuple[FloatArray, FloatArray] | None,
+                 params: CueParams | None = None) -> None:
+        self.cues = cues
+        self.projections = projections
+        self.params = params or CueParams()
+        self._stereo: StereoCue | None = None
+        self._table: tuple[NDArray[np.float32], NDArray[np.float32]] | None = None
+
+    def apply(self, segs: list[Segmentation],
+              hands_px: tuple[FloatArray | None, FloatArray | None]) -> list[Segmentation]:
+        """The segmentations with cue-combined probabilities and their candidates."""
+        shape = (int(segs[0].probs.shape[1]), int(segs[0].probs.shape[2]))
+        scale = segs[0].scale
+        c = self.params
+        grips: list[NDArray[np.float32] | None] = [None, None]
+        own: list[NDArray[np.bool_] | None] = [None, None]
+        unknown: list[NDArray[np.bool_] | None] = [None, None]
+        for v, hp in enumerate(hands_px):
+            if hp is None or not np.isfinite(np.asarray(hp, np.float64)).any():
+                continue
+            kp = np.asarray(hp, np.float64)
+            if "hands" in self.cues:
+                grips[v] = container_grip(segs[v].probs, kp, scale, c.grip_sigma_palm,
+                                          c.grip_elongation)
+                own[v] = hand_pixels(kp, shape, scale, c.finger_width_of_palm)
+            low = kp.reshape(-1, 21, kp.shape[-1])[..., :2] / scale
+            unknown[v] = hand_occlusion_mask(low, shape)
+        supports: tuple[NDArray[np.float32] | None, NDArray[np.float32] | None] = (None, None)
+        if self.projections is not None and len(segs) == 2:
+            if "stereo" in self.cues:
+                if self._stereo is None or self._stereo.shape_lowres != shape:
+                    self._stereo = StereoCue.build(self.projections, shape, scale, c)
+                supports = self._stereo.supports(
+                    (segs[0].object_prob, segs[1].object_prob), (unknown[0], unknown[1]))
+            elif "table" in self.cues:
+                if self._table is None or self._table[0].shape != shape:
+                    self._table = (workspace_support(self.projections[0], shape, scale,
+                                                     c.workspace),
+                                   workspace_support(self.projections[1], shape, scale,
+                                                     c.workspace))
+                supports = self._table
+        out = []
+        for v, sg in enumerate(segs):
+            if grips[v] is None and supports[v] is None:
+                out.append(sg)
+                continue
+            p = fuse_cues(sg.probs, grips[v], supports[v], c, own[v])
+            out.append(Segmentation(p, sg.scale, sg.frame_shape,
+                                    candidates_from_probs(p, sg.scale)))
+        return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,9 +134,12 @@ class PixelStage:
     """Stateful per-recording runner (trackers and fusion state); deterministic."""
 
     def __init__(self, segmenter: ContainerSegmenter, classifier: FillingClassifier | None,
-                 params: TrackerParams | None = None) -> None:
+                 params: TrackerParams | None = None, cues: frozenset[str] = frozenset(),
+                 projections: tuple[FloatArray, FloatArray] | None = None,
+                 cue_params: CueParams | None = None) -> None:
         self.segmenter = segmenter
         self.classifier = classifier
+        self.cues = CueCombiner(cues, projections, cue_params) if cues else None
         self.trackers = (ContainerTracker(segmenter, params), ContainerTracker(segmenter, params))
         self._fused: NDArray[np.float64] | None = None
 
@@ -74,6 +160,8 @@ class PixelStage:
         """Process one stereo pair (full-resolution BGR frames of one size); ``hands_px``
         per view: 2D hand keypoints (..., 2) px, NaN = missing, or None."""
         segs = self.segmenter.segment_batch([view1_bgr, view2_bgr])
+        if self.cues is not None:
+            segs = self.cues.apply(segs, hands_px)
         tracks = tuple(t.update(None, hands_px[i], segmentation=segs[i])
                        for i, t in enumerate(self.trackers))
         probs = np.full((2, len(FILLING_CLASSES)), np.nan)

@@ -127,15 +127,21 @@ def dims_from_ratio(mask: NDArray[np.bool_], height_mm: float, width_mm: float
 
 
 def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ...],
-            threshold: float = 0.4) -> dict[str, NDArray[np.bool_]]:
-    """Container mask of one frame by each refinement method (the perception path of a
-    frame without hands: tracker initialisation, container part, refinement); empty
-    masks when no candidate starts a track."""
+            threshold: float = 0.4, hands_px: NDArray[np.float64] | None = None,
+            cues: frozenset[str] = frozenset()) -> dict[str, NDArray[np.bool_]]:
+    """Container mask of one frame by each refinement method (the perception path of one
+    frame: the network's probabilities combined with ``cues`` (:mod:`perception.cues`;
+    a single image has no second view, so only ``hands`` applies), tracker
+    initialisation — near ``hands_px`` (..., 21, 2) px when given — container part,
+    refinement); empty masks when no candidate starts a track."""
+    from perception.pixels import CueCombiner
     from perception.refine import refine
     from perception.tracking import ContainerTracker
 
     seg = segmenter.segment(frame_bgr)
-    track = ContainerTracker(segmenter).update(None, None, seg)
+    if cues and hands_px is not None:
+        (seg,) = CueCombiner(cues, None).apply([seg], (hands_px, None))
+    track = ContainerTracker(segmenter).update(None, hands_px, seg)
     shape = (int(frame_bgr.shape[0]), int(frame_bgr.shape[1]))
     if track.lost:
         return {m: np.zeros(shape, bool) for m in methods}
@@ -144,16 +150,22 @@ def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ..
 
 
 def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: Any,
-                   methods: tuple[str, ...], dims_mm: tuple[float, float] | None
+                   methods: tuple[str, ...], dims_mm: tuple[float, float] | None,
+                   hands_px: NDArray[np.float64] | None = None,
+                   cues: frozenset[str] = frozenset()
                    ) -> tuple[list[dict[str, Any]], dict[str, NDArray[np.bool_]]]:
-    """Rows of scores (one per method) and the predicted masks (image size) of one image."""
+    """Rows of scores (one per method) and the predicted masks (image size) of one image;
+    ``hands_px``: 2D hand keypoints found in the image (used by the tracker and, with
+    ``cues`` containing ``hands``, by the grip cue)."""
     if img.is_crop:
         canvas, (x0, y0) = crop_canvas(frame_bgr)
         h, w = frame_bgr.shape[:2]
+        if hands_px is not None:
+            hands_px = np.asarray(hands_px, np.float64) + (x0, y0)
         preds = {m: p[y0:y0 + h, x0:x0 + w] for m, p in
-                 predict(canvas, segmenter, methods).items()}
+                 predict(canvas, segmenter, methods, hands_px=hands_px, cues=cues).items()}
     else:
-        preds = predict(frame_bgr, segmenter, methods)
+        preds = predict(frame_bgr, segmenter, methods, hands_px=hands_px, cues=cues)
     cont, jug, other = img.mask("container"), img.mask("jug"), img.mask("other")
     rows = []
     for m, pred in preds.items():
@@ -162,6 +174,9 @@ def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: 
             "image": img.path, "method": m, "container": img.container,
             "transparent": img.transparent, "found": bool(pred.any()),
             "iou": mask_iou(pred, cont) if cont.any() else float("nan"),
+            "cues": ",".join(sorted(cues)) or "none",
+            "hands_found": 0 if hands_px is None else int(
+                np.isfinite(np.asarray(hands_px)[..., 0]).any(axis=-1).sum()),
             "jug_px": on_j, "jug_taken": bool(on_j > on_c),
             "other_taken": bool(other.any() and (pred & other).sum() > on_c),
         }

@@ -16,8 +16,12 @@ from perception.cues import (
     Workspace,
     epipolar_lookup,
     fuse_cues,
+    container_grip,
     grip_centre_px,
     grip_prior,
+    grip_priors,
+    hand_pixels,
+    holding_weights,
     palm_length_px,
     ray_segments,
     stereo_support,
@@ -156,7 +160,7 @@ def test_stereo_support_keeps_a_consistent_object_and_drops_a_phantom() -> None:
     assert s1n[real1].max() < 0.5
 
 
-def test_fuse_cues_is_a_distribution_and_moves_the_object_probability() -> None:
+def test_fuse_cues_is_a_distribution_and_moves_the_container_probability() -> None:
     rng = np.random.default_rng(1)
     raw = rng.random((3, 6, 7)).astype(np.float32)
     probs = raw / raw.sum(axis=0)
@@ -164,16 +168,53 @@ def test_fuse_cues_is_a_distribution_and_moves_the_object_probability() -> None:
     grip[2:4, 2:4] = 1.0
     support = np.ones((6, 7), np.float32)
     support[0] = 0.0
-    c = CueParams(grip_gain=3.0, stereo_floor=0.2)
-    out = fuse_cues(probs, grip, support, c)
+    hand = np.zeros((6, 7), bool)
+    hand[5, :3] = True
+    c = CueParams(grip_gain=3.0, stereo_floor=0.2, hand_suppress=0.8)
+    out = fuse_cues(probs, grip, support, c, hand)
     assert np.allclose(out.sum(axis=0), 1, atol=1e-5) and out.min() >= -1e-6
-    obj, new = probs[1] + probs[2], out[1] + out[2]
-    assert np.allclose(new[0], 0.2 * obj[0], atol=1e-5)  # unsupported row
-    assert (new[2:4, 2:4] > obj[2:4, 2:4]).all()  # boosted at the grip
-    assert np.allclose(new[5, 5:], obj[5, 5:], atol=1e-6)  # untouched elsewhere
-    ratio_in = out[1] / np.maximum(out[2], 1e-9)
-    assert np.allclose(ratio_in, probs[1] / probs[2], rtol=1e-4)  # container : jug kept
+    assert np.allclose(out[1:, 0], 0.2 * probs[1:, 0], atol=1e-5)  # unsupported row
+    assert (out[1, 2:4, 2:4] > probs[1, 2:4, 2:4]).all()  # container boosted at the grip
+    odds = lambda q: q / (1 - q)  # noqa: E731
+    assert np.allclose(odds(out[1, 2:4, 2:4]), 4 * odds(probs[1, 2:4, 2:4]), rtol=1e-3)
+    # the jug keeps its share of what is not container there
+    assert np.allclose(out[2, 2:4, 2:4] / (1 - out[1, 2:4, 2:4]),
+                       probs[2, 2:4, 2:4] / (1 - probs[1, 2:4, 2:4]), rtol=1e-4)
+    assert np.allclose(out[1, 5, :3], 0.2 * probs[1, 5, :3], atol=1e-6)  # hand pixels
+    assert np.allclose(out[:, 4, 5:], probs[:, 4, 5:], atol=1e-6)  # untouched elsewhere
     assert np.array_equal(fuse_cues(probs, None, None, c), probs)
+
+
+def test_the_hand_on_the_jug_does_not_pull_the_container() -> None:
+    """Two hands: the right one grips a blob the network calls jug, the left one a blob it
+    calls container; only the left one's grip reaches the container."""
+    shape, scale = (40, 60), 4
+    probs = np.zeros((3, *shape), np.float32)
+    probs[0] = 1.0
+    probs[:, 10:22, 8:16] = np.array([0.1, 0.1, 0.8], np.float32)[:, None, None]  # jug
+    probs[:, 12:26, 40:48] = np.array([0.3, 0.6, 0.1], np.float32)[:, None, None]  # cup
+    jug_hand = gripping_hand((12 * 4.0, 16 * 4.0), 30.0)
+    cup_hand = gripping_hand((44 * 4.0, 19 * 4.0), 30.0)
+    g = grip_priors(np.stack([jug_hand, cup_hand]), shape, scale)
+    w = holding_weights(probs, g)
+    assert w[0] < 0.3 and w[1] > 0.7  # 0.1 / 0.9 and 0.6 / 0.7 of the blobs, with ε
+    grip = container_grip(probs, np.stack([jug_hand, cup_hand]), scale)
+    assert grip[10:22, 8:16].max() < 0.3 and grip[12:26, 40:48].max() > 0.7
+    # a grip on nothing the network sees (a clear glass it misses) counts half
+    empty = np.zeros((3, *shape), np.float32)
+    empty[0] = 1.0
+    assert holding_weights(empty, g) == pytest.approx([0.5, 0.5])
+
+
+def test_hand_pixels_are_the_bones_not_the_hull() -> None:
+    kp = np.full((21, 2), np.nan)
+    kp[0] = (100, 100)  # wrist; index finger along y = 60, middle finger along y = 100
+    kp[5:9] = [(140, 60), (153, 60), (166, 60), (180, 60)]
+    kp[9:13] = [(140, 100), (153, 100), (166, 100), (180, 100)]
+    m = hand_pixels(kp[None], (60, 80), scale=4)
+    assert m[25, 40] and m[15, 40]  # on the bones (full-res (160, 100) and (160, 60))
+    assert not m[20, 42]  # between two fingers: not the hand's own pixels
+    assert not hand_pixels(np.full((1, 21, 2), np.nan), (60, 80), 4).any()
 
 
 def test_parse_cues() -> None:
