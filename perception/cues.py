@@ -15,8 +15,8 @@ function here, and :func:`fuse_cues` combines them with the network's probabilit
   network's objects in its grip are container rather than jug
   (:func:`holding_weights`: in CCM the other hand pours from the jug), and in
   :func:`fuse_cues` the container's odds are multiplied by ``1 + grip_gain · prior``;
-  the hand's own pixels (:func:`hand_pixels`: its bones, drawn thick) are not the
-  container, whose probability there is cut by ``hand_suppress``.
+  optionally (``hand_suppress``, off by default) the hand's own pixels
+  (:func:`hand_pixels`: its bones, drawn thick) are taken for hand, not container.
 - **the table plane** (:func:`ray_segments`): in the calibrated world frame (the
   calibration board on the table, z up, DESIGN §5) containers and the jug stand on or
   above the table top ``z = 0`` and inside a working volume (:class:`Workspace`). A
@@ -81,7 +81,10 @@ class CueParams:
     grip_gain: float = 3.0  # object odds × (1 + gain · prior) at the grip
     grip_sigma_palm: float = 1.0  # horizontal std of the grip prior, × palm length
     grip_elongation: float = 1.6  # vertical std ÷ horizontal std
-    hand_suppress: float = 0.8  # container probability removed on the hand's own pixels
+    hand_suppress: float = 0.0  # container probability removed on the hand's own pixels
+    # (off: in 2D a finger behind a glass cannot be told from one in front of it; on the
+    # sample renders 0.8 cut the tracked IoU 0.88 -> 0.78 and lost the container at the
+    # handover, for +0.01 on the real frames — see benchmarks/README.md)
     finger_width_of_palm: float = 0.25  # bone thickness of those pixels, × palm length
     stereo_floor: float = 0.2  # object probability kept where the other view gives no support
     stereo_samples: int = 160  # at most this many other-view pixels per epipolar segment
