@@ -130,8 +130,8 @@ def grip_priors(hands_px: FloatArray, shape_lowres: tuple[int, int], scale: int,
         return np.zeros((0, h, w), np.float32)
     kp = kp.reshape(-1, 21, kp.shape[-1])[..., :2]
     out = np.zeros((len(kp), h, w), np.float32)
-    ys = (np.arange(h) * scale + (scale - 1) / 2.0)[:, None]
-    xs = (np.arange(w) * scale + (scale - 1) / 2.0)[None, :]
+    ys = np.arange(h) * scale + (scale - 1) / 2.0
+    xs = np.arange(w) * scale + (scale - 1) / 2.0
     for i, hand in enumerate(kp):
         c = grip_centre_px(hand)
         palm = palm_length_px(hand)
@@ -139,7 +139,14 @@ def grip_priors(hands_px: FloatArray, shape_lowres: tuple[int, int], scale: int,
             continue
         sx = sigma_palm * palm
         sy = elongation * sx
-        out[i] = np.exp(-0.5 * (((xs - c[0]) / sx) ** 2 + ((ys - c[1]) / sy) ** 2))
+        # within 4 std only (exp(-8) ≈ 3e-4 beyond): the cost is the hand's, not the frame's
+        c0, c1 = np.searchsorted(xs, [c[0] - 4 * sx, c[0] + 4 * sx])
+        r0, r1 = np.searchsorted(ys, [c[1] - 4 * sy, c[1] + 4 * sy])
+        if c1 <= c0 or r1 <= r0:
+            continue
+        gx = np.exp(-0.5 * ((xs[c0:c1] - c[0]) / sx) ** 2)
+        gy = np.exp(-0.5 * ((ys[r0:r1] - c[1]) / sy) ** 2)
+        out[i, r0:r1, c0:c1] = np.outer(gy, gx)
     return out
 
 

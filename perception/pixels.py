@@ -85,9 +85,11 @@ class CueCombiner:
             if "hands" in self.cues:
                 grips[v] = container_grip(segs[v].probs, kp, scale, c.grip_sigma_palm,
                                           c.grip_elongation)
-                own[v] = hand_pixels(kp, shape, scale, c.finger_width_of_palm)
-            low = kp.reshape(-1, 21, kp.shape[-1])[..., :2] / scale
-            unknown[v] = hand_occlusion_mask(low, shape)
+                if c.hand_suppress > 0:
+                    own[v] = hand_pixels(kp, shape, scale, c.finger_width_of_palm)
+            if "stereo" in self.cues and self.projections is not None:
+                low = kp.reshape(-1, 21, kp.shape[-1])[..., :2] / scale
+                unknown[v] = hand_occlusion_mask(low, shape)
         supports: tuple[NDArray[np.float32] | None, NDArray[np.float32] | None] = (None, None)
         if self.projections is not None and len(segs) == 2:
             if "stereo" in self.cues:
