@@ -13,15 +13,18 @@ import cv2
 import numpy as np
 import pytest
 
+from perception.hand_models import models_present
 from pipeline.evaluate_real import crop_canvas, dims_from_ratio, evaluate_image, load_labels
 
 ROOT = Path(__file__).resolve().parents[2]
 REAL = ROOT.parent / "shared" / "corsmal" / "real"
 LABELS = ROOT / "benchmarks" / "labels" / "real_segmentation.json"
-DR_WEIGHTS = ROOT / "perception" / "models" / "segmentation_dr.pt"
-"""The domain-randomised segmenter (the default weights are trained on renders only)."""
-OPAQUE_FLOOR = 0.65
-TRANSPARENT_FLOOR = 0.25
+WEIGHTS = ROOT / "perception" / "models" / "segmentation_mixed.pt"
+"""The segmenter trained on renders and domain-randomised renders (issue #11)."""
+OPAQUE_FLOOR = 0.65  # measured 0.76 (network alone) / 0.75 (with the grip cue)
+TRANSPARENT_FLOOR = 0.40  # measured 0.48 / 0.55
+HANDS_OPAQUE_FLOOR = 0.65
+HANDS_TRANSPARENT_FLOOR = 0.45
 
 
 def test_labels_cover_every_real_image() -> None:
@@ -44,21 +47,55 @@ def test_silhouette_dimensions_from_a_known_side() -> None:
     assert canvas.shape[0] == 200 and canvas.shape[1] == 356 and (x0, y0) == (148, 35)
 
 
-@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/corsmal/real not present")
-def test_real_ccm_frames_floor() -> None:
-    from perception.segmentation import ContainerSegmenter
+def _ccm_ious(seg: object, hands: bool) -> tuple[list[float], list[float]]:
+    """Container IoU (GrabCut refinement) of the opaque and the transparent CCM frames; with
+    ``hands``, the real hand detector's keypoints go to the tracker and the grip cue.
+    Asserts that the jug is never taken for the container."""
+    models = None
+    if hands:
+        from perception.mediapipe_hands import HandModels
 
-    seg = ContainerSegmenter.load(DR_WEIGHTS)
+        models = HandModels()
     opaque, transparent = [], []
     for img in load_labels(LABELS):
         if img.is_crop:
             continue
         frame = cv2.imread(str(REAL / img.path), cv2.IMREAD_COLOR)
-        rows, _ = evaluate_image(img, frame, seg, ("grabcut",), None)
+        kp = None
+        if models is not None:
+            from perception.mediapipe_hands import HandTracker
+
+            tracker = HandTracker(models)
+            tracker.step(frame)
+            found = tracker.step(frame)
+            kp = np.stack([h.keypoints_px[:, :2] for h in found]) if found else None
+        rows, _ = evaluate_image(img, frame, seg, ("grabcut",), None, kp,
+                                 frozenset({"hands"}) if hands else frozenset())
         (row,) = rows
         assert not row["jug_taken"], img.path
         if img.container is None:
             continue
         (transparent if img.transparent else opaque).append(row["iou"])
+    return opaque, transparent
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/corsmal/real not present")
+def test_real_ccm_frames_floor() -> None:
+    """The network alone (no hands), GrabCut refinement."""
+    from perception.segmentation import ContainerSegmenter
+
+    opaque, transparent = _ccm_ious(ContainerSegmenter.load(WEIGHTS), hands=False)
     assert np.mean(opaque) >= OPAQUE_FLOOR, opaque
     assert np.mean(transparent) >= TRANSPARENT_FLOOR, transparent
+
+
+@pytest.mark.skipif(not REAL.is_dir() or not models_present(),
+                    reason="../shared/corsmal/real or the hand model files absent")
+def test_real_ccm_frames_with_the_grip_cue_floor() -> None:
+    """With the real hand detector and the grip cue (perception.cues): the held clear cup
+    is found (it is not without hands) and the jug is still never taken."""
+    from perception.segmentation import ContainerSegmenter
+
+    opaque, transparent = _ccm_ious(ContainerSegmenter.load(WEIGHTS), hands=True)
+    assert np.mean(opaque) >= HANDS_OPAQUE_FLOOR, opaque
+    assert np.mean(transparent) >= HANDS_TRANSPARENT_FLOOR, transparent
