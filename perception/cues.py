@@ -98,7 +98,7 @@ def palm_length_px(hand_xy: FloatArray) -> float:
     """Wrist to middle knuckle (px) of one hand's keypoints (21, 2); when either is
     missing, the spread of the visible keypoints / 2; NaN with fewer than 2 keypoints."""
     xy = np.asarray(hand_xy, np.float64)[:, :2]
-    ok = np.isfinite(xy).all(axis=1)
+    ok: NDArray[np.bool_] = np.asarray(np.isfinite(xy).all(axis=1), bool)
     if ok[WRIST] and ok[MIDDLE_MCP]:
         return float(np.linalg.norm(xy[MIDDLE_MCP] - xy[WRIST]))
     if ok.sum() < 2:
@@ -280,9 +280,9 @@ def stereo_support(lookup: NDArray[np.int32], other_object_prob: NDArray[np.floa
     prob = np.asarray(other_object_prob, np.float32)
     if tolerance_px > 0:
         k = np.ones((2 * tolerance_px + 1, 2 * tolerance_px + 1), np.uint8)
-        prob = cv2.dilate(prob, k)
+        prob = np.asarray(cv2.dilate(prob, k), np.float32)
     if other_unknown is not None:
-        prob = np.where(other_unknown, np.float32(1.0), prob)
+        prob = np.asarray(np.where(other_unknown, np.float32(1.0), prob), np.float32)
     flat = np.concatenate([prob.ravel(), np.array([outside, 0.0], np.float32)])
     if active is None:
         lk = lookup
