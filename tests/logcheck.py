@@ -104,9 +104,11 @@ def _av1_packets(n: int, width: int = 128, height: int = 64) -> list[bytes]:
     import av
     import numpy as np
 
+    from replay.schema import FRAME_RATE_HZ
+
     ctx = av.CodecContext.create("libsvtav1", "w")
     ctx.width, ctx.height, ctx.pix_fmt = width, height, "yuv420p"
-    ctx.time_base, ctx.framerate = Fraction(1, 30), Fraction(30)
+    ctx.time_base, ctx.framerate = Fraction(1, FRAME_RATE_HZ), Fraction(FRAME_RATE_HZ)
     ctx.options = {"preset": "12", "svtav1-params": "pred-struct=1"}
     packets: list[bytes] = []
     for i in range(n):
@@ -139,6 +141,7 @@ def write_sample_log(out_dir, stem="run", n_frames=12, formats=("rrd", "mcap"),
     import numpy as np
 
     from replay import schema as s
+    from replay.calibration import from_world_from_camera
     from replay.log import RunLog
 
     rng = np.random.default_rng(seed)
@@ -172,12 +175,13 @@ def write_sample_log(out_dir, stem="run", n_frames=12, formats=("rrd", "mcap"),
             k = np.array([[900.0, 0, 640.1], [0, 901.5, 360.2], [0, 0, 1]])
             w = np.eye(4)
             w[:3, 3] = rng.normal(size=3)
-            put(log, s.entity(s.CAMERA, view=view), s.Calibration(k, w, 1280, 720))
+            put(log, s.entity(s.CAMERA, view=view), from_world_from_camera(k, w, 1280, 720))
         log.log_static(video, "av1")
         verts = rng.normal(size=(8, 3))
         put(log, s.CONTAINER_MESH, s.Mesh(verts, np.array([[0, 1, 2], [2, 3, 4], [5, 6, 7]])))
         put(log, s.GT_CONTAINER_SHAPE, rng.normal(size=(50, 3)))
         put(log, s.MASSES, np.array([0.25, np.nan]))
+        put(log, s.SIM_TABLES, np.c_[rng.normal(size=(2, 6)), np.tile([0.0, 0, 0, 1], (2, 1))])
         put(log, s.META_GROUND_TRUTH, {"container_id": "C1", "mass_kg": 0.31, "dims": [1, 2]})
         for f in range(n_frames):
             put(log, video, packets[f], frame=f)
@@ -197,6 +201,9 @@ def write_sample_log(out_dir, stem="run", n_frames=12, formats=("rrd", "mcap"),
             pose = np.r_[rng.normal(size=3), 0.0, 0.0, 0.0, 1.0]
             put(log, s.CONTAINER_POSE, pose if f != 2 else np.full(7, np.nan), frame=f)
             put(log, s.CONTAINER_DIMENSIONS, rng.random(5), frame=f)
+            body = np.c_[rng.normal(size=(6, 6)), np.tile([0.0, 0.6, 0, 0.8], (6, 1))]
+            body[4 + f % 2] = np.nan  # a box not shown
+            put(log, s.SIM_PERSON, body, frame=f)
             put(log, s.FILLING_DECISION, s.FILLING_CLASSES[f % 8], frame=f)
             put(log, record_entity, {"frame": f, "nested": {"x": [f, 0.5]}}, frame=f)
             for step in range(f * s.STEPS_PER_FRAME, (f + 1) * s.STEPS_PER_FRAME):
