@@ -22,7 +22,7 @@ Frames are decoded with PyAV (threaded) and yielded as
 ``(frame_index, view1_bgr, view2_bgr)`` ``uint8 (H, W, 3)`` arrays.
 
 >>> from pathlib import Path
->>> _split_layout(Path("ds/train/view1/rgb/000012.mp4"))
+>>> split_layout(Path("ds/train/view1/rgb/000012.mp4"))
 (PosixPath('ds/train'), '000012')
 """
 
@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import re
 import sys
 from collections.abc import Generator, Iterator
 from pathlib import Path
@@ -40,12 +39,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from replay.calibration import CameraCalibration, load_calibration
-from replay.ccm import SplitRecordingPaths
+from replay.ccm import SplitRecordingPaths, split_layout
 from replay.dataset import GroundTruth, RecordingPaths, annotation_for, resolve_recording
 from replay.errors import InputError
-
-SPLITS = ("train", "test_pub", "test_priv")
-_NEW_ID = re.compile(r"^\d{6}$")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,29 +104,6 @@ def probe_video(path: Path) -> tuple[int, int, int, float, str]:
             )
     except (av.FFmpegError, IndexError, OSError) as exc:
         raise InputError(f"{path}: not a readable video ({exc})") from None
-
-
-def _split_layout(path: Path) -> tuple[Path, str] | None:
-    """(split folder, NNNNNN id) when ``path`` names a new-layout recording."""
-    parts = path.parts
-    stem = path.name.split(".")[0]
-    if _NEW_ID.match(stem):
-        # .../<split>/view1/rgb/NNNNNN.mp4 or .../<split>/NNNNNN
-        for up in (path.parent.parent.parent, path.parent):
-            if up.name in SPLITS or (up / "view1" / "rgb").is_dir():
-                return up, stem
-        if len(parts) >= 4 and parts[-4] in SPLITS:
-            return Path(*parts[:-3]), stem
-    if path.name in SPLITS or (path / "view1" / "rgb").is_dir():
-        ids = sorted(p.stem for p in (path / "view1" / "rgb").glob("*.mp4"))
-        if len(ids) == 1:
-            return path, ids[0]
-        if not ids:
-            raise InputError(f"{path}: no recording in view1/rgb/")
-        raise InputError(
-            f"{path}: holds {len(ids)} recordings ({', '.join(ids[:5])}, ...); name one"
-        )
-    return None
 
 
 def _finish(
@@ -209,7 +182,7 @@ def open_recording(arg: str | os.PathLike[str]) -> Recording:
     path = Path(arg)
     if not path.exists() and not path.parent.exists():
         raise InputError(f"{path}: no such file or folder")
-    new = _split_layout(path)
+    new = split_layout(path)
     if new is not None:
         split, rid = new
         paths = SplitRecordingPaths(split, rid)

@@ -237,3 +237,29 @@ def split_dirs(root: Path) -> list[Path]:
     if is_split_dir(root):
         return [root]
     return [root / s for s in SPLITS if is_split_dir(root / s)]
+
+
+def split_layout(path: Path) -> tuple[Path, str] | None:
+    """(split folder, NNNNNN id) when ``path`` names a new-layout recording
+    (``ROOT/<split>/NNNNNN``, any file of it, or a split folder holding exactly one id);
+    None when it is not one. :class:`InputError` for a split folder of none or several."""
+    path = Path(path)
+    parts = path.parts
+    stem = path.name.split(".")[0]
+    if _INDEX.match(stem):
+        # .../<split>/view1/rgb/NNNNNN.mp4 or .../<split>/NNNNNN
+        for up in (path.parent.parent.parent, path.parent):
+            if up.name in SPLITS or (up / "view1" / "rgb").is_dir():
+                return up, stem
+        if len(parts) >= 4 and parts[-4] in SPLITS:
+            return Path(*parts[:-3]), stem
+    if path.name in SPLITS or (path / "view1" / "rgb").is_dir():
+        ids = sorted(p.stem for p in (path / "view1" / "rgb").glob("*.mp4"))
+        if len(ids) == 1:
+            return path, ids[0]
+        if not ids:
+            raise InputError(f"{path}: no recording in view1/rgb/")
+        raise InputError(
+            f"{path}: holds {len(ids)} recordings ({', '.join(ids[:5])}, ...); name one"
+        )
+    return None

@@ -149,6 +149,46 @@ def annotation_for(rec: RecordingPaths) -> dict[str, Any] | None:
     return old_layout_row(read_official_annotations(official), rec.container_id, rec.stem)
 
 
+@dataclasses.dataclass(frozen=True)
+class RecordingRef:
+    """A recording of either layout as the simulator and the oracle need it: its id, its
+    container (None when unknown), where its per-frame ground truth would be (synthetic
+    recordings only), its annotation row (None when there is none) and the file that
+    row comes from (or would)."""
+
+    recording_id: str
+    container_id: str | None
+    ground_truth: Path
+    annotation: dict[str, Any] | None
+    annotation_source: Path
+
+
+def locate_recording(arg: str | os.PathLike[str]) -> RecordingRef:
+    """Resolve a RECORDING argument of either layout: the old one (:func:`resolve_recording`,
+    ``ROOT/C1/<stem>``) or CCM's new one (``ROOT/<split>/NNNNNN``, :mod:`replay.ccm`),
+    annotated by ``annotations.csv`` or the official ``ccm_<split>_annotation.csv``.
+    Reads no video. :class:`InputError` (one line) when ``arg`` names no recording."""
+    from replay.ccm import SplitRecordingPaths, official_annotation_file, split_layout
+
+    path = Path(arg)
+    new = split_layout(path)
+    if new is not None:
+        split, index = new
+        paths = SplitRecordingPaths(split, index)
+        if not paths.video(1).exists() and not paths.ground_truth.exists():
+            raise InputError(f"{path}: recording video {paths.video(1)} not found")
+        row = paths.annotation()
+        source = paths.annotation_file or split.parent / f"ccm_{split.name}_annotation.csv"
+        container = None if row is None else str(row["container_id"])
+        return RecordingRef(paths.recording_id, container, paths.ground_truth, row, source)
+    rec = resolve_recording(path)
+    row = annotation_for(rec)
+    source = rec.annotations_csv
+    if not source.exists():
+        source = official_annotation_file(rec.root) or source
+    return RecordingRef(rec.recording_id, rec.container_id, rec.ground_truth, row, source)
+
+
 def write_annotations(root: Path, rows: list[dict[str, Any]]) -> None:
     """Write ``annotations.csv`` and ``annotations.json`` atomically, rows sorted by id."""
     rows = sorted(rows, key=lambda r: str(r["recording_id"]))

@@ -12,8 +12,11 @@ point names a *factory* ``(argument, options) -> Estimator``: ``argument`` is wh
 the first ``:`` of the name given on the command line (``csv:FILE`` → ``"FILE"``, ``None``
 without a colon), ``options`` the verb's common settings (:class:`EstimatorOptions`).
 Built in: ``vision`` (the vision baseline, :mod:`perception.estimators`), ``oracle``
-(the recording's ground truth), ``npz:FILE`` (a saved estimates file) and ``csv:FILE``
-(a CORSMAL challenge CSV, hands and trajectories from the vision baseline). A package of
+(the recording's ground truth: :class:`OracleEstimator` here on synthetic recordings;
+registered from :mod:`perception.estimators`, which on a real recording puts the
+annotated properties over the vision trajectories), ``npz:FILE`` (a saved estimates
+file) and ``csv:FILE`` (a CORSMAL challenge CSV, hands and trajectories from the vision
+baseline). A package of
 yours registers more in its own ``pyproject.toml``::
 
     [project.entry-points."handover.estimators"]
@@ -38,7 +41,7 @@ from replay.errors import InputError
 from replay.estimates import Estimates
 
 if TYPE_CHECKING:
-    from replay.dataset import RecordingPaths
+    from replay.dataset import RecordingPaths, RecordingRef
     from replay.log import RunLog
 
 ENTRY_POINT_GROUP = "handover.estimators"
@@ -132,21 +135,22 @@ class OracleEstimator:
 
     def estimate(self, recording: str | Path, log: RunLog | None = None) -> Estimates:
         """Exact estimates from the recording's ``gt/`` and annotation row."""
-        from replay.dataset import GroundTruth, annotation_for, resolve_recording
+        from replay.dataset import GroundTruth, locate_recording
         from replay.oracle import oracle_estimates
 
-        rec = resolve_recording(recording)
-        row = annotation_for(rec)
+        rec = locate_recording(recording)  # either layout
+        row = rec.annotation
         if row is None:
-            raise InputError(f"{rec.annotations_csv}: no annotation row for {rec.recording_id}; "
-                             "the oracle needs it")  # fmt: skip
+            raise InputError(f"{rec.annotation_source}: no annotation row for "
+                             f"{rec.recording_id}; the oracle needs it")  # fmt: skip
         if not rec.ground_truth.exists():
             raise InputError(oracle_without_ground_truth(rec, recording))
         return oracle_estimates(rec.recording_id,
                                 GroundTruth.load(rec.ground_truth, masks=False), row)  # fmt: skip
 
 
-def oracle_without_ground_truth(rec: RecordingPaths, recording: str | Path) -> str:
+def oracle_without_ground_truth(rec: RecordingRef | RecordingPaths,
+                                recording: str | Path) -> str:  # fmt: skip
     """The one line said when the oracle is asked for a recording without per-frame ground
     truth (a real CCM recording): what it can give instead."""
     return (f"{rec.ground_truth}: no per-frame ground truth for {rec.recording_id} (a real "
@@ -172,9 +176,9 @@ class NpzEstimator:
 
     def estimate(self, recording: str | Path, log: RunLog | None = None) -> Estimates:
         """The file's estimates, refused when they are of another recording."""
-        from replay.dataset import resolve_recording
+        from replay.dataset import locate_recording
 
-        rid = resolve_recording(recording).recording_id
+        rid = locate_recording(recording).recording_id
         if self.estimates.recording_id and self.estimates.recording_id != rid:
             raise InputError(f"{self.path}: estimates of {self.estimates.recording_id}, not of "
                              f"{rid}; pass the matching file")  # fmt: skip

@@ -118,21 +118,21 @@ def resolve_target(recording: str, estimator: str, seed: int = 0) -> SimulateTar
                              "or --estimates FILE")  # fmt: skip
         return SimulateTarget(_Fixed(est, est.source), case.true_mass_kg, 0, est.recording_id,
                               case.effort_override)  # fmt: skip
-    from replay.dataset import annotation_for, resolve_recording
+    from replay.dataset import locate_recording
+    from replay.estimator import OracleEstimator, oracle_without_ground_truth
 
-    rec = resolve_recording(recording)
-    row = annotation_for(rec)
+    rec = locate_recording(recording)  # either layout (ROOT/C1/<stem>, ROOT/train/NNNNNN)
+    row = rec.annotation
     if row is None:
-        raise InputError(f"{rec.annotations_csv}: no annotation row for {rec.recording_id}; "
+        raise InputError(f"{rec.annotation_source}: no annotation row for {rec.recording_id}; "
                          "the true mass is needed to score")  # fmt: skip
     try:
         true_mass = float(row["mass_kg"])
     except (KeyError, TypeError, ValueError):
-        raise InputError(f"{rec.annotations_csv}: {rec.recording_id} has no mass_kg") from None
+        raise InputError(f"{rec.annotation_source}: {rec.recording_id} has no mass_kg") from None
     impl = load_estimator(estimator, EstimatorOptions(seed=seed, progress=sys.stderr.isatty()))
-    if impl.source == "oracle" and not rec.ground_truth.exists():  # say it before any log opens
-        from replay.estimator import oracle_without_ground_truth
-
+    if isinstance(impl, OracleEstimator) and not rec.ground_truth.exists():
+        # the ground-truth-only oracle: say it before any log opens
         raise InputError(oracle_without_ground_truth(rec, recording))
     start = row.get("handover_start_frame", 0)
     start_frame = int(start) if isinstance(start, int | float) and math.isfinite(start) else 0

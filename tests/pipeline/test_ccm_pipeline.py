@@ -71,12 +71,17 @@ def test_evaluate_over_a_real_layout_root(ccm: Path, tmp_path: Path, capsys) -> 
 
 def test_oracle_on_real_data_gives_the_annotated_properties(ccm: Path, tmp_path: Path,
                                                             capsys) -> None:  # fmt: skip
-    """The oracle on a real recording: the annotation's properties over perception's
-    trajectories (`import-estimates oracle`); alone it cannot drive the simulator."""
+    """The oracle on a real recording (no per-frame ground truth): the annotation's
+    properties over perception's trajectories, as `import-estimates oracle` makes them, and
+    as `simulate --estimates oracle` now runs them, in either layout."""
+    import json
+
     from perception.importers import import_estimates
     from perception.perceive import PerceptionConfig
     from perception.perceive_log import perceive_to_dir
+    from replay import schema
     from replay.cli import main
+    from replay.log import read_episode
 
     root, rid = build_old_layout(tmp_path / "old")
     _, est_path = perceive_to_dir(root / rid, tmp_path / "p", PerceptionConfig(max_frames=3),
@@ -87,8 +92,26 @@ def test_oracle_on_real_data_gives_the_annotated_properties(ccm: Path, tmp_path:
     assert (est.height_m, est.width_top_m, est.mass_kg, est.container_mass_kg) == (
         0.136, 0.081, 0.134, 0.134)
     assert est.filling_class == "empty" and est.n_frames == 3
-    assert main(["simulate", str(root / rid), "--estimates", "oracle", "--out",
-                 str(tmp_path / "sim")]) == 2
+    args = ["--solver-iterations", "30", "--cache-dir", str(tmp_path / "cache")]
+    for recording, out, want in ((root / rid, tmp_path / "sim_old", rid),
+                                 (ccm / "train" / f"{GOOD:06d}", tmp_path / "sim_new",
+                                  f"train/{GOOD:06d}")):  # fmt: skip
+        assert main(["simulate", str(recording), "--estimates", "oracle", "--out", str(out),
+                     *args]) == 0  # fmt: skip
+        doc = json.loads((out / "scores.json").read_text())
+        assert doc["recording_id"] == want and doc["source"] == "oracle"
+        # the run log holds perception's stages and the imported properties
+        ep = read_episode(out / "run.mcap")
+        assert schema.CONTAINER_CENTROID.path in ep.channels
+        events = ep.require(schema.EVENTS).values
+        (imported,) = [e for e in events if e.name == "estimates_imported"]
+        assert imported.detail["trajectories"] == "vision", imported
+    capsys.readouterr()
+    # an id the official annotation file does not know: one line, exit 2, nothing written
+    bad = tmp_path / "sim_bad"
+    assert main(["simulate", str(ccm / "train" / f"{UNANNOTATED:06d}"), "--estimator",
+                 "oracle", "--out", str(bad)]) == 2  # fmt: skip
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "no per-frame ground truth" in err[0]
-    assert not (tmp_path / "sim").exists() or not any((tmp_path / "sim").iterdir())
+    assert len(err) == 1 and "no annotation row for train/999999" in err[0], err
+    assert "ccm_train_annotation.csv" in err[0]
+    assert not bad.exists() or not any(bad.iterdir())  # nothing written

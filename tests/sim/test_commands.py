@@ -68,6 +68,71 @@ def test_simulate_oracle_writes_logs_and_scores(tmp_path: Path, capsys: object) 
     assert not list(out.glob("*.tmp"))
 
 
+OFFICIAL_HEADER = ("id,container id,scenario,background,illumination,width at the top,"
+                   "width at the bottom,height,depth,container capacity,container mass,"
+                   "filling type,filling level,filling density,filling mass,object mass,"
+                   "handover starting frame,handover start timestamp,handover hand")
+
+
+def _new_layout(root: Path, index: int = 7) -> Path:
+    """The scripted 'low' ground truth as recording ``train/<index>`` of a CCM new-layout
+    folder: ``train/view{1,2}/rgb/NNNNNN.mp4`` (not read), ``train/gt/NNNNNN.npz`` and the
+    official ``ccm_train_annotation.csv`` (one row: C1, water half full)."""
+    old = root.parent / f"{root.name}_old"
+    _dataset(old)
+    name = f"{index:06d}"
+    for cam in (1, 2):
+        video = root / "train" / f"view{cam}" / "rgb" / f"{name}.mp4"
+        video.parent.mkdir(parents=True)
+        video.write_bytes(b"not read by simulate")
+    (root / "train" / "gt").mkdir()
+    (old / "C1" / "gt" / "s0_fi3_fu1_b0_l0.npz").rename(root / "train" / "gt" / f"{name}.npz")
+    case = scripted_case("low", n_frames=30)
+    est, g = case.estimates, case.true_mass_kg * 1000
+    mm = [v * 1000 for v in (est.width_top_m, est.width_bottom_m, est.height_m)]
+    (root / "ccm_train_annotation.csv").write_text(
+        f"{OFFICIAL_HEADER}\n{index},1,0,0,0,{mm[0]},{mm[1]},{mm[2]},-1,{est.volume_ml},"
+        f"20,3,1,1,{est.filling_mass_kg * 1000},{g},-1,-1,-1\n")  # fmt: skip
+    return root
+
+
+def test_simulate_oracle_on_a_new_layout_ccm_id(tmp_path: Path, capsys: object) -> None:
+    """`simulate ROOT/train/NNNNNN --estimator oracle`: the id resolves through the official
+    annotation file and the new layout; the run is the old layout's, under the new id. An
+    id without an annotation row: one line, exit 2, nothing written."""
+    root = _new_layout(tmp_path / "ccm")
+    args = ["--solver-iterations", "30", "--cache-dir", str(tmp_path / "cache")]
+    out = tmp_path / "out"
+    assert main(["simulate", str(root / "train" / "000007"), "--estimator", "oracle",
+                 "--out", str(out), *args]) == 0  # fmt: skip
+    doc = json.loads((out / "scores.json").read_text())
+    assert doc["recording_id"] == "train/000007" and doc["source"] == "oracle"
+    _dataset(tmp_path / "old")
+    assert main(["simulate", str(tmp_path / "old"), "--estimator", "oracle", "--out",
+                 str(tmp_path / "out_old"), *args]) == 0  # fmt: skip
+    old = json.loads((tmp_path / "out_old" / "scores.json").read_text())
+    assert doc["outcome"] == old["outcome"] == "delivered"
+    # the same ground truth, either layout (the official file rounds masses to the mg)
+    assert doc["scores"].keys() == old["scores"].keys()
+    for k, v in old["scores"].items():
+        assert doc["scores"][k] == (v if v is None else pytest.approx(v, abs=1e-3)), k
+    # any file of the recording names it too
+    video = root / "train" / "view2" / "rgb" / "000007.mp4"
+    assert main(["simulate", str(video), "--estimates", "oracle", "--no-log", "--out",
+                 str(tmp_path / "out_file"), *args]) == 0  # fmt: skip
+    capsys.readouterr()  # type: ignore[attr-defined]
+    # an id the annotation file does not know
+    for cam in (1, 2):
+        (root / "train" / f"view{cam}" / "rgb" / "000999.mp4").write_bytes(b"x")
+    bad = tmp_path / "bad"
+    assert main(["simulate", str(root / "train" / "000999"), "--estimator", "oracle",
+                 "--out", str(bad)]) == 2  # fmt: skip
+    err = capsys.readouterr().err  # type: ignore[attr-defined]
+    assert err.count("\n") == 1 and "no annotation row for train/000999" in err, err
+    assert "ccm_train_annotation.csv" in err
+    assert not bad.exists() or not any(bad.iterdir())  # nothing written
+
+
 def test_simulate_bad_arguments_exit_2_with_one_line(tmp_path: Path, capsys: object) -> None:
     code = main(["simulate", "scripted:nope", "--out", str(tmp_path)])
     assert code == 2
