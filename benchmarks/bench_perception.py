@@ -149,19 +149,47 @@ class StageTimer:
 
         self.targets = {
             "hands: palm model (incl. letterbox)": (HandModels, "palms"),
-            "hands: landmark model (incl. crop)": (HandModels, "landmarks"),
+            "hands: landmark model (incl. crops; batched)": (HandModels, "landmarks_batch"),
             "container masks (segmenter, tracker, fine boxes)": (perceive._Masker, "step"),
             "filling CNN": (FillingClassifier, "predict"),
             "LoDE": (lode_mod, "estimate"),
             "logging per frame (video packets, masks, boxes)": (perceive_log._Logger, "frame"),
             "logging at the end (keypoints, tracks, ...)": (perceive_log._Logger, "finish"),
         }
-        self.total: dict[str, float] = {k: 0.0 for k in self.targets}
-        self.cpu: dict[str, float] = {k: 0.0 for k in self.targets}  # thread CPU time
-        self.calls: dict[str, int] = {k: 0 for k in self.targets}
+        self.decode = "decode + colour conversion (PyAV, calling thread)"
+        names = [*self.targets, self.decode]
+        self.total: dict[str, float] = {k: 0.0 for k in names}
+        self.cpu: dict[str, float] = {k: 0.0 for k in names}  # thread CPU time
+        self.calls: dict[str, int] = {k: 0 for k in names}
         self._saved: dict[str, object] = {}
 
+    def _timed_frames(self, fn):  # type: ignore[no-untyped-def]
+        """``iter_frames`` whose every step is timed in the thread that runs it."""
+
+        def frames(*a, **k):  # type: ignore[no-untyped-def]
+            it = fn(*a, **k)
+            try:
+                while True:
+                    t, c = time.perf_counter(), time.thread_time()
+                    try:
+                        item = next(it)
+                    except StopIteration:
+                        return
+                    finally:
+                        self.total[self.decode] += time.perf_counter() - t
+                        self.cpu[self.decode] += time.thread_time() - c
+                    self.calls[self.decode] += 1
+                    yield item
+            finally:
+                it.close()
+
+        return frames
+
     def __enter__(self) -> StageTimer:
+        from perception import perceive
+
+        self._saved["iter_frames"] = perceive.iter_frames
+        perceive.iter_frames = self._timed_frames(perceive.iter_frames)
         for name, (owner, attr) in self.targets.items():
             fn = getattr(owner, attr)
             self._saved[name] = fn
@@ -179,8 +207,11 @@ class StageTimer:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        from perception import perceive
+
         for name, (owner, attr) in self.targets.items():
             setattr(owner, attr, self._saved[name])
+        perceive.iter_frames = self._saved["iter_frames"]
 
 
 def synth_recording(root: Path, n_frames: int) -> Path:
@@ -217,9 +248,12 @@ def untrained_segmenter(path: Path) -> Path:
 def bench_perceive(
     rec_arg: Path, masks: str, log: bool, out: Path, weights: str | None = None,
     hands: str = "auto", stages: StageTimer | None = None, hands_parallel: bool = True,
-    landmark_model: str = "full",
+    landmark_model: str = "full", decode_ahead: int = 2, repeat: int = 1,
 ) -> tuple[float, int, dict]:  # type: ignore[type-arg]
+    """Best wall time of ``repeat`` timed runs (after a 2-frame warm-up), frame count and
+    the run's ``extra`` with ``cpu_s`` (process CPU time of that run, all threads)."""
     import contextlib
+    import shutil
 
     from perception.mediapipe_hands import HandDetectorConfig
     from perception.perceive import PerceptionConfig
@@ -227,17 +261,31 @@ def bench_perceive(
 
     det = HandDetectorConfig(landmark_model=landmark_model)
     cfg = PerceptionConfig(masks=masks, segmentation_weights=weights, hands=hands,
-                           hands_in_parallel=hands_parallel, hand_detector=det)  # fmt: skip
-    # warm up (imports, weights) on two frames, then time the whole recording
+                           hands_in_parallel=hands_parallel, hand_detector=det,
+                           decode_ahead=decode_ahead)  # fmt: skip
+    fmts = ("rrd", "mcap") if log else ()
+    # warm up (imports of the models and of the log writers, weights) on two frames with
+    # the same formats, then time the whole recording
     perceive_to_dir(rec_arg, out / "warm", dataclasses.replace(cfg, max_frames=2),
-                    formats=(), progress=False)  # fmt: skip
-    with stages if stages is not None else contextlib.nullcontext():
-        t, cpu = time.perf_counter(), time.process_time()
-        fmts = ("rrd", "mcap") if log else ()
-        res, _ = perceive_to_dir(rec_arg, out, cfg, formats=fmts, progress=False)
-        wall = time.perf_counter() - t
-    extra = dict(res.estimates.extra, cpu_s=time.process_time() - cpu)
-    return wall, res.estimates.n_frames, extra
+                    formats=fmts, progress=False)  # fmt: skip
+    best: tuple[float, int, dict] | None = None  # type: ignore[type-arg]
+    for k in range(repeat):
+        timer = stages if k == repeat - 1 else None  # stages: the last run only
+        with timer if timer is not None else contextlib.nullcontext():
+            run_out = out / f"run{k}"
+            t, cpu = time.perf_counter(), time.process_time()
+            res, _ = perceive_to_dir(rec_arg, run_out, cfg, formats=fmts, progress=False)
+            wall = time.perf_counter() - t
+        extra = dict(res.estimates.extra, cpu_s=time.process_time() - cpu)
+        shutil.rmtree(run_out, ignore_errors=True)
+        if best is None or wall < best[0]:
+            best = (wall, res.estimates.n_frames, extra)
+        if timer is not None:
+            extra_last = extra
+    assert best is not None
+    if stages is not None:
+        best[2]["cpu_s_stages_run"] = extra_last["cpu_s"]
+    return best
 
 
 def bench_lode(repeats: int) -> list[tuple[str, float, float, float]]:
@@ -285,17 +333,23 @@ def main() -> int:
     ap.add_argument("--landmark-model", choices=("full", "lite"), default="full")
     ap.add_argument("--hands-serial", action="store_true",
                     help="the real hand detector in the main thread (default: a worker)")
+    ap.add_argument("--decode-ahead", type=int, default=2,
+                    help="frame pairs decoded ahead in a thread (0: in the loop)")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="timed runs per configuration; the best wall time is reported")
     ap.add_argument("--lode-repeats", type=int, default=20)
     ap.add_argument("--skip-lode", action="store_true")
     args = ap.parse_args()
+    import os
+
+    load0 = os.getloadavg()
+    summary: list[str] = []
     with tempfile.TemporaryDirectory() as tmp:
         make = {"synth": synth_recording, "silhouette": make_recording,
                 "real": real_recording}[args.source]  # fmt: skip
         rec = args.recording or make(Path(tmp) / "ds", args.frames)
         have_weights = (ROOT / "perception" / "models" / "segmentation.pt").exists()
         dec, n = bench_decode(rec)
-        import os
-
         print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
         print(f"decode only (baseline)      : {n / dec:6.1f} pairs/s  "
               f"({dec / n * 1000:.1f} ms/pair)")  # fmt: skip
@@ -308,26 +362,42 @@ def main() -> int:
                 t, n, extra = bench_perceive(rec, masks, log, Path(tmp) / f"out_{masks}_{log}",
                                              weights if masks == "tracker" else None,
                                              args.hands, timer, not args.hands_serial,
-                                             args.landmark_model)  # fmt: skip
+                                             args.landmark_model, args.decode_ahead,
+                                             args.repeat)  # fmt: skip
                 det = extra.get("hand_detector")
                 runs = (f", hand model runs palm {det['palm_runs']} landmark "
                         f"{det['landmark_runs']}" if det else "")  # fmt: skip
+                cpu_ms = extra["cpu_s"] / n * 1000
                 print(f"perceive masks={masks:7s} log={'on ' if log else 'off'}: {n / t:6.1f} "
                       f"pairs/s  ({t / n * 1000:.1f} ms/pair, {dec / t:.2f}x decode speed; "
                       f"lode runs {extra['lode_runs']}, "
                       f"filling clf {extra['filling_classifier']}, "
                       f"hands {extra['hands_source']}{runs}); CPU of all threads "
-                      f"{extra['cpu_s'] / n * 1000:.1f} ms/pair")  # fmt: skip
+                      f"{cpu_ms:.1f} ms/pair")  # fmt: skip
+                line = (f"{masks} masks, log {'on' if log else 'off'}: {n / t:.1f} pairs/s wall"
+                        f" ({t / n * 1000:.1f} ms/pair), {cpu_ms:.1f} CPU ms/pair")
                 if timer is not None:
                     inside = cpu_in = 0.0
+                    parts = []
                     for name, tot in timer.total.items():
                         inside += tot
                         cpu_in += timer.cpu[name]
                         print(f"    {name:50s}: {tot / n * 1000:6.1f} ms/pair wall, "
                               f"{timer.cpu[name] / n * 1000:6.1f} ms/pair CPU "
                               f"({timer.calls[name]} calls)")  # fmt: skip
-                    print(f"    {'the rest (decode threads, filters, ...)':50s}: "
-                          f"{(extra['cpu_s'] - cpu_in) / n * 1000:6.1f} ms/pair CPU")  # fmt: skip
+                        parts.append(f"{name.split(' (')[0]} {timer.cpu[name] / n * 1000:.1f}")
+                    rest = (extra["cpu_s_stages_run"] - cpu_in) / n * 1000
+                    print(f"    {'the rest (decoder threads, filters, ...)':50s}: "
+                          f"{rest:6.1f} ms/pair CPU")  # fmt: skip
+                    parts.append(f"rest {rest:.1f}")
+                    line += " | per-stage CPU ms/pair: " + ", ".join(parts)
+                summary.append(line)
+    load1 = os.getloadavg()
+    for line in summary:
+        what = f"recording {args.recording}" if args.recording else f"{args.source} {W}x{H}"
+        print(f"RESULT {what}, {n} pairs, hands {args.hands}"
+              f"{' serial' if args.hands_serial else ''}, best of {args.repeat}: {line} "
+              f"(load average {load0[0]:.1f} -> {load1[0]:.1f}, {os.cpu_count()} cores)")
     for cid, ms, cpu, ratio in [] if args.skip_lode else bench_lode(args.lode_repeats):
         print(f"LoDE {cid} 720p masks        : {ms:6.1f} ms/frame wall, {cpu:5.1f} ms CPU "
               f"(medians); vectorised radii {ratio:.1f}x a per-height loop")  # fmt: skip

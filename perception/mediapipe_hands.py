@@ -39,16 +39,20 @@ N_KP = 21
 class TfliteModel:
     """One .tflite model on the LiteRT interpreter (float32 NHWC input, named outputs)."""
 
-    def __init__(self, path: Path, threads: int = 1) -> None:
+    def __init__(self, path: Path, threads: int = 1, batch: int = 1) -> None:
         from ai_edge_litert.interpreter import Interpreter
 
         self.interpreter = Interpreter(model_path=str(path), num_threads=threads)
-        self.interpreter.allocate_tensors()
         self.input_index = self.interpreter.get_input_details()[0]["index"]
+        if batch != 1:  # the files are made for batch 1; LiteRT resizes the graph
+            shape = self.interpreter.get_input_details()[0]["shape"]
+            self.interpreter.resize_tensor_input(self.input_index, [batch, *shape[1:]])
+        self.interpreter.allocate_tensors()
+        self.batch = batch
         self.outputs = {d["name"]: d["index"] for d in self.interpreter.get_output_details()}
 
     def run(self, x: NDArray[np.float32]) -> dict[str, NDArray[np.float32]]:
-        """Outputs by tensor name for one input batch (1, H, W, 3) float32 in [0, 1]."""
+        """Outputs by tensor name for one input batch (``batch``, H, W, 3) float32 in [0, 1]."""
         self.interpreter.set_tensor(self.input_index, x)
         self.interpreter.invoke()
         return {k: self.interpreter.get_tensor(i) for k, i in self.outputs.items()}
@@ -89,9 +93,11 @@ class HandModels:
             from replay.errors import InputError
 
             raise InputError(f"hand landmark model {landmark_model!r}: not full or lite")
+        self.threads = threads
         self.palm = TfliteModel(model_path("palm_detection_full.tflite", folder), threads)
-        self.landmark = TfliteModel(
-            model_path(f"hand_landmark_{landmark_model}.tflite", folder), threads)
+        self._landmark_path = model_path(f"hand_landmark_{landmark_model}.tflite", folder)
+        self.landmark = TfliteModel(self._landmark_path, threads)
+        self._batched: dict[int, TfliteModel] = {1: self.landmark}
         self.anchors = hg.ssd_anchors()
         names = sorted(self.landmark.outputs)  # Identity..Identity_3
         self._lm_names = names
@@ -122,22 +128,40 @@ class HandModels:
                   ) -> tuple[FloatArray, float, float]:  # fmt: skip
         """Landmarks of the hand in ``roi``: (21, 3) image px (OpenPose order), presence,
         P(right hand of the person)."""
+        return self.landmarks_batch([(bgr, roi)])[0]
+
+    def landmarks_batch(self, items: list[tuple[NDArray[np.uint8], hg.HandRoi]]
+                        ) -> list[tuple[FloatArray, float, float]]:  # fmt: skip
+        """:meth:`landmarks` of several (BGR image, region) pairs in one model run (a
+        batch of that size: one interpreter per batch size, made on first use); the
+        results are those of one run per crop, bit for bit (tested)."""
         import cv2
 
+        n = len(items)
+        if n == 0:
+            return []
         size = hg.LANDMARK_INPUT_PX
-        m = hg.crop_affine(roi, size)
-        crop = cv2.warpAffine(bgr, m, (size, size), flags=cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0))  # fmt: skip
-        x = (crop[None, :, :, ::-1].astype(np.float32)) / 255.0
-        out = self.landmark.run(np.ascontiguousarray(x))
+        x = np.empty((n, size, size, 3), np.float32)
+        for i, (bgr, roi) in enumerate(items):
+            crop = cv2.warpAffine(bgr, hg.crop_affine(roi, size), (size, size),
+                                  flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
+                                  borderValue=(0, 0, 0))  # fmt: skip
+            np.divide(crop[:, :, ::-1], np.float32(255.0), out=x[i], dtype=np.float32)
+        model = self._batched.get(n)
+        if model is None:
+            model = self._batched[n] = TfliteModel(self._landmark_path, self.threads, n)
+        out = model.run(x)
         lm_name, flag_name, hand_name = self._lm_names[0], self._lm_names[1], self._lm_names[2]
-        lm = out[lm_name].reshape(N_KP, 3).astype(np.float64)
-        presence = float(out[flag_name].ravel()[0])
-        handed = float(out[hand_name].ravel()[0])
-        pts = hg.landmarks_to_image(lm, roi, size)[hg.MEDIAPIPE_TO_OPENPOSE]
-        # on unmirrored camera images (the person facing the camera) this score is high
-        # for the person's right hand (checked on the real CCM frames, benchmarks/labels)
-        return pts, presence, handed
+        res = []
+        for i, (_, roi) in enumerate(items):
+            lm = out[lm_name][i].reshape(N_KP, 3).astype(np.float64)
+            presence = float(out[flag_name][i].ravel()[0])
+            handed = float(out[hand_name][i].ravel()[0])
+            pts = hg.landmarks_to_image(lm, roi, size)[hg.MEDIAPIPE_TO_OPENPOSE]
+            # on unmirrored camera images (the person facing the camera) this score is
+            # high for the person's right hand (checked on the real CCM frames)
+            res.append((pts, presence, handed))
+        return res
 
 
 class HandTracker:
@@ -151,13 +175,23 @@ class HandTracker:
         self.palm_runs = 0
         self.landmark_runs = 0
 
-    def step(self, bgr: NDArray[np.uint8]) -> list[Hand2D]:
-        """The hands in this frame (BGR image), best presence first."""
+    def track_rois(self) -> list[hg.HandRoi]:
+        """This frame's regions of the tracked hands (from the last frame's landmarks)."""
+        return [hg.roi_from_landmarks(h.keypoints_px) for h in self.tracked]
+
+    def step(self, bgr: NDArray[np.uint8],
+             tracked: list[tuple[FloatArray, float, float]] | None = None) -> list[Hand2D]:
+        """The hands in this frame (BGR image), best presence first. ``tracked``: the
+        landmark model's results on :meth:`track_rois` when already run (batched with
+        the other view by :class:`StereoHands`), else they are run here."""
         c = self.config
         found: list[Hand2D] = []
-        for h in self.tracked:
-            roi = hg.roi_from_landmarks(h.keypoints_px)
-            kp, pres, pr = self.models.landmarks(bgr, roi)
+        rois = self.track_rois()
+        if tracked is None:
+            tracked = self.models.landmarks_batch([(bgr, r) for r in rois])
+        if len(tracked) != len(rois):
+            raise ValueError(f"{len(tracked)} landmark results for {len(rois)} tracked hands")
+        for h, roi, (kp, pres, pr) in zip(self.tracked, rois, tracked, strict=True):
             self.landmark_runs += 1
             if pres >= c.min_presence and not _duplicate(kp, found, c.duplicate_iou):
                 # handedness is a property of the track: its log-odds are smoothed
@@ -283,9 +317,16 @@ class StereoHands:
         self.last: list[list[Hand2D]] = [[], []]
 
     def step(self, img1: NDArray[np.uint8], img2: NDArray[np.uint8]) -> FloatArray:
-        """Keypoints (2 views, 2 sides, 21, 3) of one frame pair (BGR images)."""
-        h1 = self.trackers[0].step(img1)
-        h2 = self.trackers[1].step(img2)
+        """Keypoints (2 views, 2 sides, 21, 3) of one frame pair (BGR images). The tracked
+        hands of both views go through the landmark model in one batch (one run instead
+        of up to four: the same results, less time per crop)."""
+        rois = [t.track_rois() for t in self.trackers]
+        res = self.models.landmarks_batch([(img, r) for img, rs in zip((img1, img2), rois,
+                                                                      strict=True)
+                                           for r in rs])  # fmt: skip
+        n1 = len(rois[0])
+        h1 = self.trackers[0].step(img1, res[:n1])
+        h2 = self.trackers[1].step(img2, res[n1:])
         self.last = [h1, h2]
         return assign_sides(h1, h2, *self.projections)
 

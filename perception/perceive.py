@@ -31,7 +31,7 @@ Every stage is logged through :mod:`perception.perceive_log` when a
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Generator, Iterator
 from typing import Any
 
 import numpy as np
@@ -71,6 +71,7 @@ class PerceptionConfig:
     hands: str = "auto"  # "auto" | "openpose" | "mediapipe" | "synthetic" | "none"
     hand_detector: HandDetectorConfig = dataclasses.field(default_factory=HandDetectorConfig)
     hands_in_parallel: bool = True  # real detector in a worker thread beside the segmenter
+    decode_ahead: int = 2  # frame pairs decoded ahead in a worker thread (0: in the loop)
     seed: int = 0
     lode_runs: int = 5  # LoDE estimates fused (median by width), hands clear of the container
     lode_max_runs: int = 12  # at most this many LoDE runs while looking for clear frames
@@ -255,7 +256,9 @@ def _perceive(
         stereo = StereoHands(models, (p1, p2), c.hand_detector)
     classifier = _load_classifier(c.filling_weights) if c.filling else None
     masker = _Masker(rec, c)
-    frames = iter_frames(rec, stop=n)
+    frames: Any = iter_frames(rec, stop=n)
+    if c.decode_ahead > 0:
+        frames = decoded_ahead(frames, c.decode_ahead)
     if progress:
         from tqdm import tqdm
 
@@ -271,6 +274,57 @@ def _perceive(
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)
+        close = getattr(frames, "close", None)
+        if close is not None:
+            close()
+
+
+def decoded_ahead(frames: Iterator[Any], depth: int) -> Generator[Any, None, None]:
+    """The items of ``frames`` (decoded frame pairs) in order, produced by a worker thread
+    up to ``depth`` ahead of the consumer: decoding and colour conversion (PyAV, which
+    releases the GIL) overlap the consumer's work. An exception of ``frames`` is raised
+    in the consumer at its place in the sequence; closing the generator stops the worker."""
+    import queue
+    import threading
+
+    q: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def put(item: tuple[str, Any]) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def work() -> None:
+        try:
+            for item in frames:
+                if not put(("item", item)):
+                    return
+            put(("end", None))
+        except BaseException as exc:  # handed to the consumer
+            put(("error", exc))
+        finally:
+            close = getattr(frames, "close", None)
+            if close is not None:
+                close()
+
+    worker = threading.Thread(target=work, name="decode", daemon=True)
+    worker.start()
+    try:
+        while True:
+            kind, value = q.get()
+            if kind == "end":
+                return
+            if kind == "error":
+                raise value
+            yield value
+    finally:
+        stop.set()
+        worker.join()
 
 
 def _frame_loop(
@@ -280,9 +334,10 @@ def _frame_loop(
     on_frame: Callable[[FrameTrace, NDArray[np.uint8], NDArray[np.uint8]], None] | None,
 ) -> PerceptionResult:  # fmt: skip
     """The per-frame pass. With a real detector in ``pool`` (its models release the GIL),
-    frame f's hands are found while the segmenter works on frame f; the container
-    tracker, which uses hands only to score where a container may start, then gets
-    frame f − 1's hands (deterministic either way: each stage runs in frame order)."""
+    frame f's hands are found while the segmenter works on frame f and while frame f − 1's
+    LoDE run and logging finish; the container tracker, which uses hands only to score
+    where a container may start, gets frame f − 1's hands (deterministic either way: each
+    stage runs in frame order, on the same inputs)."""
     from perception.filling.fusion import INITIAL, fuse
 
     p1, p2 = projs
@@ -290,6 +345,29 @@ def _frame_loop(
     shape = (rec.height_px, rec.width_px)
     lode_runs: list[tuple[int, lode_mod.LodeResult, FloatArray, bool]] = []
     prev = INITIAL.copy()
+
+    def finish_frame(tr: FrameTrace, img1: NDArray[np.uint8], img2: NDArray[np.uint8]) -> None:
+        """LoDE (when due) and logging of a frame whose hands are known (before the
+        masker moves on to the next frame: LoDE reads its segmentation)."""
+        f, boxes, masks = tr.index, tr.boxes_px, tr.masks
+        due = not lode_runs or f - lode_runs[-1][0] >= c.lode_every
+        n_clear = sum(r[3] for r in lode_runs)
+        more = n_clear < c.lode_runs and len(lode_runs) < c.lode_max_runs
+        if more and due and _lode_candidates(tr, c, shape):
+            clear = hands_clear_of_box(kp2d[f], boxes)
+            cen = triangulate(p1, p2, box_centre_px(boxes[0]), box_centre_px(boxes[1]))
+            (m1, m2), s = masker.fine_masks(masks, tr.scale, shape, (img1, img2))
+            if m1 is not None and m2 is not None:
+                occ = hand_occluders(kp2d[f], m1.shape, s) if c.lode_occlusion else None
+                res = lode_mod.estimate(
+                    m1, m2, scaled_projection(p1, s), scaled_projection(p2, s), cen, c.lode, occ
+                )
+                if res.ok:
+                    lode_runs.append((f, res, cen, clear))
+        if on_frame is not None:
+            on_frame(tr, img1, img2)
+
+    pending: tuple[FrameTrace, NDArray[np.uint8], NDArray[np.uint8]] | None = None
     for f, img1, img2 in frames:
         hands_kp = kp2d[f]
         if stereo is not None:
@@ -298,6 +376,9 @@ def _frame_loop(
                 hands_kp = kp2d[f - 1] if f > 0 else kp2d[f]
             else:
                 kp2d[f] = hands_kp = stereo.step(img1, img2)
+        if pending is not None:
+            finish_frame(*pending)  # frame f - 1, while frame f's hands are being found
+            pending = None
         boxes, masks, lost, reinit, scores, scale = masker.step(f, (img1, img2), hands_kp)
         views = np.full((2, N_CLASSES), np.nan)
         if f % c.filling_every == 0:
@@ -312,22 +393,9 @@ def _frame_loop(
             kp2d[f] = job.result()
         tr = FrameTrace(f, boxes, masks, scale, lost, reinit, scores, views, prev.copy())
         traces.append(tr)
-        due = not lode_runs or f - lode_runs[-1][0] >= c.lode_every
-        n_clear = sum(r[3] for r in lode_runs)
-        more = n_clear < c.lode_runs and len(lode_runs) < c.lode_max_runs
-        if more and due and _lode_candidates(tr, c, shape):
-            clear = hands_clear_of_box(kp2d[f], boxes)
-            cen = triangulate(p1, p2, box_centre_px(boxes[0]), box_centre_px(boxes[1]))
-            (m1, m2), s = masker.fine_masks(masks, scale, shape, (img1, img2))
-            if m1 is not None and m2 is not None:
-                occ = hand_occluders(kp2d[f], m1.shape, s) if c.lode_occlusion else None
-                res = lode_mod.estimate(
-                    m1, m2, scaled_projection(p1, s), scaled_projection(p2, s), cen, c.lode, occ
-                )
-                if res.ok:
-                    lode_runs.append((f, res, cen, clear))
-        if on_frame is not None:
-            on_frame(tr, img1, img2)
+        pending = (tr, img1, img2)
+    if pending is not None:
+        finish_frame(*pending)
     result = _finish(rec, c, traces, kp2d, kp_source, lode_runs, (p1, p2),
                      classifier is not None)  # fmt: skip
     if stereo is not None:
@@ -346,6 +414,35 @@ def _load_classifier(path: str | None) -> Any:
         return FillingClassifier.load_default()
     except InputError:
         return None
+
+
+def fine_box(prob: NDArray[np.float32], mask: NDArray[np.bool_], scale: int,
+             shape: tuple[int, int], threshold: float) -> FloatArray | None:
+    """The box (x0, y0, x1, y1, exclusive, full-resolution px) of the fine mask
+    :meth:`_Masker.fine_masks` makes — ``prob`` (h, w) at 1/``scale`` upsampled bilinearly,
+    above ``threshold``, inside the dilated low-res ``mask`` — computed on the mask's
+    region only (plus one low-res pixel for the interpolation): the same box, bit for bit
+    (tested), without upsampling the whole frame. None when the fine mask is empty."""
+    import cv2
+
+    h, w = shape
+    region = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
+    rows, cols = np.flatnonzero(region.any(axis=1)), np.flatnonzero(region.any(axis=0))
+    if rows.size == 0:
+        return None
+    ph, pw = prob.shape
+    r0, r1 = max(rows[0] - 1, 0), min(rows[-1] + 2, ph)
+    c0, c1 = max(cols[0] - 1, 0), min(cols[-1] + 2, pw)
+    sub = np.ascontiguousarray(prob[r0:r1, c0:c1])
+    big = cv2.resize(sub, ((c1 - c0) * scale, (r1 - r0) * scale), interpolation=cv2.INTER_LINEAR)
+    reg = np.repeat(np.repeat(region[r0:r1, c0:c1], scale, axis=0), scale, axis=1)
+    fine = (big > threshold) & reg.astype(bool)
+    fine = fine[: max(h - r0 * scale, 0), : max(w - c0 * scale, 0)]  # the frame's own size
+    ys, xs = np.flatnonzero(fine.any(axis=1)), np.flatnonzero(fine.any(axis=0))
+    if ys.size == 0:
+        return None
+    x0, y0 = c0 * scale, r0 * scale
+    return np.array([x0 + xs[0], y0 + ys[0], x0 + xs[-1] + 1, y0 + ys[-1] + 1], np.float64)
 
 
 class _Masker:
@@ -393,13 +490,15 @@ class _Masker:
         for v, r in enumerate(res):
             boxes[v] = r.box_px
             masks[v] = None if r.lost else r.mask
-        if self.fine_boxes:
+        if self.fine_boxes and int(res[0].scale) > 1:
             # boxes from the sub-pixel (bilinear) mask: 1/scale quantisation would cost ~mm
-            fine, _ = self.fine_masks(masks, int(res[0].scale), self.shape)
-            for v, fm in enumerate(fine):
-                if fm is not None:
-                    rows, cols = np.flatnonzero(fm.any(axis=1)), np.flatnonzero(fm.any(axis=0))
-                    boxes[v] = [cols[0], rows[0], cols[-1] + 1, rows[-1] + 1]
+            for v, low in enumerate(masks):
+                if low is not None:
+                    prob = self._segs[v].probs[1] if self.container_only else \
+                        self._segs[v].object_prob
+                    fb = fine_box(prob, low, int(res[0].scale), self.shape, self.threshold)
+                    if fb is not None:
+                        boxes[v] = fb
         return (
             boxes, masks, (res[0].lost, res[1].lost), (res[0].reinitialised, res[1].reinitialised),
             (float(res[0].score), float(res[1].score)), int(res[0].scale),

@@ -205,3 +205,36 @@ def test_hands_never_found_is_a_warning_and_an_event(
     found = [e for e in events if e.name == "hands_not_found"]
     assert len(found) == 1 and found[0].level == "warn"
     assert found[0].detail["frames_with_hands_per_view"] == [0, 0]
+
+
+@needs_models
+@needs_frames
+def test_batched_landmarks_are_the_single_runs_bit_for_bit() -> None:
+    """The stereo detector runs the tracked hands of both views in one batch: the same
+    landmarks, presence and handedness as one model run per crop, and the same tracks."""
+    import cv2
+
+    from perception.mediapipe_hands import HandModels, HandTracker
+
+    models = HandModels()
+    imgs = [cv2.imread(str(FRAMES / n)) for n in ("ccm_s2.png", "ccm_s3.png")]
+    rois = []
+    for img in imgs:
+        tr = HandTracker(models)
+        tr.step(img)
+        rois += [(img, r) for r in tr.track_rois()]
+    assert len(rois) == 4  # two hands per frame
+    batch = models.landmarks_batch(rois)
+    for (img, roi), (kp, pres, pr) in zip(rois, batch, strict=True):
+        one_kp, one_pres, one_pr = models.landmarks(img, roi)
+        np.testing.assert_array_equal(kp, one_kp)
+        assert (pres, pr) == (one_pres, one_pr)
+    # a tracker fed the batch results ends where one running its own crops does
+    a, b = HandTracker(models), HandTracker(models)
+    a.step(imgs[0])
+    b.step(imgs[0])
+    fed = a.step(imgs[0], models.landmarks_batch([(imgs[0], r) for r in a.track_rois()]))
+    own = b.step(imgs[0])
+    for x, y in zip(fed, own, strict=True):
+        np.testing.assert_array_equal(x.keypoints_px, y.keypoints_px)
+        assert (x.presence, x.p_right) == (y.presence, y.p_right)

@@ -120,3 +120,38 @@ def test_hands_clear_of_box() -> None:
     assert hands_clear_of_box(kp, boxes)
     kp[1, 0, 5] = [320.0, 150.0, 0.9]
     assert not hands_clear_of_box(kp, boxes)
+
+
+def test_fine_box_is_the_box_of_the_full_frame_fine_mask() -> None:
+    """``fine_box`` works on the mask's region only; it gives the box of the full-frame
+    upsampled mask (``_Masker.fine_masks``' computation), bit for bit, wherever the mask
+    is (inside, at the borders) and at odd frame sizes."""
+    import cv2
+
+    from perception.perceive import fine_box
+
+    rng = np.random.default_rng(4)
+    kernel = np.ones((3, 3), np.uint8)
+    for trial in range(60):
+        scale = int(rng.choice([2, 4]))
+        h, w = (720, 1280) if trial % 3 else (int(rng.integers(40, 200)) * scale - 1,
+                                               int(rng.integers(40, 300)) * scale - 3)
+        ph, pw = -(-h // scale), -(-w // scale)
+        prob = cv2.GaussianBlur(rng.random((ph, pw)).astype(np.float32), (0, 0), 2.0)
+        prob = (prob - prob.min()) / (prob.max() - prob.min())
+        mask = np.zeros((ph, pw), bool)
+        y0, x0 = int(rng.integers(0, ph - 5)), int(rng.integers(0, pw - 5))
+        if trial % 5 == 0:
+            y0, x0 = 0, pw - 8  # on the border
+        mask[y0 : y0 + int(rng.integers(3, 40)), x0 : x0 + int(rng.integers(3, 30))] = True
+        thr = float(rng.uniform(0.3, 0.6))
+        big = cv2.resize(prob, (pw * scale, ph * scale), interpolation=cv2.INTER_LINEAR)[:h, :w]
+        region = cv2.dilate(mask.astype(np.uint8), kernel)
+        region = np.repeat(np.repeat(region, scale, axis=0), scale, axis=1)[:h, :w]
+        fine = (big > thr) & region.astype(bool)
+        got = fine_box(prob, mask, scale, (h, w), thr)
+        if not fine.any():
+            assert got is None
+            continue
+        rows, cols = np.flatnonzero(fine.any(axis=1)), np.flatnonzero(fine.any(axis=0))
+        np.testing.assert_array_equal(got, [cols[0], rows[0], cols[-1] + 1, rows[-1] + 1])
