@@ -43,7 +43,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+# --code DIR: time another checkout's code (e.g. the main branch) with this benchmark
+CODE = Path(sys.argv[sys.argv.index("--code") + 1]).resolve() if "--code" in sys.argv else ROOT
+sys.path.insert(0, str(CODE))
 
 from perception import lode  # noqa: E402
 from perception.silhouette import render_revolution_mask  # noqa: E402
@@ -149,7 +151,9 @@ class StageTimer:
 
         self.targets = {
             "hands: palm model (incl. letterbox)": (HandModels, "palms"),
-            "hands: landmark model (incl. crops; batched)": (HandModels, "landmarks_batch"),
+            "hands: landmark model (incl. crops; batched)": (
+                HandModels, "landmarks_batch" if hasattr(HandModels, "landmarks_batch")
+                else "landmarks"),  # (older code: one run per crop)
             "container masks (segmenter, tracker, fine boxes)": (perceive._Masker, "step"),
             "filling CNN": (FillingClassifier, "predict"),
             "LoDE": (lode_mod, "estimate"),
@@ -260,9 +264,11 @@ def bench_perceive(
     from perception.perceive_log import perceive_to_dir
 
     det = HandDetectorConfig(landmark_model=landmark_model)
+    ahead = ({"decode_ahead": decode_ahead} if "decode_ahead" in
+             {f.name for f in dataclasses.fields(PerceptionConfig)} else {})  # older code
     cfg = PerceptionConfig(masks=masks, segmentation_weights=weights, hands=hands,
                            hands_in_parallel=hands_parallel, hand_detector=det,
-                           decode_ahead=decode_ahead)  # fmt: skip
+                           **ahead)  # fmt: skip
     fmts = ("rrd", "mcap") if log else ()
     # warm up (imports of the models and of the log writers, weights) on two frames with
     # the same formats, then time the whole recording
@@ -273,10 +279,11 @@ def bench_perceive(
         timer = stages if k == repeat - 1 else None  # stages: the last run only
         with timer if timer is not None else contextlib.nullcontext():
             run_out = out / f"run{k}"
-            t, cpu = time.perf_counter(), time.process_time()
+            t, cpu, main = time.perf_counter(), time.process_time(), time.thread_time()
             res, _ = perceive_to_dir(rec_arg, run_out, cfg, formats=fmts, progress=False)
             wall = time.perf_counter() - t
-        extra = dict(res.estimates.extra, cpu_s=time.process_time() - cpu)
+        extra = dict(res.estimates.extra, cpu_s=time.process_time() - cpu,
+                     main_cpu_s=time.thread_time() - main)  # fmt: skip
         shutil.rmtree(run_out, ignore_errors=True)
         if best is None or wall < best[0]:
             best = (wall, res.estimates.n_frames, extra)
@@ -285,6 +292,7 @@ def bench_perceive(
     assert best is not None
     if stages is not None:
         best[2]["cpu_s_stages_run"] = extra_last["cpu_s"]
+        best[2]["main_cpu_s_stages_run"] = extra_last["main_cpu_s"]
     return best
 
 
@@ -335,6 +343,8 @@ def main() -> int:
                     help="the real hand detector in the main thread (default: a worker)")
     ap.add_argument("--decode-ahead", type=int, default=2,
                     help="frame pairs decoded ahead in a thread (0: in the loop)")
+    ap.add_argument("--code", type=Path, default=None,
+                    help="time the code of another checkout (its perception/, replay/)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="timed runs per configuration; the best wall time is reported")
     ap.add_argument("--lode-repeats", type=int, default=20)
@@ -350,7 +360,7 @@ def main() -> int:
         rec = args.recording or make(Path(tmp) / "ds", args.frames)
         have_weights = (ROOT / "perception" / "models" / "segmentation.pt").exists()
         dec, n = bench_decode(rec)
-        print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+        print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; code {CODE}")
         print(f"decode only (baseline)      : {n / dec:6.1f} pairs/s  "
               f"({dec / n * 1000:.1f} ms/pair)")  # fmt: skip
         weights = None if have_weights else str(untrained_segmenter(Path(tmp) / "seg.pt"))
@@ -390,11 +400,17 @@ def main() -> int:
                     print(f"    {'the rest (decoder threads, filters, ...)':50s}: "
                           f"{rest:6.1f} ms/pair CPU")  # fmt: skip
                     parts.append(f"rest {rest:.1f}")
+                    main_ms = extra["main_cpu_s_stages_run"] / n * 1000
+                    print(f"    {'main thread (all its stages)':50s}: {main_ms:6.1f} ms/pair CPU; "
+                          f"the other threads (hands, decode, log writers): "
+                          f"{extra['cpu_s_stages_run'] / n * 1000 - main_ms:.1f}")  # fmt: skip
+                    parts.append(f"main thread {main_ms:.1f}")
                     line += " | per-stage CPU ms/pair: " + ", ".join(parts)
                 summary.append(line)
     load1 = os.getloadavg()
     for line in summary:
         what = f"recording {args.recording}" if args.recording else f"{args.source} {W}x{H}"
+        what += "" if CODE == ROOT else f", code {CODE}"
         print(f"RESULT {what}, {n} pairs, hands {args.hands}"
               f"{' serial' if args.hands_serial else ''}, best of {args.repeat}: {line} "
               f"(load average {load0[0]:.1f} -> {load1[0]:.1f}, {os.cpu_count()} cores)")

@@ -155,3 +155,35 @@ def test_fine_box_is_the_box_of_the_full_frame_fine_mask() -> None:
             continue
         rows, cols = np.flatnonzero(fine.any(axis=1)), np.flatnonzero(fine.any(axis=0))
         np.testing.assert_array_equal(got, [cols[0], rows[0], cols[-1] + 1, rows[-1] + 1])
+
+
+def test_decoded_ahead_keeps_order_errors_and_stops_when_closed() -> None:
+    """Frames decoded in a worker thread come in order; an error of the decoder is raised
+    at its place; closing the consumer early stops the worker (and closes the decoder)."""
+    import threading
+
+    from perception.perceive import decoded_ahead
+    from replay.errors import InputError
+
+    def frames(n: int, fail_at: int | None = None, closed: list[bool] | None = None):  # type: ignore[no-untyped-def]
+        try:
+            for i in range(n):
+                if i == fail_at:
+                    raise InputError("broken video")
+                yield i
+        finally:
+            if closed is not None:
+                closed.append(True)
+
+    assert list(decoded_ahead(frames(50), 2)) == list(range(50))
+    got = []
+    with pytest.raises(InputError, match="broken video"):
+        for i in decoded_ahead(frames(10, fail_at=3), 2):
+            got.append(i)
+    assert got == [0, 1, 2]
+    closed: list[bool] = []
+    gen = decoded_ahead(frames(10_000, closed=closed), 2)
+    assert next(gen) == 0
+    gen.close()
+    assert closed == [True]
+    assert not [t for t in threading.enumerate() if t.name == "decode"]
