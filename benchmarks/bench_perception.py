@@ -18,7 +18,15 @@ calibrations), which has no keypoint files and no ground truth: ``--hands auto``
 runs the real hand detector on it, tracking the hands as on a real recording.
 
 With ``--stages`` the log-on tracker run also reports where the time goes per stage
-(wall time inside each stage's function, summed over the run).
+(wall time and thread CPU time inside each stage's function, summed over the run; the
+main thread's CPU; decoding). Each configuration is warmed up on two frames with the same
+log formats, timed ``--repeat`` times (best wall time), and summed up in one line::
+
+    RESULT real 1280x720, 60 pairs, hands auto, best of 3: tracker masks, log on:
+    N pairs/s wall (M ms/pair), C CPU ms/pair | per-stage CPU ms/pair: ... (load average ...)
+
+``--code DIR`` times another checkout's ``perception``/``replay`` with this benchmark
+(before/after comparisons on one machine state).
 
 Measured in one process (wall time, this machine):
 
