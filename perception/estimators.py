@@ -5,13 +5,15 @@
 - ``csv:FILE``: a CORSMAL challenge CSV (2020 or 2021–22 format,
   :mod:`perception.importers`): the container's dimensions, filling and mass from the
   CSV row of the recording, the per-frame hands and container trajectory from the vision
-  baseline (the CSVs hold no trajectories).
+  baseline (the CSVs hold no trajectories): perceived (and logged), or asked of
+  ``options.settings["vision_estimates"]`` (a function recording → the vision
+  baseline's estimates, as ``handover batch`` gives) when that is given.
 - ``oracle``: the recording's ground truth. A synthetic recording has it per frame
   (:class:`replay.estimator.OracleEstimator`: exact trajectories and properties); a real
   CCM recording (either layout) has only its annotation row, so there the oracle is the
   annotated properties (dimensions, capacity, filling, masses) over the vision baseline's
-  trajectories, as ``handover import-estimates oracle`` makes them
-  (``extra["trajectories"] == "vision"``).
+  trajectories (perceived, or from ``settings["vision_estimates"]`` as for ``csv``), as
+  ``handover import-estimates oracle`` makes them (``extra["trajectories"] == "vision"``).
 
 Light module: torch and the models load inside :meth:`VisionEstimator.estimate`.
 """
@@ -19,6 +21,7 @@ Light module: torch and the models load inside :meth:`VisionEstimator.estimate`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -72,12 +75,26 @@ def _num(x: float) -> float | None:
 class CsvEstimator:
     """A challenge CSV's properties on the vision baseline's trajectories."""
 
-    def __init__(self, path: Path, vision: VisionEstimator) -> None:
+    def __init__(self, path: Path, vision: VisionEstimator,
+                 vision_estimates: Callable[[str | Path], Estimates] | None = None,
+                 ) -> None:  # fmt: skip
         if not path.is_file():
             raise InputError(f"--estimator csv:{path}: CSV not found")
         self.path = path
         self.vision = vision
+        self.vision_estimates = vision_estimates
         self.source = f"csv:{path.stem}"
+
+    def _trajectories(self, recording: str | Path, recording_id: str,
+                      log: RunLog | None) -> Estimates:  # fmt: skip
+        """The vision baseline's estimates: from the given function, else perceived (logged)."""
+        if self.vision_estimates is None:
+            return self.vision.estimate(recording, log)
+        est = self.vision_estimates(recording)
+        if est.recording_id and est.recording_id != recording_id:
+            raise InputError(f"--estimator {self.source}: the vision estimates given are of "
+                             f"{est.recording_id}, not of {recording_id}")  # fmt: skip
+        return est
 
     def estimate(self, recording: str | Path, log: RunLog | None = None) -> Estimates:
         """Vision estimates of ``recording`` with the properties of its CSV row; the
@@ -86,7 +103,7 @@ class CsvEstimator:
         from perception.recording import open_recording
 
         rec = open_recording(recording)
-        est = import_csv(self.path, self.vision.estimate(recording, log),
+        est = import_csv(self.path, self._trajectories(recording, rec.recording_id, log),
                          rec.annotation)  # fmt: skip
         if log is not None:
             log.event("estimates_imported", frame=max(est.n_frames - 1, 0), stage="import",
@@ -100,8 +117,12 @@ def csv(argument: str | None, options: EstimatorOptions) -> Estimator:
     """Factory of ``csv:FILE``."""
     if not argument:
         raise InputError("--estimator csv: give the challenge CSV, csv:FILE")
+    given = options.settings.get("vision_estimates")
+    if given is not None and not callable(given):
+        raise TypeError(f"settings['vision_estimates'] is a {type(given).__name__}, "
+                        "not a function recording -> Estimates")  # fmt: skip
     return CsvEstimator(Path(argument), VisionEstimator(_perception_config(options),
-                                                        options.progress))  # fmt: skip
+                                                        options.progress), given)  # fmt: skip
 
 
 class OracleEstimator:
@@ -109,8 +130,11 @@ class OracleEstimator:
 
     source = "oracle"
 
-    def __init__(self, vision: VisionEstimator) -> None:
+    def __init__(self, vision: VisionEstimator,
+                 vision_estimates: Callable[[str | Path], Estimates] | None = None,
+                 ) -> None:  # fmt: skip
         self.vision = vision
+        self.vision_estimates = vision_estimates
 
     def estimate(self, recording: str | Path, log: RunLog | None = None) -> Estimates:
         """Exact estimates from per-frame ground truth when the recording has it; else the
@@ -129,8 +153,14 @@ class OracleEstimator:
             return GroundTruthOracle().estimate(recording, log)
         from perception.importers import import_oracle
 
-        est = import_oracle(self.vision.estimate(recording, log), ref.container_id,
-                            ref.annotation)  # fmt: skip
+        if self.vision_estimates is None:
+            trajectories = self.vision.estimate(recording, log)
+        else:
+            trajectories = self.vision_estimates(recording)
+            if trajectories.recording_id and trajectories.recording_id != ref.recording_id:
+                raise InputError(f"--estimator oracle: the vision estimates given are of "
+                                 f"{trajectories.recording_id}, not of {ref.recording_id}")
+        est = import_oracle(trajectories, ref.container_id, ref.annotation)
         est = dataclasses.replace(est, extra={**est.extra, "trajectories": "vision"})
         if log is not None:
             log.event("estimates_imported", frame=max(est.n_frames - 1, 0), stage="import",
@@ -144,4 +174,9 @@ def oracle(argument: str | None, options: EstimatorOptions) -> Estimator:
     """Factory of ``oracle`` (the vision baseline's options for real recordings)."""
     if argument is not None:
         raise InputError(f"--estimator oracle:{argument}: oracle takes no argument")
-    return OracleEstimator(VisionEstimator(_perception_config(options), options.progress))
+    given = options.settings.get("vision_estimates")
+    if given is not None and not callable(given):
+        raise TypeError(f"settings['vision_estimates'] is a {type(given).__name__}, "
+                        "not a function recording -> Estimates")  # fmt: skip
+    return OracleEstimator(VisionEstimator(_perception_config(options), options.progress),
+                           given)  # fmt: skip

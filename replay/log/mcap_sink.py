@@ -19,12 +19,15 @@ No wall clock is read, so the same inputs give the same bytes.
 from __future__ import annotations
 
 import base64
+import functools
 import math
 from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
-from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.CameraCalibration_pb2 import (
+    CameraCalibration as FoxgloveCameraCalibration,
+)
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.CompressedVideo_pb2 import CompressedVideo
@@ -50,6 +53,7 @@ from mcap.writer import CompressionType
 from mcap_protobuf.schema import build_file_descriptor_set
 
 from replay import schema
+from replay.calibration import CameraCalibration
 from replay.log import mcap_wire as wire
 from replay.log.encoding import dumps, entity_to_json, event_to_text
 from replay.log.keys import (
@@ -64,8 +68,9 @@ from replay.log.keys import (
     WORLD_FRAME,
     WORLD_FROM_CAMERA_KEY,
 )
+from replay.log.palette import ARM_COLOR, GRIPPER_COLOR, RGBA, color_of
 from replay.log.validate import image_format, nan_to_none
-from replay.schema import Calibration, Entity, Event, Kind, Mesh
+from replay.schema import Entity, Event, Kind, Mesh
 
 CHUNK_SIZE = 4 * 1024 * 1024
 LIGHT, BULK, HEAVY = 0, 1, 2
@@ -77,7 +82,8 @@ COMPRESSION_OF_GROUP = (CompressionType.LZ4, CompressionType.LZ4, CompressionTyp
 zstd, at ~1.7× the bytes of a small part of the file) and bulk arrays, none for
 already-encoded media."""
 GROUP_OF_KIND = {Kind.VIDEO: HEAVY, Kind.IMAGE: HEAVY, Kind.POINTS3D: BULK, Kind.KEYPOINTS3D: BULK,
-                 Kind.POINTS2D: BULK, Kind.POLYGON2D: BULK, Kind.POSES: BULK, Kind.MESH: BULK}
+                 Kind.POINTS2D: BULK, Kind.POLYGON2D: BULK, Kind.POSES: BULK, Kind.MESH: BULK,
+                 Kind.BOXES3D: BULK}
 
 PROTO_OF_KIND: dict[Kind, Any] = {
     Kind.POINTS3D: PointCloud,
@@ -87,8 +93,9 @@ PROTO_OF_KIND: dict[Kind, Any] = {
     Kind.POLYGON2D: ImageAnnotations,
     Kind.POSE: FrameTransform,
     Kind.POSES: FrameTransforms,
+    Kind.BOXES3D: SceneUpdate,
     Kind.MESH: SceneUpdate,
-    Kind.CALIBRATION: CameraCalibration,
+    Kind.CALIBRATION: FoxgloveCameraCalibration,
     Kind.VIDEO: CompressedVideo,
     Kind.IMAGE: CompressedImage,
     Kind.TEXT: Log,
@@ -101,35 +108,20 @@ _XYZ_FIELDS = [
 ]
 
 
-RGBA = tuple[float, float, float, float]
-COLORS: tuple[tuple[str, RGBA], ...] = (
-    ("/gt/jug/", (1.0, 0.2, 0.8, 1.0)),          # ground-truth jug: magenta
-    ("/gt/container/", (0.0, 0.8, 1.0, 1.0)),    # ground-truth container: cyan
-    ("/gt/hands/", (0.9, 0.9, 0.9, 1.0)),        # ground-truth hands: white
-    ("/container/", (0.1, 0.9, 0.2, 1.0)),       # tracked container (mask, box): green
-    ("keypoints_raw", (1.0, 0.6, 0.1, 1.0)),     # triangulated hands: orange
-    ("/sim/hands/", (0.3, 0.5, 1.0, 1.0)),       # the simulated hands: blue
-    ("/sim/container/", (0.6, 0.8, 1.0, 0.7)),   # simulated container mesh: light blue
-    ("/perception/container/", (0.1, 0.9, 0.2, 0.7)),  # LoDE mesh: green
-    ("/hands/", (1.0, 0.85, 0.1, 1.0)),          # filtered / 2D hand keypoints: yellow
-)
-"""Foxglove colour (r, g, b, a in 0..1) of an entity: the first pattern its path contains."""
-DEFAULT_COLOR: RGBA = (0.8, 0.8, 0.8, 1.0)
-ARM_COLOR: RGBA = (0.62, 0.66, 0.72, 1.0)
-GRIPPER_COLOR: RGBA = (0.25, 0.25, 0.3, 1.0)
 ROBOT_SCENE_SUFFIX = "/scene"
 """Companion topic of ROBOT_LINKS: one SceneUpdate (at t = 0) of a cube per link, each
 frame-locked to its link's frame, so Foxglove's 3D panel moves the boxes with the link
 FrameTransforms (readers skip companion channels)."""
 
 
-def color_of(path: str) -> RGBA:
-    """The colour an entity is drawn with in Foxglove (see :data:`COLORS`)."""
-    return next((c for key, c in COLORS if key in path), DEFAULT_COLOR)
-
-
 def _color_bytes(rgba: RGBA) -> bytes:
     return b"".join(wire.double(i + 1, v) for i, v in enumerate(rgba))
+
+
+@functools.lru_cache(maxsize=256)
+def _path_color_bytes(path: str) -> bytes:
+    """The ``foxglove.Color`` payload of an entity's colour (once per path)."""
+    return _color_bytes(color_of(path))
 
 
 _Pending = tuple[int, int, int, Entity | None, object]
@@ -190,16 +182,19 @@ class McapSink:
 
     wall_clock_flush = False  # chunks cut at sim-time marks: the bytes depend on the rows only
 
-    def __init__(self, path: Path, header: dict[str, str], writer: Any = None) -> None:
+    def __init__(self, path: Path, header: dict[str, str], writer: Any = None,
+                 mirror: Any = None) -> None:  # fmt: skip
         """``writer`` replaces the file's :class:`~replay.log.mcap_wire.FastWriter` (a live
-        sink passes one with the same methods that publishes each message instead)."""
+        sink passes one with the same methods that publishes each message instead);
+        ``mirror`` (such a writer) gets every record the file gets as well: a live
+        Foxglove server fed from the file's own encoding, each message encoded once."""
         self.path = path
         self._file: IO[bytes] | None = None
         if writer is None:
             self._file = open(path, "wb")  # noqa: SIM115 - closed in close()
             writer = wire.FastWriter(self._file, chunk_size=CHUNK_SIZE,
                                      compression=CompressionType.ZSTD, enable_data_crcs=True)
-        self._writer = writer
+        self._writer = writer if mirror is None else _Tee(writer, mirror)
         self._writer.start(profile="", library="handover-replay")
         self._writer.add_metadata(MCAP_METADATA_NAME, header)
         self._schemas: dict[str, int] = {}
@@ -251,7 +246,7 @@ class McapSink:
             return
         extra: dict[str, str] | None = None
         if entity.kind is Kind.CALIBRATION:
-            assert isinstance(value, Calibration)
+            assert isinstance(value, CameraCalibration)
             w = np.asarray(value.world_from_camera)
             extra = {WORLD_FROM_CAMERA_KEY: dumps(w.tolist())}
             self._companion_transform(entity, w)
@@ -372,6 +367,8 @@ class McapSink:
             return wire.frame_transforms(t_ns, WORLD_FRAME, children, arr)
         if kind is Kind.KEYPOINTS3D:
             return _keypoints3d(path, t_ns, np.asarray(value))
+        if kind is Kind.BOXES3D:
+            return _boxes3d(path, t_ns, np.asarray(value))
         if kind is Kind.POINTS2D:
             return _points2d(path, t_ns, np.asarray(value))
         if kind is Kind.RECORD:
@@ -396,10 +393,10 @@ class McapSink:
             msg = CompressedImage(timestamp=stamp, frame_id=path.rsplit("/", 1)[0],
                                   data=value, format=image_format(value) or "jpeg")  # fmt: skip
         elif kind is Kind.CALIBRATION:
-            assert isinstance(value, Calibration)
+            assert isinstance(value, CameraCalibration)
             k = np.asarray(value.k)
             p = np.hstack([k, np.zeros((3, 1))])
-            msg = CameraCalibration(
+            msg = FoxgloveCameraCalibration(
                 timestamp=stamp, frame_id=path, width=value.width_px, height=value.height_px,
                 distortion_model="plumb_bob", D=[0.0] * 5, K=k.reshape(-1).tolist(),
                 R=np.eye(3).reshape(-1).tolist(), P=p.reshape(-1).tolist(),
@@ -420,6 +417,68 @@ class McapSink:
             msg = _encode_array(entity, stamp, np.asarray(value))
         data: bytes = msg.SerializeToString()
         return data
+
+
+def _boxes3d(path: str, t_ns: int, arr: np.ndarray) -> bytes:
+    """SceneUpdate: one entity with a cube per box row (rows with NaN are not drawn), in the
+    entity's colour, the exact (N, 10) array in the entity's metadata."""
+    shown = arr if math.isfinite(arr.sum()) else arr[np.isfinite(arr).all(axis=1)]
+    entity = (wire.field(1, wire.timestamp(t_ns)) + wire.field(2, frame_id_of(path).encode())
+              + wire.field(3, path.encode()) + b"\x28\x01" + wire.field(6, _values_kv(arr))
+              + wire.repeated_cubes(8, shown, _path_color_bytes(path)))  # fmt: skip
+    return wire.field(2, entity)
+
+
+class _Tee:
+    """The writer interface of :class:`McapSink` over two writers: every schema, channel
+    and message goes to both (ids are the first's; the second's are mapped)."""
+
+    def __init__(self, first: Any, second: Any) -> None:
+        self._first, self._second = first, second
+        self._schema_ids: dict[int, int] = {}
+        self._channel_ids: dict[int, int] = {}
+        self._add_second = second.add_message_fast
+
+    def start(self, profile: str, library: str) -> None:
+        """Start both."""
+        self._first.start(profile=profile, library=library)
+        self._second.start(profile=profile, library=library)
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A metadata record in both."""
+        self._first.add_metadata(name, data)
+        self._second.add_metadata(name, data)
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        """Register in both; the first's id."""
+        sid: int = self._first.register_schema(name, encoding, data)
+        self._schema_ids[sid] = self._second.register_schema(name, encoding, data)
+        return sid
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: dict[str, str]) -> int:  # fmt: skip
+        """Register in both; the first's id."""
+        cid: int = self._first.register_channel(topic, message_encoding, schema_id, metadata)
+        self._channel_ids[cid] = self._second.register_channel(
+            topic, message_encoding, self._schema_ids[schema_id], metadata)  # fmt: skip
+        return cid
+
+    def add_message_fast(self, channel_id: int, t_ns: int, data: bytes, sequence: int) -> None:
+        """One message to both."""
+        self._first.add_message_fast(channel_id, t_ns, data, sequence)
+        self._add_second(self._channel_ids[channel_id], t_ns, data, sequence)
+
+    def end_chunk(self, compression: Any) -> None:
+        """End the chunk in both."""
+        self._first.end_chunk(compression)
+        self._second.end_chunk(compression)
+
+    def finish(self) -> None:
+        """Finish the first (the file's footer), then the second, even if the first fails."""
+        try:
+            self._first.finish()
+        finally:
+            self._second.finish()
 
 
 def _values_kv(arr: np.ndarray) -> bytes:

@@ -12,9 +12,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from replay import schema
-from replay.episode import Channel
 from replay.errors import LogReadError
 from replay.log.validate import is_fixed_shape, row_shape
+from replay.log_contents import Channel
 from replay.schema import HEAVY_KINDS, Entity, Kind, Timeline
 
 
@@ -74,7 +74,7 @@ def build_channel(entity: Entity, rows: Rows, info: Mapping[str, str] | None = N
     idx = np.lexsort((order, times))
     stack = entity.kind in (Kind.VECTOR, Kind.POSE, Kind.BOX2D) or (
         entity.kind in (Kind.POINTS3D, Kind.KEYPOINTS3D, Kind.POINTS2D, Kind.POLYGON2D,
-                        Kind.POSES) and is_fixed_shape(entity)
+                        Kind.POSES, Kind.BOXES3D) and is_fixed_shape(entity)
     )  # fmt: skip
     values: Any
     if stack and None in row_shape(entity):  # a VECTOR without field names: any length

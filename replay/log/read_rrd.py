@@ -24,12 +24,12 @@ import pyarrow as pa
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from replay.episode import Channel, Episode
 from replay.errors import LogReadError
 from replay.log.encoding import entity_from_json, event_from_text, value_from_json
 from replay.log.keys import ENTITY_COMPONENT, JSON_COMPONENT, VALUES_COMPONENT
 from replay.log.read_common import Rows, build_channel, check_header, read_hint, select
 from replay.log.rrd_framing import complete_prefix
+from replay.log_contents import Channel, Episode
 from replay.schema import HEAVY_KINDS, META_RUN, Entity, Kind, Timeline
 
 _ROW_ID = "rerun.controls.RowId"
@@ -287,6 +287,6 @@ def _decode(entity: Entity, rb: pa.RecordBatch) -> tuple[Any, np.ndarray | None]
             return flat[offsets[0] : offsets[-1]].reshape(n, width), None
         return [flat[a:b].copy() for a, b in zip(offsets[:-1], offsets[1:], strict=True)
                 if b > a], keep  # fmt: skip
-    cols = {Kind.POLYGON2D: 2, Kind.POSES: 7}.get(kind, 3)
+    cols = {Kind.POLYGON2D: 2, Kind.POSES: 7, Kind.BOXES3D: 10}.get(kind, 3)
     return [flat[a:b].reshape(-1, cols).copy()
             for a, b in zip(offsets[:-1].tolist(), offsets[1:].tolist(), strict=True)], None
