@@ -8,6 +8,12 @@
   baseline (the CSVs hold no trajectories): perceived (and logged), or asked of
   ``options.settings["vision_estimates"]`` (a function recording → the vision
   baseline's estimates, as ``handover batch`` gives) when that is given.
+- ``oracle``: the recording's ground truth. A synthetic recording has it per frame
+  (:class:`replay.estimator.OracleEstimator`: exact trajectories and properties); a real
+  CCM recording (either layout) has only its annotation row, so there the oracle is the
+  annotated properties (dimensions, capacity, filling, masses) over the vision baseline's
+  trajectories (perceived, or from ``settings["vision_estimates"]`` as for ``csv``), as
+  ``handover import-estimates oracle`` makes them (``extra["trajectories"] == "vision"``).
 
 Light module: torch and the models load inside :meth:`VisionEstimator.estimate`.
 """
@@ -117,3 +123,60 @@ def csv(argument: str | None, options: EstimatorOptions) -> Estimator:
                         "not a function recording -> Estimates")  # fmt: skip
     return CsvEstimator(Path(argument), VisionEstimator(_perception_config(options),
                                                         options.progress), given)  # fmt: skip
+
+
+class OracleEstimator:
+    """The oracle on a recording of either kind (see the module docstring)."""
+
+    source = "oracle"
+
+    def __init__(self, vision: VisionEstimator,
+                 vision_estimates: Callable[[str | Path], Estimates] | None = None,
+                 ) -> None:  # fmt: skip
+        self.vision = vision
+        self.vision_estimates = vision_estimates
+
+    def estimate(self, recording: str | Path, log: RunLog | None = None) -> Estimates:
+        """Exact estimates from per-frame ground truth when the recording has it; else the
+        annotated properties over the vision baseline's trajectories (perception logged
+        into ``log``, the imported values as an ``estimates_imported`` event)."""
+        import dataclasses
+
+        from replay.dataset import locate_recording
+        from replay.estimator import OracleEstimator as GroundTruthOracle
+
+        ref = locate_recording(recording)
+        if ref.annotation is None:
+            raise InputError(f"{ref.annotation_source}: no annotation row for "
+                             f"{ref.recording_id}; the oracle needs it")  # fmt: skip
+        if ref.ground_truth.exists():
+            return GroundTruthOracle().estimate(recording, log)
+        from perception.importers import import_oracle
+
+        if self.vision_estimates is None:
+            trajectories = self.vision.estimate(recording, log)
+        else:
+            trajectories = self.vision_estimates(recording)
+            if trajectories.recording_id and trajectories.recording_id != ref.recording_id:
+                raise InputError(f"--estimator oracle: the vision estimates given are of "
+                                 f"{trajectories.recording_id}, not of {ref.recording_id}")
+        est = import_oracle(trajectories, ref.container_id, ref.annotation)
+        est = dataclasses.replace(est, extra={**est.extra, "trajectories": "vision"})
+        if log is not None:
+            log.event("estimates_imported", frame=max(est.n_frames - 1, 0), stage="import",
+                      source=est.source, trajectories="vision", filling=est.filling_class,
+                      width_max_m=_num(est.width_max_m), height_m=_num(est.height_m),
+                      volume_ml=_num(est.volume_ml), mass_kg=_num(est.mass_kg))  # fmt: skip
+        return est
+
+
+def oracle(argument: str | None, options: EstimatorOptions) -> Estimator:
+    """Factory of ``oracle`` (the vision baseline's options for real recordings)."""
+    if argument is not None:
+        raise InputError(f"--estimator oracle:{argument}: oracle takes no argument")
+    given = options.settings.get("vision_estimates")
+    if given is not None and not callable(given):
+        raise TypeError(f"settings['vision_estimates'] is a {type(given).__name__}, "
+                        "not a function recording -> Estimates")  # fmt: skip
+    return OracleEstimator(VisionEstimator(_perception_config(options), options.progress),
+                           given)  # fmt: skip
