@@ -9,11 +9,14 @@ processes' load) and wall seconds of:
   logging) — the cost of the original run;
 * ``branch`` at the grasp frame (the first frame of the ``grasp`` phase) with
   ``--set gain=0.4`` (a controller change), target ≤ 1 s of work;
+* the same branch with ``log_prefix=True`` (the prefix measured and logged as in the
+  parent run: what a branch cost before the prefix was carried);
 * a sweep of ``--sweep-values`` values of ``gain`` at the grasp frame with 2 worker
   processes (wall; its workers' CPU is not in this process's CPU time), target ≤ 10 s.
 
-A branch re-runs the prefix (the loop is causal and deterministic, so frames before K
-come out identical) rather than restoring a snapshot; the table says what that costs.
+A branch re-runs the prefix without logging it (the loop is causal and deterministic, so
+frames before K come out identical; only what the controller reads is measured) and
+carries the parent's rows of the prefix into its log (``replay.carry``).
 """
 
 from __future__ import annotations
@@ -58,18 +61,21 @@ def main() -> None:
               for i in range(args.sweep_values)]  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        rows: dict[str, list[tuple[float, float]]] = {"resimulate": [], "branch": [], "sweep": []}
+        rows: dict[str, list[tuple[float, float]]] = {"resimulate": [], "branch": [],
+                                                      "logged": [], "sweep": []}  # fmt: skip
+        change = BranchChanges(parameters=(("gain", 0.4),))
         for i in range(args.repeat):
             rows["resimulate"].append(timed(resimulate, GOLDEN, root / f"re{i}"))
-            rows["branch"].append(timed(branch, GOLDEN, k,
-                                        BranchChanges(parameters=(("gain", 0.4),)),
-                                        root / f"br{i}"))  # fmt: skip
+            rows["branch"].append(timed(branch, GOLDEN, k, change, root / f"br{i}"))
+            rows["logged"].append(timed(lambda *a: branch(*a, log_prefix=True), GOLDEN, k,
+                                        change, root / f"bl{i}"))  # fmt: skip
             rows["sweep"].append(timed(sweep, GOLDEN, k, "gain", values, root / f"sw{i}", 2))
     base_cpu = min(c for c, _ in rows["resimulate"])
     print(f"demo golden, grasp frame K = {k}; best of {args.repeat}")
     print(f"{'':<28} {'CPU s':>7} {'wall s':>7} {'CPU / baseline':>15}")
     for name, label in (("resimulate", "resimulate (baseline)"),
                         ("branch", "branch at K, gain=0.4"),
+                        ("logged", "  same, prefix logged"),
                         ("sweep", f"sweep {len(values)} values, 2 workers")):  # fmt: skip
         cpu = min(c for c, _ in rows[name])
         wall = min(w for _, w in rows[name])

@@ -457,6 +457,11 @@ SIM_INPUTS: tuple[Entity, ...] = (
 again. Every other ``sim/``, ``robot/``, ``world/sim/`` entity, ``scores`` and ``events``
 are its outputs (:data:`SIM_OUTPUT_PREFIXES`)."""
 SIM_OUTPUT_PREFIXES: tuple[str, ...] = ("sim/", "robot/", "world/sim/", "scores", "events")
+SIM_EVENT_NAMES: frozenset[str] = frozenset({
+    "phase", "no_safe_region", "target_switch", "grasp", "release_constraint", "slip", "drop",
+    "tip_over", "delivered", "hand_contact", "ik_residual", "outcome", "error"})  # fmt: skip
+"""Names of the :data:`EVENTS` the simulator logs (perception's events of the same name,
+``phase``, carry a ``stage``; ``replay.carry.is_sim_event``)."""
 
 
 @dataclasses.dataclass(frozen=True)

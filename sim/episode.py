@@ -26,6 +26,8 @@ import pybullet as p
 from numpy.typing import NDArray
 
 from replay import schema
+from replay.carry import carry_rows
+from replay.episode import Episode
 from replay.episode_scores import Measurements, scores_from_measurements
 from replay.errors import InputError
 from replay.estimates import Estimates
@@ -36,9 +38,9 @@ from sim.approach import approach_target
 from sim.container_body import ContainerBody, convex_parts, create_container_body, mesh_from_points
 from sim.controller import tcp_velocity
 from sim.effort import FORCE_PER_EFFORT_N, EffortModel, load_effort_model
-from sim.episode_log import FrameLogger, log_inputs
+from sim.episode_log import EpisodeLog, FrameLogger, PrefixLog, log_inputs
 from sim.episode_state import EpisodeConfig, EpisodeResult, State, config_record
-from sim.hand_body import HandBody
+from sim.hand_body import HandBody, bone_poses
 from sim.person import PersonTrack, person_track
 from sim.portable_linalg import matmul
 from sim.scene import (
@@ -51,8 +53,22 @@ from sim.scene import (
 )  # fmt: skip
 
 FloatArray = NDArray[np.float64]
-__all__ = ["EpisodeConfig", "EpisodeResult", "run_episode"]
+__all__ = ["BranchPoint", "EpisodeConfig", "EpisodeResult", "run_episode"]
 SPF = schema.STEPS_PER_FRAME
+
+
+@dataclasses.dataclass(frozen=True)
+class BranchPoint:
+    """Where a what-if branch leaves its parent run: from video frame ``frame`` on, the
+    episode runs with ``config``. With the ``parent`` log read back, the frames before
+    ``frame`` are re-run without logging (:class:`sim.episode_log.PrefixLog`) and the
+    parent's own rows of them are carried into the log instead (``replay.carry``): the
+    prefix's physics and control are the parent's, at a fraction of the cost. Without it
+    the prefix is measured and logged like any run."""
+
+    frame: int
+    config: EpisodeConfig
+    parent: Episode | None = None
 
 
 def _finish(
@@ -87,11 +103,11 @@ def _finish(
 
 def run_episode(
     est: Estimates, true_mass_kg: float, cfg: EpisodeConfig, log: RunLog,
-    switch: tuple[int, EpisodeConfig] | None = None,
+    branch: BranchPoint | None = None,
 ) -> EpisodeResult:  # fmt: skip
     """Simulate one handover from ``est`` with a container of true mass ``true_mass_kg`` (kg),
     logging to ``log``. Bad estimates end in a named outcome, never an exception.
-    ``switch=(K, cfg2)`` runs with ``cfg2`` from frame K on (a what-if branch)."""
+    ``branch`` (:class:`BranchPoint`) runs a what-if branch of a logged run."""
     st = State()
     log_inputs(log, est, config_record(cfg))
     log.log_static(schema.MASSES, [float(est.mass_kg), float(true_mass_kg)])
@@ -109,6 +125,8 @@ def run_episode(
         except InputError as exc:
             problem = str(exc)
     if problem or mesh is None:
+        if branch is not None and branch.parent is not None:
+            carry_rows(log, branch.parent, {})
         log.event("error", step=0, level="error", message=problem)
         st.events.append("error")
         st.outcome = "invalid_estimates"
@@ -116,7 +134,7 @@ def run_episode(
     log.log_static(schema.SIM_CONTAINER_MESH, schema.Mesh(mesh.vertices, mesh.faces))
     scene = build_scene(SceneConfig(solver_iterations=cfg.solver_iterations), cfg.cache_dir)
     try:
-        return _simulate(scene, est, track, mesh, true_mass_kg, cfg, log, st, switch)
+        return _simulate(scene, est, track, mesh, true_mass_kg, cfg, log, st, branch)
     finally:
         scene.close()
 
@@ -135,8 +153,7 @@ def _invalid_reason(est: Estimates, track: PersonTrack, true_mass: float) -> str
 
 def _simulate(
     scene: Scene, est: Estimates, track: PersonTrack, mesh: object, true_mass: float,
-    cfg: EpisodeConfig, log: RunLog, st: State,
-    switch: tuple[int, EpisodeConfig] | None = None,
+    cfg: EpisodeConfig, log: RunLog, st: State, branch: BranchPoint | None = None,
 ) -> EpisodeResult:  # fmt: skip
     client = scene.client
     parts = convex_parts(mesh, cfg.cache_dir)  # type: ignore[arg-type]
@@ -160,8 +177,12 @@ def _simulate(
                                         collision_mask=G_ROBOT, visual=False))  # fmt: skip
         else:
             hands.append(None)
+    bones = [bone_poses(track.hands_m[:, side])[:2] for side in range(2)]  # every frame at once
     model = load_effort_model(cfg.effort_model_path)
-    flog = FrameLogger(log, scene, body, hands, model, true_mass)
+    elog: EpisodeLog = log
+    if branch is not None and branch.parent is not None:
+        elog = PrefixLog(log, branch.parent)  # the prefix: counted; the parent's rows written
+    flog = FrameLogger(elog, scene, body, hands, model, true_mass)
     q_cmd = scene.joint_angles()
     base = np.asarray(scene.config.robot_base_m)
     shoulder = base + [0.0, 0.0, rm.UR5_DH[0][0]]
@@ -172,8 +193,10 @@ def _simulate(
     max_frames = track.n_frames + int(budget_s * schema.FRAME_RATE_HZ)
     flog.phase(st.step, st.phase)
     while frame < max_frames and st.phase != "done":
-        if switch is not None and frame == switch[0]:
-            cfg = switch[1]
+        if branch is not None and frame == branch.frame:
+            cfg = branch.config
+            if isinstance(elog, PrefixLog):
+                elog.go_live()
         pf = min(frame, track.n_frames - 1)
         t, quat = track.centroid_m[pf], track.orientation_xyzw[pf]
         if st.phase == "approach":
@@ -183,7 +206,7 @@ def _simulate(
             )  # fmt: skip
         for side, hand in enumerate(hands):
             if hand is not None:
-                hand.pose(track.hands_m[pf, side])
+                hand.pose(track.hands_m[pf, side], (bones[side][0][pf], bones[side][1][pf]))
         flog.log_hands(frame, track.hands_m[pf])
         tcp, _ = scene.tcp_pose()
         target = tcp
@@ -218,6 +241,8 @@ def _simulate(
         if st.contact_stop:  # pressing on the table: command where the arm is, not deeper
             q_cmd, st.contact_stop = scene.joint_angles(), False
             st.velocity_m_s = np.zeros(3)
+    if isinstance(elog, PrefixLog):
+        elog.go_live()  # the run ended before the branch point (not for a branch of this run)
     if st.phase not in ("approach", "done") and math.isnan(st.delivery_distance_m):
         # ran out of time after the grasp: measure where the container is now
         _measure_delivery(st, scene, cfg, body, flog, q_min_bottom)

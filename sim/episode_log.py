@@ -14,17 +14,20 @@ During grasp and hold the forces and gripper are logged every physics step.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from replay import schema
+from replay.carry import carry_rows
+from replay.episode import Episode
 from replay.estimates import Estimates
 from replay.log import RunLog
 from sim import robot_model as rm
 from sim.container_body import ContainerBody
 from sim.effort import EffortModel
-from sim.hand_body import HandBody
+from sim.hand_body import HandBody, same_values
 from sim.safe_region import SafeRegion
 from sim.scene import CLOSEST_QUERY_M, Scene
 
@@ -34,12 +37,84 @@ _OFFSETS = np.array([b.offset_m for b in _BOXES], dtype=np.float64)
 _HAND_KP = [schema.entity(schema.SIM_HAND_KEYPOINTS, side=s) for s in schema.SIDES]
 
 
+class PrefixLog:
+    """The log of a branch while it re-runs its parent's prefix (the frames before K).
+
+    While :attr:`quiet`, rows are counted per entity, never measured nor written (the
+    :class:`FrameLogger` skips the measurements only the log needs, and reads the ones the
+    run's scores need from the ``parent``'s rows, :meth:`parent_row`); :meth:`go_live`
+    writes the parent's own first rows of each entity in their place
+    (``replay.carry.carry_rows``), and from then on every row goes to ``log``. Static rows
+    always go to ``log``. Each entity's rows must come in time order (checked): then the
+    parent's first n rows are the ones the prefix would have written.
+    """
+
+    def __init__(self, log: RunLog, parent: Episode) -> None:
+        self.run_log = log
+        self.parent = parent
+        self.quiet = True
+        self.counts: dict[str, int] = {}
+        self._last_ns: dict[str, int] = {}
+
+    def parent_row(self, entity: schema.Entity) -> object:
+        """The parent's row of ``entity`` that the prefix's next row of it would be."""
+        ch = self.parent.require(entity, "a branch")
+        n = self.counts.get(entity.path, 0)
+        if n >= len(ch):
+            raise RuntimeError(f"{self.parent.path}: {entity.path} has {len(ch)} rows, the "
+                               "branch's prefix needs more; the log is not this simulator's")
+        return ch.values[n]
+
+    def count(self, entity: schema.Entity, *, frame: int | None = None,
+              step: int | None = None) -> None:  # fmt: skip
+        """Count one row of ``entity`` at ``frame`` (FRAME) or physics ``step`` (SIM_TIME)."""
+        path = entity.path
+        t_ns = schema.frame_to_ns(int(frame)) if frame is not None else schema.step_to_ns(
+            int(step or 0))
+        if t_ns < self._last_ns.get(path, 0):
+            raise RuntimeError(f"{path}: rows out of time order; a branch cannot carry them")
+        self._last_ns[path] = t_ns
+        self.counts[path] = self.counts.get(path, 0) + 1
+
+    def log(self, entity: schema.Entity, value: object, *, frame: int | None = None,
+            step: int | None = None) -> None:  # fmt: skip
+        """:meth:`RunLog.log` once live; counted while quiet."""
+        if self.quiet:
+            self.count(entity, frame=frame, step=step)
+        else:
+            self.run_log.log(entity, value, frame=frame, step=step)
+
+    def log_static(self, entity: schema.Entity, value: object) -> None:
+        """:meth:`RunLog.log_static` (always written)."""
+        self.run_log.log_static(entity, value)
+
+    def event(self, name: str, *, step: int | None = None, frame: int | None = None,
+              level: str = "info", **detail: object) -> None:  # fmt: skip
+        """:meth:`RunLog.event` once live; counted while quiet."""
+        if self.quiet:
+            self.count(schema.EVENTS, step=step if step is not None else
+                       int(frame or 0) * schema.STEPS_PER_FRAME)  # fmt: skip
+        else:
+            self.run_log.event(name, step=step, frame=frame, level=level, **detail)
+
+    def go_live(self) -> None:
+        """Write the parent's rows of the prefix (once), then write every row from now on."""
+        if self.quiet:
+            carry_rows(self.run_log, self.parent, self.counts)
+            self.quiet = False
+
+
+EpisodeLog = RunLog | PrefixLog
+"""Where an episode logs: a :class:`RunLog`, or a :class:`PrefixLog` while a branch re-runs
+its parent's prefix."""
+
+
 class FrameLogger:
     """Measures and logs the scene; remembers the closest robot–hand distance seen."""
 
     def __init__(
-        self, log: RunLog, scene: Scene, body: ContainerBody, hands: list[HandBody | None],
-        effort_model: EffortModel, true_mass_kg: float,
+        self, log: EpisodeLog, scene: Scene, body: ContainerBody,
+        hands: list[HandBody | None], effort_model: EffortModel, true_mass_kg: float,
     ) -> None:  # fmt: skip
         self.log = log
         self.scene = scene
@@ -60,6 +135,12 @@ class FrameLogger:
         self._last_hands: list[FloatArray | None] = [None, None]
         self._last_region: FloatArray | None = None
 
+    @property
+    def quiet(self) -> bool:
+        """True while a branch re-runs its prefix: measure only what the controller reads."""
+        log = self.log
+        return isinstance(log, PrefixLog) and log.quiet
+
     def phase(self, step: int, name: str) -> None:
         """Log a phase change (PHASE entity and a ``phase`` event)."""
         self.phase_step = step
@@ -70,7 +151,7 @@ class FrameLogger:
         """Log the keypoints (2, 21, 3) the simulated hands are posed from (on change)."""
         for side in range(2):
             last = self._last_hands[side]
-            if last is not None and np.array_equal(last, hands_m[side], equal_nan=True):
+            if last is not None and same_values(np.asarray(hands_m[side], np.float64), last):
                 continue  # unchanged (held): the viewer keeps showing the latest row
             self._last_hands[side] = np.array(hands_m[side], dtype=np.float64)
             self.log.log(_HAND_KP[side], hands_m[side], frame=frame)
@@ -87,6 +168,16 @@ class FrameLogger:
             frame=frame,
         )  # fmt: skip
         self.log.log(schema.GRASP_TARGET, region.target_m.reshape(1, 3), frame=frame)
+
+    def _log_measured(self, entity: schema.Entity, measure: Callable[[], object],
+                      step: int) -> None:  # fmt: skip
+        """Log ``measure()`` at ``step``; while :attr:`quiet` only count the row (the
+        measurement is for the log alone)."""
+        log = self.log
+        if isinstance(log, PrefixLog) and log.quiet:
+            log.count(entity, step=step)
+        else:
+            log.log(entity, measure(), step=step)
 
     def _forces(self) -> list[float]:
         """CONTACT_FORCES row; also keeps the per-link table/hand forces of the same query."""
@@ -118,8 +209,8 @@ class FrameLogger:
         """Per-step log of contact forces and the gripper (grasp and hold phases)."""
         self.commanded_width, self.effort = commanded_width_m, effort
         self._log_forces(step)
-        self.log.log(
-            schema.GRIPPER, [self.scene.gripper_width(), commanded_width_m, effort], step=step
+        self._log_measured(
+            schema.GRIPPER, lambda: [self.scene.gripper_width(), commanded_width_m, effort], step
         )
         self._last_force_step = step
 
@@ -136,19 +227,24 @@ class FrameLogger:
             return
         self._last_state_step = step
         sc = self.scene
-        self.log.log(schema.ROBOT_JOINTS, sc.joint_angles(), step=step)
-        self.log.log(schema.ROBOT_LINKS, sc.link_poses(), step=step)  # link frames
+        self._log_measured(schema.ROBOT_JOINTS, sc.joint_angles, step)
+        self._log_measured(schema.ROBOT_LINKS, sc.link_poses, step)  # link frames
         if step != self._last_force_step:
-            self._log_forces(step)
-            self.log.log(
-                schema.GRIPPER, [sc.gripper_width(), self.commanded_width, self.effort], step=step
-            )
-        dist = self.distances()
+            self._log_forces(step)  # measured even while quiet: the controller reads them
+            self._log_measured(
+                schema.GRIPPER, lambda: [sc.gripper_width(), self.commanded_width, self.effort],
+                step,
+            )  # fmt: skip
+        log = self.log
+        if isinstance(log, PrefixLog) and log.quiet:  # the parent measured the same
+            dist = [float(v) for v in np.asarray(log.parent_row(schema.HAND_DISTANCE))]
+        else:
+            dist = self.distances()
         self.min_distance_now = dist[2]
         self.min_distance = min(self.min_distance, dist[2])
         self.log.log(schema.HAND_DISTANCE, dist, step=step)
-        centroid, quat = self.body.centroid_pose()
-        self.log.log(schema.SIM_CONTAINER_POSE, np.concatenate([centroid, quat]), step=step)
+        self._log_measured(schema.SIM_CONTAINER_POSE,
+                           lambda: np.concatenate(self.body.centroid_pose()), step)  # fmt: skip
 
     def tool_lowest_z(self) -> float:
         """Lowest world z of the links that move with the tool (the wrist's last two links,

@@ -43,23 +43,30 @@ _BONE_A = np.array([a for a, _ in HAND_SKELETON])
 _BONE_B = np.array([b for _, b in HAND_SKELETON])
 
 
+def same_values(a: FloatArray, b: FloatArray) -> bool:
+    """``np.array_equal(a, b, equal_nan=True)`` for float64 arrays of one shape, with a fast
+    path for identical bytes (a held pose: the common case)."""
+    return a.tobytes() == b.tobytes() or bool(np.array_equal(a, b, equal_nan=True))
+
+
 def bone_poses(keypoints_m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Per bone of HAND_SKELETON: midpoint (B, 3) m, quaternion xyzw (B, 4) with +z along the
-    bone, and length (B,) m. Bones with a NaN end get NaN rows."""
+    bone, and length (B,) m. Bones with a NaN end get NaN rows. Keypoints (..., 21, 3) of
+    several frames give (..., B, ·) at once, each frame's rows the same to the last bit."""
     kp = np.asarray(keypoints_m, dtype=np.float64)
-    va, vb = kp[_BONE_A], kp[_BONE_B]
+    va, vb = kp[..., _BONE_A, :], kp[..., _BONE_B, :]
     seg = vb - va
-    length = np.sqrt(np.einsum("ij,ij->i", seg, seg))
+    length = np.sqrt(np.einsum("...ij,...ij->...i", seg, seg))
     mid = 0.5 * (va + vb)
-    v = seg / np.maximum(length, 1e-12)[:, None]
+    v = seg / np.maximum(length, 1e-12)[..., None]
     # quaternion rotating +z onto v: axis z x v = (-v_y, v_x, 0), w = 1 + v_z (normalised)
-    quat = np.stack([-v[:, 1], v[:, 0], np.zeros(len(v)), 1.0 + v[:, 2]], axis=1)
-    flip = quat[:, 3] < 1e-9  # v = -z: half turn about x
+    quat = np.stack([-v[..., 1], v[..., 0], np.zeros(v.shape[:-1]), 1.0 + v[..., 2]], axis=-1)
+    flip = quat[..., 3] < 1e-9  # v = -z: half turn about x
     quat[flip] = [1.0, 0.0, 0.0, 0.0]
     short = length <= 1e-9
     quat[short] = [0.0, 0.0, 0.0, 1.0]
-    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-    bad = ~(np.all(np.isfinite(va), axis=1) & np.all(np.isfinite(vb), axis=1))
+    quat /= np.linalg.norm(quat, axis=-1, keepdims=True)
+    bad = ~(np.all(np.isfinite(va), axis=-1) & np.all(np.isfinite(vb), axis=-1))
     mid[bad], quat[bad], length[bad] = np.nan, np.nan, np.nan
     return mid, quat, length
 
@@ -80,11 +87,14 @@ def palm_pose(keypoints_m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArr
     y = 0.5 * (index_k + little_k) - wrist
     y -= x * dot(x, y)
     y /= max(float(np.linalg.norm(y)), 1e-9)
-    z = np.cross(x, y)
+    # x × y, as np.cross computes it (each component a*b - c*d, rounded the same)
+    z = np.array([x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2],
+                  x[0] * y[1] - x[1] * y[0]])  # fmt: skip
     rot = np.stack([x, y, z], axis=1)
-    local = matmul(kp - kp.mean(axis=0), rot)
+    mean = kp.mean(axis=0)
+    local = matmul(kp - mean, rot)
     lo, hi = local.min(axis=0), local.max(axis=0)
-    centre = kp.mean(axis=0) + matmul(rot, 0.5 * (lo + hi))
+    centre = mean + matmul(rot, 0.5 * (lo + hi))
     half = np.maximum(0.5 * (hi - lo), 0.004)
     half[2] = 0.5 * PALM_THICKNESS_M
     return centre, _quat_from_matrix(rot), half
@@ -181,7 +191,7 @@ class HandBody:
         )
         hand = cls(client, bone_ids, palm_id, lengths)
         hand._last = np.asarray(keypoints_m, dtype=np.float64).copy()
-        hand._update_reach(hand._last, mid)
+        hand._update_reach(mid, palm_pose(hand._last))
         if collision_group != -1 or collision_mask != -1:
             for body in hand.body_ids:
                 p.setCollisionFilterGroupMask(
@@ -189,28 +199,34 @@ class HandBody:
                 )
         return hand
 
-    def pose(self, keypoints_m: FloatArray) -> None:
+    def pose(self, keypoints_m: FloatArray,
+             bones: tuple[FloatArray, FloatArray] | None = None) -> None:  # fmt: skip
         """Reset every part to the pose given by ``keypoints_m`` (21, 3) m; parts whose
-        keypoints are NaN keep their previous pose."""
+        keypoints are NaN keep their previous pose. ``bones``: the midpoints and quaternions
+        :func:`bone_poses` gives for these keypoints, when computed already (for a whole
+        track at once)."""
         kp = np.asarray(keypoints_m, dtype=np.float64)
-        if self._last is not None and np.array_equal(kp, self._last, equal_nan=True):
+        if self._last is not None and same_values(kp, self._last):
             return
         self._last = kp.copy()
-        mid, quat, _ = bone_poses(kp)
-        self._update_reach(kp, mid)
-        for i, body in enumerate(self.bone_ids):
-            if np.all(np.isfinite(mid[i])):
-                p.resetBasePositionAndOrientation(
-                    body, mid[i].tolist(), quat[i].tolist(), physicsClientId=self.client
-                )
-        centre, q, _ = palm_pose(keypoints_m)
+        mid, quat = bones if bones is not None else bone_poses(kp)[:2]
+        palm = palm_pose(kp)
+        self._update_reach(mid, palm)
+        finite = np.isfinite(mid).all(axis=1).tolist()
+        client = self.client
+        for body, ok, pos, orn in zip(self.bone_ids, finite, mid.tolist(), quat.tolist(),
+                                      strict=True):  # fmt: skip
+            if ok:
+                p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=client)
+        centre, q, _ = palm
         if np.all(np.isfinite(centre)):
             p.resetBasePositionAndOrientation(
                 self.palm_id, centre.tolist(), q.tolist(), physicsClientId=self.client
             )
 
-    def _update_reach(self, kp: FloatArray, mid: FloatArray) -> None:
-        centre, _, half = palm_pose(kp)
+    def _update_reach(self, mid: FloatArray,
+                      palm: tuple[FloatArray, FloatArray, FloatArray]) -> None:  # fmt: skip
+        centre, _, half = palm
         if not np.all(np.isfinite(centre)):
             self.bone_reach_m = None
             return

@@ -70,7 +70,11 @@ def fk(q: FloatArray, base: FloatArray) -> FloatArray:
 
 def jacobian(q: FloatArray, base: FloatArray) -> FloatArray:
     """Geometric Jacobian (6, 6) of the TCP: rows linear (m/rad) then angular velocity."""
-    fr = frames(q, base)
+    return _jacobian(frames(q, base))
+
+
+def _jacobian(fr: list[FloatArray]) -> FloatArray:
+    """:func:`jacobian` from the :func:`frames` of the joint angles."""
     p_tcp = fr[-1][:3, 3]
     z = np.stack([f[:3, 2] for f in fr[:6]])
     r = p_tcp - np.stack([f[:3, 3] for f in fr[:6]])
@@ -109,12 +113,13 @@ def ik(
     target = np.asarray(position_m, dtype=np.float64)
     err_pos = math.inf
     for it in range(iterations):
-        t = fk(q, base)
+        fr = frames(q, base)  # the TCP pose and the Jacobian from one pass down the chain
+        t = fr[-1]
         e = np.concatenate([target - t[:3, 3], 0.5 * _rot_error(rotation, t[:3, :3])])
         err_pos = norm(e[:3])
         if err_pos < tol_m and norm(e[3:]) < 10 * tol_m:
-            break
-        jac = jacobian(q, base)
+            return q, err_pos  # the TCP error of these very angles
+        jac = _jacobian(fr)
         # dq = Jᵀ (J Jᵀ + λ²I)⁻¹ e, solved without BLAS (see sim.portable_linalg)
         gram = matmul(jac, jac.T) + damping**2 * np.eye(6)
         dq = matmul(jac.T, solve_spd(gram, e))

@@ -60,22 +60,45 @@ def norm(v: FloatArray) -> float:
 def solve_spd(a: FloatArray, b: FloatArray) -> FloatArray:
     """``x`` with ``a @ x = b`` for a symmetric positive-definite ``a`` (n, n), by Cholesky.
 
-    ``b`` is a vector (n,) or a matrix (n, k)."""
+    ``b`` is a vector (n,) or a matrix (n, k). In Python floats: every sum runs from 0.0
+    over its terms in index order, which is how NumPy sums the short (< 8) rows of the
+    array form of this solver, so the result is the same to the last bit, and fast for the
+    IK's 6×6 systems."""
     a = np.asarray(a, dtype=np.float64)
     n = a.shape[0]
-    lower = np.zeros((n, n))
+    rows = a.tolist()
+    lower = [[0.0] * n for _ in range(n)]
     for j in range(n):
-        d = a[j, j] - float(np.sum(lower[j, :j] * lower[j, :j]))
+        lj = lower[j]
+        acc = 0.0
+        for k in range(j):
+            acc += lj[k] * lj[k]
+        d = rows[j][j] - acc
         if not d > 0.0:
             raise np.linalg.LinAlgError("matrix is not positive definite")
-        lower[j, j] = math.sqrt(d)
-        if j + 1 < n:
-            lower[j + 1:, j] = (a[j + 1:, j] - np.sum(lower[j + 1:, :j] * lower[j, :j], axis=1)
-                                ) / lower[j, j]
+        ljj = math.sqrt(d)
+        lj[j] = ljj
+        for i in range(j + 1, n):
+            li = lower[i]
+            acc = 0.0
+            for k in range(j):
+                acc += li[k] * lj[k]
+            li[j] = (rows[i][j] - acc) / ljj
     rhs = np.array(b, dtype=np.float64)
-    y = rhs.reshape(n, -1)  # a view: the solves below fill rhs in place
+    y = rhs.reshape(n, -1).tolist()
+    m = len(y[0]) if n else 0
     for i in range(n):  # forward: L y = b
-        y[i] = (y[i] - np.sum(lower[i, :i, None] * y[:i], axis=0)) / lower[i, i]
+        li, yi = lower[i], y[i]
+        for c in range(m):
+            acc = 0.0
+            for k in range(i):
+                acc += li[k] * y[k][c]
+            yi[c] = (yi[c] - acc) / li[i]
     for i in reversed(range(n)):  # backward: Lᵀ x = y
-        y[i] = (y[i] - np.sum(lower[i + 1:, i, None] * y[i + 1:], axis=0)) / lower[i, i]
-    return rhs
+        yi, lii = y[i], lower[i][i]
+        for c in range(m):
+            acc = 0.0
+            for k in range(i + 1, n):
+                acc += lower[k][i] * y[k][c]
+            yi[c] = (yi[c] - acc) / lii
+    return np.array(y, dtype=np.float64).reshape(rhs.shape)

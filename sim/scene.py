@@ -46,6 +46,9 @@ CLOSEST_QUERY_M = 1.0
 # pad height (tool x) vertical (up).
 TOOL_QUAT_XYZW = (0.5, -0.5, 0.5, 0.5)
 TOOL_ROTATION = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+_ARM_FORCES_N = [t * 4 for t in rm.UR5_MAX_TORQUES_NM]  # the arm's motors: torque limits
+_ARM_POSITION_GAINS = [0.3] * 6
+_ARM_VELOCITY_GAINS = [1.0] * 6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,9 +127,9 @@ class Scene:
         vel = np.zeros(6) if qdot is None else np.asarray(qdot, np.float64)
         p.setJointMotorControlArray(
             self.robot, self.arm_joints, p.POSITION_CONTROL,
-            targetPositions=[float(v) for v in q], targetVelocities=[float(v) for v in vel],
-            forces=[t * 4 for t in rm.UR5_MAX_TORQUES_NM], positionGains=[0.3] * 6,
-            velocityGains=[1.0] * 6, physicsClientId=self.client,
+            targetPositions=np.asarray(q, np.float64).tolist(), targetVelocities=vel.tolist(),
+            forces=_ARM_FORCES_N, positionGains=_ARM_POSITION_GAINS,
+            velocityGains=_ARM_VELOCITY_GAINS, physicsClientId=self.client,
         )  # fmt: skip
 
     def command_gripper(self, width_m: float, force_n: float) -> None:

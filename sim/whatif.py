@@ -18,16 +18,21 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from replay.carry import carry_rows
+from replay.episode import Episode
 from replay.errors import InputError
 from replay.estimates import Estimates
 from replay.log import RunLog, read_episode
 from replay.scoring import ScoreParameters
 from replay.sim_inputs import SimInputs, inputs_from_episode
 from sim.episode_state import EpisodeConfig, EpisodeResult
+
+if TYPE_CHECKING:
+    from sim.episode import BranchPoint
 
 # Parameters that act on the controller and the gripper while the episode runs (so a change
 # at frame K takes effect from K), with the range a value must lie in.
@@ -166,8 +171,11 @@ def _changed_estimates(est: Estimates, at_frame: int, changes: BranchChanges) ->
     return dataclasses.replace(est, hands_m=hands)
 
 
-def _run(inputs: SimInputs, est: Estimates, cfg: EpisodeConfig, out: Path,
-         metadata: dict[str, Any], switch: tuple[int, EpisodeConfig] | None) -> EpisodeResult:
+def _run(parent: Episode, inputs: SimInputs, est: Estimates, cfg: EpisodeConfig, out: Path,
+         metadata: dict[str, Any], branch_point: BranchPoint | None) -> EpisodeResult:
+    """Simulate into ``out/run.{rrd,mcap}``; the parent's rows the simulator does not write
+    are carried over (``replay.carry``): at the start for a re-simulation, at frame K with
+    the prefix's own rows for a branch."""
     from sim.episode import run_episode
 
     meta = {k: v for k, v in inputs.metadata.items()
@@ -176,15 +184,24 @@ def _run(inputs: SimInputs, est: Estimates, cfg: EpisodeConfig, out: Path,
     meta.update(metadata)
     with RunLog(out, stem="run", recording_id=est.recording_id, metadata=meta,
                 seed=inputs.seed) as log:  # fmt: skip
-        return run_episode(est, inputs.true_mass_kg, cfg, log, switch)
+        if branch_point is None or branch_point.parent is None:
+            carry_rows(log, parent, {})  # perception, recording: everything but the simulation
+        return run_episode(est, inputs.true_mass_kg, cfg, log, branch_point)
+
+
+def _read_parent(log_path: Path) -> Episode:
+    """The parent log, every entity (media too: a branch carries the recording over)."""
+    return read_episode(log_path, include_heavy=True)
 
 
 def resimulate(log_path: Path, out: Path) -> WhatIfRun:
     """Run the simulator again on the inputs logged in ``log_path``; logs into ``out``."""
-    inputs = inputs_from_episode(read_episode(log_path))
+    parent = _read_parent(log_path)
+    inputs = inputs_from_episode(parent)
     cfg = config_from_logged(inputs.config)
     meta = {"command": "resimulate", "resimulated_from": str(log_path)}
-    return WhatIfRun(_run(inputs, inputs.estimates, cfg, out, meta, None), inputs.estimates, cfg)
+    result = _run(parent, inputs, inputs.estimates, cfg, out, meta, None)
+    return WhatIfRun(result, inputs.estimates, cfg)
 
 
 def _last_frame(ep: Any) -> int:
@@ -195,9 +212,16 @@ def _last_frame(ep: Any) -> int:
     return int(inputs_from_episode(ep).estimates.n_frames)
 
 
-def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path) -> WhatIfRun:
-    """The logged run, identical up to frame ``at_frame``, then continued with ``changes``."""
-    ep = read_episode(log_path)
+def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path,
+           log_prefix: bool = False) -> WhatIfRun:  # fmt: skip
+    """The logged run, identical up to frame ``at_frame``, then continued with ``changes``.
+
+    The frames before ``at_frame`` are simulated again without logging (only what the
+    controller reads is measured) and the parent's own rows of them are carried into the
+    branch (``replay.carry``): the same log at about the cost of the frames after K.
+    ``log_prefix=True`` measures and logs the prefix like the parent did (slower; the
+    reference the carried prefix is tested against)."""
+    ep = _read_parent(log_path)
     inputs = inputs_from_episode(ep)
     last = _last_frame(ep)
     if not 0 <= at_frame < last:
@@ -215,8 +239,10 @@ def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path) -> 
     est = _changed_estimates(inputs.estimates, at_frame, changes)
     parent = {"run_id": ep.metadata.get("run_id"), "log": str(log_path), "at_frame": at_frame,
               "changes": changes.describe()}  # fmt: skip
-    result = _run(inputs, est, cfg, out, {"command": "branch", "parent": parent},
-                  (at_frame, after) if after != cfg else None)
+    from sim.episode import BranchPoint
+
+    point = BranchPoint(at_frame, after, None if log_prefix else ep)
+    result = _run(ep, inputs, est, cfg, out, {"command": "branch", "parent": parent}, point)
     return WhatIfRun(result, est, after)
 
 

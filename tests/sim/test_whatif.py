@@ -15,16 +15,35 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from replay.compare import compare_episodes
+from replay import schema
+from replay.carry import is_sim_event, is_sim_output
+from replay.compare import Comparison, compare_episodes
+from replay.dataset import RecordingPaths
+from replay.episode import Episode
 from replay.errors import InputError
 from replay.log import read_episode
 from replay.sim_inputs import has_sim_inputs, inputs_from_episode
+from replay.tolerances import UNITS, Tolerance, Tolerances
 from sim.whatif import BranchChanges, branch, parse_set, resimulate
+from tests.perception.conftest import tiny_recording  # noqa: F401
 from tests.replay.handover_cases import REPO
 
 GOLDEN = REPO / "recordings" / "golden"
 NAMES = sorted(k for k in json.loads((GOLDEN / "goldens.json").read_text())
                if not k.startswith("_"))  # fmt: skip
+
+
+EXACT = Tolerances(units={u: Tolerance(0.0, 0.0) for u in UNITS})
+"""Zero tolerances: every number bit for bit (NaN matches NaN)."""
+
+
+def _grasp_frame(ep: Episode) -> int:
+    ch = ep.require(schema.PHASE)
+    return int(next(f for f, v in zip(ch.frames, ch.values, strict=True) if v == "grasp"))
+
+
+def _why(diff: Comparison) -> str:
+    return diff.first.line() if diff.first else ""
 
 
 def _approach_frame(path: Path) -> int:
@@ -117,3 +136,75 @@ def test_a_run_log_resimulates_too(tmp_path: Path) -> None:
     resimulate(log, tmp_path / "re")
     again = compare_episodes(read_episode(log), read_episode(tmp_path / "re" / "run.mcap"))
     assert again.matched, again.first.line() if again.first else ""
+
+
+def test_carried_prefix_is_the_prefix_run_again(tmp_path: Path) -> None:
+    """A branch re-runs its prefix without logging and carries the parent's rows instead:
+    bit for bit the log of a branch that re-ran and logged the prefix, in both formats."""
+    golden = GOLDEN / "demo.mcap"
+    parent = read_episode(golden)
+    k = _grasp_frame(parent)
+    changes = BranchChanges(parameters=(("gain", 0.4),))
+    branch(golden, k, changes, tmp_path / "fast")
+    branch(golden, k, changes, tmp_path / "full", log_prefix=True)
+    full = read_episode(tmp_path / "full" / "run.mcap")
+    for name in ("run.mcap", "run.rrd"):
+        fast = read_episode(tmp_path / "fast" / name)
+        same = compare_episodes(full, fast, EXACT)
+        assert same.matched, f"{name}: {_why(same)}"
+    diff = compare_episodes(parent, full)
+    assert diff.first is not None and diff.first.frame is not None and diff.first.frame >= k
+    # no change: the branch is its parent, bit for bit (also from its .rrd)
+    branch(golden, k, BranchChanges(), tmp_path / "same")
+    for name in ("run.mcap", "run.rrd"):
+        same = compare_episodes(parent, read_episode(tmp_path / "same" / name), EXACT)
+        assert same.matched, f"{name}: {_why(same)}"
+
+
+def test_every_golden_event_is_the_simulators() -> None:
+    """The goldens are simulator logs: every event in them is classified as the simulator's
+    (so a branch carries exactly its prefix's events), every entity as its output."""
+    for name in NAMES:
+        ep = read_episode(GOLDEN / f"{name}.mcap")
+        assert all(is_sim_event(ev) for ev in ep.require(schema.EVENTS).values), name
+        assert all(is_sim_output(p) for p in ep.channels), name
+
+
+@pytest.fixture(scope="module")
+def run_log(tiny_recording: RecordingPaths, tmp_path_factory: pytest.TempPathFactory  # noqa: F811
+            ) -> Path:  # fmt: skip
+    """``handover run`` of the tiny recording: perception (the vision baseline, true masks)
+    and the simulation in one log."""
+    out = tmp_path_factory.mktemp("run")
+    exe = Path(sys.executable).with_name("handover")
+    done = subprocess.run([str(exe), "run", str(tiny_recording.root), "--out", str(out),
+                           "--masks", "gt", "--no-progress"],
+                          capture_output=True, text=True, check=False, timeout=600)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    return out / "run.mcap"
+
+
+def test_branch_of_a_run_log_carries_perception(run_log: Path, tmp_path: Path) -> None:
+    """A branch and a re-simulation of a ``handover run`` log keep its perception and
+    recording entities and events: compare sees only the simulation's divergence."""
+    parent = read_episode(run_log, include_heavy=True)
+    own = {p for p in parent.channels if not is_sim_output(p)}
+    assert schema.CONTAINER_CENTROID.path in own  # perception is in the parent
+    perceived = [ev for ev in parent.require(schema.EVENTS).values if not is_sim_event(ev)]
+    assert perceived  # and some of its events are perception's
+    resimulate(run_log, tmp_path / "re")
+    again = read_episode(tmp_path / "re" / "run.mcap", include_heavy=True)
+    assert own <= set(again.channels)
+    diff = compare_episodes(parent, again)
+    assert diff.matched, _why(diff)
+    last = int(parent.require(schema.SCORES).frames[-1])
+    k = last // 2
+    branch(run_log, k, BranchChanges(), tmp_path / "same")
+    same = compare_episodes(parent, read_episode(tmp_path / "same" / "run.mcap",
+                                                 include_heavy=True))  # fmt: skip
+    assert same.matched, _why(same)
+    branch(run_log, k, BranchChanges(hand_offset_m=(0.0, 0.0, 0.3)), tmp_path / "moved")
+    moved = read_episode(tmp_path / "moved" / "run.mcap", include_heavy=True)
+    diff = compare_episodes(parent, moved)
+    assert all(d.frame is not None and d.frame >= k for d in diff.divergences), _why(diff)
+    assert not any(d.entity in own for d in diff.divergences)

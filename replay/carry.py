@@ -1,0 +1,105 @@
+"""Carry rows of a parent log into a new log (what-if branches and re-simulations).
+
+A branch (``handover branch``) or a re-simulation (``handover resimulate``) writes a new
+log. What the simulator does not write is carried over from the parent unchanged, so
+``handover compare PARENT CHILD`` only sees what the simulation changed:
+
+* every entity that is not a simulator output (:func:`is_sim_output`): the perception
+  stages, the recording (cameras, video), ground truth, and the events that the simulator
+  did not log (:func:`is_sim_event`: perception's own, the recording's warnings);
+* for a branch, the simulator's own rows before frame K: the branch re-runs its prefix
+  without writing it, counting the rows it would have written per entity, and takes the
+  parent's first that many rows instead (:func:`carry_rows`). The prefix is computed
+  exactly as in the parent (the episode loop is causal and deterministic) and every
+  simulator entity is logged in time order, so those rows are the prefix's own.
+
+``meta/run`` is not carried: the new log writes its own (provenance and the parent).
+Pure I/O glue over :class:`replay.log.RunLog` and :class:`replay.episode.Episode`.
+
+>>> is_sim_output("robot/joints"), is_sim_output("world/container/pose")
+(True, False)
+>>> from replay.schema import Event
+>>> is_sim_event(Event("grasp")), is_sim_event(Event("phase", detail={"stage": "tracking"}))
+(True, False)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from replay import schema
+from replay.episode import Channel, Episode
+from replay.log import RunLog
+from replay.schema import Event, Kind, Timeline
+
+_NS_PER_STEP_NUM = schema.PHYSICS_RATE_HZ
+
+
+def is_sim_output(path: str) -> bool:
+    """True for an entity the simulator writes (``schema.SIM_OUTPUT_PREFIXES``, its inputs
+    included) and ``meta/run``; the ``events`` entity holds both kinds (:func:`is_sim_event`)."""
+    return path == schema.META_RUN.path or path.startswith(schema.SIM_OUTPUT_PREFIXES)
+
+
+def is_sim_event(event: Event) -> bool:
+    """True for an event the simulator logged: its name is one of
+    ``schema.SIM_EVENT_NAMES`` and it names no perception ``stage`` (perception's own
+    ``phase`` events do; the simulator's never)."""
+    return event.name in schema.SIM_EVENT_NAMES and "stage" not in event.detail
+
+
+def _step(t_ns: int) -> int:
+    """The physics step whose sim time is ``t_ns`` (exact inverse of ``schema.step_to_ns``)."""
+    step = (int(t_ns) * _NS_PER_STEP_NUM) // schema.NS_PER_S
+    if schema.step_to_ns(step) != int(t_ns):
+        raise ValueError(f"sim time {t_ns} ns is not a physics step")
+    return step
+
+
+def copy_rows(log: RunLog, ch: Channel, rows: range | list[int]) -> None:
+    """Log rows ``rows`` (indexes into ``ch``) of a parent channel into ``log``, at the same
+    frame / sim time, with the same values (the readers return exactly what was logged)."""
+    entity = ch.entity
+    if entity.kind is Kind.VIDEO:
+        log.log_static(entity, ch.info.get("codec", "av1"))
+    if entity.timeline is Timeline.STATIC:
+        if len(ch) and entity.kind is not Kind.VIDEO:
+            log.log_static(entity, ch.values[-1])
+        return
+    frames, times, values = ch.frames, ch.times_ns, ch.values
+    if entity.timeline is Timeline.FRAME:
+        for r in rows:
+            log.log(entity, values[r], frame=int(frames[r]))
+    else:
+        for r in rows:
+            log.log(entity, values[r], step=_step(int(times[r])))
+
+
+def carry_rows(log: RunLog, parent: Episode, sim_rows: Mapping[str, int]) -> None:
+    """Write into ``log`` the parent's rows that the new run does not compute: every row of
+    its non-simulator entities and non-simulator events, and the first ``sim_rows[path]``
+    rows of each simulator entity (``"events"``: of its simulator events), in the parent's
+    order (so rows at equal times keep their order)."""
+    for path in sorted(parent.channels):
+        ch = parent.channels[path]
+        if path == schema.EVENTS.path:
+            n_sim = int(sim_rows.get(path, 0))
+            keep = []
+            for r, ev in enumerate(ch.values):
+                if not is_sim_event(ev):
+                    keep.append(r)
+                elif n_sim > 0:
+                    keep.append(r)
+                    n_sim -= 1
+            if n_sim > 0:
+                raise ValueError(f"{parent.path}: fewer simulator events than the branch's "
+                                 "prefix logged; the log is not this simulator's")  # fmt: skip
+            copy_rows(log, ch, keep)
+        elif not is_sim_output(path):
+            copy_rows(log, ch, range(len(ch)))
+        elif path in sim_rows:
+            n = int(sim_rows[path])
+            if n > len(ch):
+                raise ValueError(f"{parent.path}: {path} has {len(ch)} rows, the branch's "
+                                 f"prefix logged {n}; the log is not this simulator's")  # fmt: skip
+            copy_rows(log, ch, range(n))
