@@ -124,20 +124,6 @@ def test_oracle_branch_of_an_oracle_run_changes_nothing(tmp_path: Path) -> None:
         branch(golden, 150, other, tmp_path / "x")
 
 
-def test_a_run_log_resimulates_too(tmp_path: Path) -> None:
-    """``handover run`` logs the estimates and the simulation in one log; the simulator's own
-    inputs in it (config included) are enough to simulate it again."""
-    exe = Path(sys.executable).with_name("handover")
-    done = subprocess.run([str(exe), "run", str(REPO / "recordings" / "demo"), "--estimator",
-                           "oracle", "--out", str(tmp_path / "run"), "--no-progress"],
-                          capture_output=True, text=True, check=False)  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    log = tmp_path / "run" / "run.mcap"
-    resimulate(log, tmp_path / "re")
-    again = compare_episodes(read_episode(log), read_episode(tmp_path / "re" / "run.mcap"))
-    assert again.matched, again.first.line() if again.first else ""
-
-
 def test_carried_prefix_is_the_prefix_run_again(tmp_path: Path) -> None:
     """A branch re-runs its prefix without logging and carries the parent's rows instead:
     bit for bit the log of a branch that re-ran and logged the prefix, in both formats."""
@@ -197,14 +183,15 @@ def test_branch_of_a_run_log_carries_perception(run_log: Path, tmp_path: Path) -
     assert own <= set(again.channels)
     diff = compare_episodes(parent, again)
     assert diff.matched, _why(diff)
-    last = int(parent.require(schema.SCORES).frames[-1])
-    k = last // 2
+    k = _grasp_frame(parent) // 2  # approaching
     branch(run_log, k, BranchChanges(), tmp_path / "same")
     same = compare_episodes(parent, read_episode(tmp_path / "same" / "run.mcap",
                                                  include_heavy=True))  # fmt: skip
     assert same.matched, _why(same)
-    branch(run_log, k, BranchChanges(hand_offset_m=(0.0, 0.0, 0.3)), tmp_path / "moved")
-    moved = read_episode(tmp_path / "moved" / "run.mcap", include_heavy=True)
-    diff = compare_episodes(parent, moved)
+    branch(run_log, k, BranchChanges(parameters=(("gain", 0.2),)), tmp_path / "slow")
+    slow = read_episode(tmp_path / "slow" / "run.mcap", include_heavy=True)
+    assert own <= set(slow.channels)
+    diff = compare_episodes(parent, slow)
+    assert not diff.matched  # the slower approach changes the run ...
     assert all(d.frame is not None and d.frame >= k for d in diff.divergences), _why(diff)
-    assert not any(d.entity in own for d in diff.divergences)
+    assert not any(d.entity in own for d in diff.divergences)  # ... never the perception
