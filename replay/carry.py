@@ -25,14 +25,42 @@ Pure I/O glue over :class:`replay.log.RunLog` and :class:`replay.episode.Episode
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 from replay import schema
 from replay.episode import Channel, Episode
-from replay.log import RunLog
+from replay.log import RunLog, read_episode
 from replay.schema import Event, Kind, Timeline
 
 _NS_PER_STEP_NUM = schema.PHYSICS_RATE_HZ
+
+
+@dataclasses.dataclass(frozen=True)
+class ParentLog:
+    """A parent log read back to carry rows from: its episode and, for an ``.mcap`` of this
+    schema, each entity's encoded messages in row order (copied as they are, not encoded
+    again: :meth:`replay.log.RunLog.log_encoded`)."""
+
+    episode: Episode
+    messages: Mapping[str, Sequence[bytes]] = dataclasses.field(default_factory=dict)
+
+
+def read_parent(path: str | Path) -> ParentLog:
+    """Read a parent log (every entity, media too) for :func:`carry_rows`."""
+    from replay.log.keys import MCAP_MAGIC
+    from replay.log.read import check_file
+
+    p = Path(path)
+    if check_file(p).startswith(MCAP_MAGIC):
+        from replay.log.read_mcap import read_mcap_messages
+
+        ep, messages = read_mcap_messages(p)
+        if ep.metadata.get("schema_version") == schema.SCHEMA_VERSION:
+            return ParentLog(ep, messages)
+        return ParentLog(ep)
+    return ParentLog(read_episode(p, include_heavy=True))
 
 
 def is_sim_output(path: str) -> bool:
@@ -56,9 +84,11 @@ def _step(t_ns: int) -> int:
     return step
 
 
-def copy_rows(log: RunLog, ch: Channel, rows: range | list[int]) -> None:
+def copy_rows(log: RunLog, ch: Channel, rows: range | list[int],
+              messages: Sequence[bytes] | None = None) -> None:  # fmt: skip
     """Log rows ``rows`` (indexes into ``ch``) of a parent channel into ``log``, at the same
-    frame / sim time, with the same values (the readers return exactly what was logged)."""
+    frame / sim time, with the same values (the readers return exactly what was logged);
+    with the parent's encoded ``messages`` of the channel, the ``.mcap`` gets those."""
     entity = ch.entity
     if entity.kind is Kind.VIDEO:
         log.log_static(entity, ch.info.get("codec", "av1"))
@@ -67,21 +97,28 @@ def copy_rows(log: RunLog, ch: Channel, rows: range | list[int]) -> None:
             log.log_static(entity, ch.values[-1])
         return
     frames, times, values = ch.frames, ch.times_ns, ch.values
-    if entity.timeline is Timeline.FRAME:
-        for r in rows:
-            log.log(entity, values[r], frame=int(frames[r]))
-    else:
-        for r in rows:
-            log.log(entity, values[r], step=_step(int(times[r])))
+    encoded = messages is not None and len(messages) == len(ch)
+    for r in rows:
+        if entity.timeline is Timeline.FRAME:
+            at = {"frame": int(frames[r])}
+        else:
+            at = {"step": _step(int(times[r]))}
+        if encoded:
+            assert messages is not None
+            log.log_encoded(entity, values[r], messages[r], **at)
+        else:
+            log.log(entity, values[r], **at)
 
 
-def carry_rows(log: RunLog, parent: Episode, sim_rows: Mapping[str, int]) -> None:
+def carry_rows(log: RunLog, parent: ParentLog, sim_rows: Mapping[str, int]) -> None:
     """Write into ``log`` the parent's rows that the new run does not compute: every row of
     its non-simulator entities and non-simulator events, and the first ``sim_rows[path]``
     rows of each simulator entity (``"events"``: of its simulator events), in the parent's
     order (so rows at equal times keep their order)."""
-    for path in sorted(parent.channels):
-        ch = parent.channels[path]
+    ep = parent.episode
+    for path in sorted(ep.channels):
+        ch = ep.channels[path]
+        messages = parent.messages.get(path)
         if path == schema.EVENTS.path:
             n_sim = int(sim_rows.get(path, 0))
             keep = []
@@ -92,14 +129,14 @@ def carry_rows(log: RunLog, parent: Episode, sim_rows: Mapping[str, int]) -> Non
                     keep.append(r)
                     n_sim -= 1
             if n_sim > 0:
-                raise ValueError(f"{parent.path}: fewer simulator events than the branch's "
+                raise ValueError(f"{ep.path}: fewer simulator events than the branch's "
                                  "prefix logged; the log is not this simulator's")  # fmt: skip
-            copy_rows(log, ch, keep)
+            copy_rows(log, ch, keep, messages)
         elif not is_sim_output(path):
-            copy_rows(log, ch, range(len(ch)))
+            copy_rows(log, ch, range(len(ch)), messages)
         elif path in sim_rows:
             n = int(sim_rows[path])
             if n > len(ch):
-                raise ValueError(f"{parent.path}: {path} has {len(ch)} rows, the branch's "
+                raise ValueError(f"{ep.path}: {path} has {len(ch)} rows, the branch's "
                                  f"prefix logged {n}; the log is not this simulator's")  # fmt: skip
-            copy_rows(log, ch, range(n))
+            copy_rows(log, ch, range(n), messages)

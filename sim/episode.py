@@ -26,8 +26,7 @@ import pybullet as p
 from numpy.typing import NDArray
 
 from replay import schema
-from replay.carry import carry_rows
-from replay.episode import Episode
+from replay.carry import ParentLog
 from replay.episode_scores import Measurements, scores_from_measurements
 from replay.errors import InputError
 from replay.estimates import Estimates
@@ -68,7 +67,7 @@ class BranchPoint:
 
     frame: int
     config: EpisodeConfig
-    parent: Episode | None = None
+    parent: ParentLog | None = None
 
 
 def _finish(
@@ -109,7 +108,10 @@ def run_episode(
     logging to ``log``. Bad estimates end in a named outcome, never an exception.
     ``branch`` (:class:`BranchPoint`) runs a what-if branch of a logged run."""
     st = State()
-    log_inputs(log, est, config_record(cfg))
+    elog: EpisodeLog = log
+    if branch is not None and branch.parent is not None:
+        elog = PrefixLog(log, branch.parent, branch.frame)  # the prefix: counted, carried
+    log_inputs(elog, est, config_record(cfg))
     log.log_static(schema.MASSES, [float(est.mass_kg), float(true_mass_kg)])
     log.log_static(
         schema.ROBOT_LINK_GEOMETRY,
@@ -125,8 +127,8 @@ def run_episode(
         except InputError as exc:
             problem = str(exc)
     if problem or mesh is None:
-        if branch is not None and branch.parent is not None:
-            carry_rows(log, branch.parent, {})
+        if isinstance(elog, PrefixLog):
+            elog.go_live()
         log.event("error", step=0, level="error", message=problem)
         st.events.append("error")
         st.outcome = "invalid_estimates"
@@ -134,7 +136,7 @@ def run_episode(
     log.log_static(schema.SIM_CONTAINER_MESH, schema.Mesh(mesh.vertices, mesh.faces))
     scene = build_scene(SceneConfig(solver_iterations=cfg.solver_iterations), cfg.cache_dir)
     try:
-        return _simulate(scene, est, track, mesh, true_mass_kg, cfg, log, st, branch)
+        return _simulate(scene, est, track, mesh, true_mass_kg, cfg, log, elog, st, branch)
     finally:
         scene.close()
 
@@ -153,7 +155,8 @@ def _invalid_reason(est: Estimates, track: PersonTrack, true_mass: float) -> str
 
 def _simulate(
     scene: Scene, est: Estimates, track: PersonTrack, mesh: object, true_mass: float,
-    cfg: EpisodeConfig, log: RunLog, st: State, branch: BranchPoint | None = None,
+    cfg: EpisodeConfig, log: RunLog, elog: EpisodeLog, st: State,
+    branch: BranchPoint | None = None,
 ) -> EpisodeResult:  # fmt: skip
     client = scene.client
     parts = convex_parts(mesh, cfg.cache_dir)  # type: ignore[arg-type]
@@ -179,9 +182,6 @@ def _simulate(
             hands.append(None)
     bones = [bone_poses(track.hands_m[:, side])[:2] for side in range(2)]  # every frame at once
     model = load_effort_model(cfg.effort_model_path)
-    elog: EpisodeLog = log
-    if branch is not None and branch.parent is not None:
-        elog = PrefixLog(log, branch.parent)  # the prefix: counted; the parent's rows written
     flog = FrameLogger(elog, scene, body, hands, model, true_mass)
     q_cmd = scene.joint_angles()
     base = np.asarray(scene.config.robot_base_m)

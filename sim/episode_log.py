@@ -20,8 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from replay import schema
-from replay.carry import carry_rows
-from replay.episode import Episode
+from replay.carry import ParentLog, carry_rows
 from replay.estimates import Estimates
 from replay.log import RunLog
 from sim import robot_model as rm
@@ -49,19 +48,20 @@ class PrefixLog:
     parent's first n rows are the ones the prefix would have written.
     """
 
-    def __init__(self, log: RunLog, parent: Episode) -> None:
+    def __init__(self, log: RunLog, parent: ParentLog, frame: int) -> None:
         self.run_log = log
         self.parent = parent
+        self.frame = frame  # K: the first frame the branch computes and logs itself
         self.quiet = True
         self.counts: dict[str, int] = {}
         self._last_ns: dict[str, int] = {}
 
     def parent_row(self, entity: schema.Entity) -> object:
         """The parent's row of ``entity`` that the prefix's next row of it would be."""
-        ch = self.parent.require(entity, "a branch")
+        ch = self.parent.episode.require(entity, "a branch")
         n = self.counts.get(entity.path, 0)
         if n >= len(ch):
-            raise RuntimeError(f"{self.parent.path}: {entity.path} has {len(ch)} rows, the "
+            raise RuntimeError(f"{ch.path}: {entity.path} has {len(ch)} rows, the "
                                "branch's prefix needs more; the log is not this simulator's")
         return ch.values[n]
 
@@ -278,10 +278,12 @@ class FrameLogger:
         return out
 
 
-def log_inputs(log: RunLog, est: Estimates, config: dict[str, object]) -> None:
+def log_inputs(log: EpisodeLog, est: Estimates, config: dict[str, object]) -> None:
     """Log everything the simulator reads from ``est`` and its ``config`` (the episode
     configuration as a JSON-ready dict) (schema.SIM_INPUTS), exactly, so the run can be
-    simulated again from its log (``replay.sim_inputs.inputs_from_episode``)."""
+    simulated again from its log (``replay.sim_inputs.inputs_from_episode``). Into a
+    :class:`PrefixLog` the per-frame inputs before its frame K are only counted (a branch's
+    inputs before K are its parent's, carried over)."""
     log.log_static(schema.SIM_INPUT_CONFIG, config)
     log.log_static(schema.SIM_INPUT_SOURCE, {"source": est.source,
                                              "recording_id": est.recording_id,
@@ -298,7 +300,9 @@ def log_inputs(log: RunLog, est: Estimates, config: dict[str, object]) -> None:
             [profile[:, 1], np.zeros(len(profile)), profile[:, 0]], axis=1))
     poses = np.concatenate([est.centroid_m, est.orientation_xyzw], axis=1)
     hands = [schema.entity(schema.SIM_INPUT_HAND_KEYPOINTS, side=s) for s in schema.SIDES]
+    prefix = log.frame if isinstance(log, PrefixLog) and log.quiet else 0
     for frame in range(est.n_frames):
-        log.log(schema.SIM_INPUT_CONTAINER_POSE, poses[frame], frame=frame)
+        out = log if frame < prefix else (log.run_log if isinstance(log, PrefixLog) else log)
+        out.log(schema.SIM_INPUT_CONTAINER_POSE, poses[frame], frame=frame)
         for side, entity in enumerate(hands):
-            log.log(entity, est.hands_m[frame, side], frame=frame)
+            out.log(entity, est.hands_m[frame, side], frame=frame)

@@ -212,7 +212,7 @@ class HandBody:
         mid, quat = bones if bones is not None else bone_poses(kp)[:2]
         palm = palm_pose(kp)
         self._update_reach(mid, palm)
-        finite = np.isfinite(mid).all(axis=1).tolist()
+        finite: list[bool] = np.all(np.isfinite(mid), axis=1).tolist()  # type: ignore[assignment]
         client = self.client
         for body, ok, pos, orn in zip(self.bone_ids, finite, mid.tolist(), quat.tolist(),
                                       strict=True):  # fmt: skip

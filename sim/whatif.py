@@ -22,8 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from replay.carry import carry_rows
-from replay.episode import Episode
+from replay.carry import ParentLog, carry_rows, read_parent
 from replay.errors import InputError
 from replay.estimates import Estimates
 from replay.log import RunLog, read_episode
@@ -171,7 +170,7 @@ def _changed_estimates(est: Estimates, at_frame: int, changes: BranchChanges) ->
     return dataclasses.replace(est, hands_m=hands)
 
 
-def _run(parent: Episode, inputs: SimInputs, est: Estimates, cfg: EpisodeConfig, out: Path,
+def _run(parent: ParentLog, inputs: SimInputs, est: Estimates, cfg: EpisodeConfig, out: Path,
          metadata: dict[str, Any], branch_point: BranchPoint | None) -> EpisodeResult:
     """Simulate into ``out/run.{rrd,mcap}``; the parent's rows the simulator does not write
     are carried over (``replay.carry``): at the start for a re-simulation, at frame K with
@@ -189,15 +188,10 @@ def _run(parent: Episode, inputs: SimInputs, est: Estimates, cfg: EpisodeConfig,
         return run_episode(est, inputs.true_mass_kg, cfg, log, branch_point)
 
 
-def _read_parent(log_path: Path) -> Episode:
-    """The parent log, every entity (media too: a branch carries the recording over)."""
-    return read_episode(log_path, include_heavy=True)
-
-
 def resimulate(log_path: Path, out: Path) -> WhatIfRun:
     """Run the simulator again on the inputs logged in ``log_path``; logs into ``out``."""
-    parent = _read_parent(log_path)
-    inputs = inputs_from_episode(parent)
+    parent = read_parent(log_path)
+    inputs = inputs_from_episode(parent.episode)
     cfg = config_from_logged(inputs.config)
     meta = {"command": "resimulate", "resimulated_from": str(log_path)}
     result = _run(parent, inputs, inputs.estimates, cfg, out, meta, None)
@@ -221,7 +215,8 @@ def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path,
     branch (``replay.carry``): the same log at about the cost of the frames after K.
     ``log_prefix=True`` measures and logs the prefix like the parent did (slower; the
     reference the carried prefix is tested against)."""
-    ep = _read_parent(log_path)
+    parent_log = read_parent(log_path)
+    ep = parent_log.episode
     inputs = inputs_from_episode(ep)
     last = _last_frame(ep)
     if not 0 <= at_frame < last:
@@ -241,8 +236,8 @@ def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path,
               "changes": changes.describe()}  # fmt: skip
     from sim.episode import BranchPoint
 
-    point = BranchPoint(at_frame, after, None if log_prefix else ep)
-    result = _run(ep, inputs, est, cfg, out, {"command": "branch", "parent": parent}, point)
+    point = BranchPoint(at_frame, after, None if log_prefix else parent_log)
+    result = _run(parent_log, inputs, est, cfg, out, {"command": "branch", "parent": parent}, point)
     return WhatIfRun(result, est, after)
 
 

@@ -275,6 +275,47 @@ class RunLog:
                     sink.flush()
                 self._last_flush_ns = t_ns
 
+    def log_encoded(
+        self, entity: Entity, value: object, mcap_message: bytes, *, frame: int | None = None,
+        step: int | None = None,
+    ) -> None:  # fmt: skip
+        """:meth:`log` a row copied from another log of this schema (a what-if branch carries
+        its parent's rows): ``mcap_message`` is that log's MCAP message of the row, which the
+        ``.mcap`` is given as it is instead of encoding ``value`` again; the other sinks get
+        ``value``."""
+        if self._entities.get(entity.path) is not entity or self._closed:
+            self._check(entity)
+        if entity.timeline is Timeline.FRAME and frame is not None and step is None:
+            t_ns = schema.frame_to_ns(int(frame))
+        elif entity.timeline is Timeline.SIM_TIME and step is not None and frame is None:
+            t_ns = schema.step_to_ns(int(step))
+            frame = schema.ns_to_frame(t_ns)
+            self._last_step = int(step)
+        else:  # static, or the wrong time argument: log() says which
+            self.log(entity, value, frame=frame, step=step)
+            return
+        if frame < 0:
+            raise SchemaError(f"{entity.path}: negative time (frame {frame})")
+        if entity.kind is Kind.VIDEO and entity.path not in self._codec:
+            raise SchemaError(f"{entity.path}: declare the codec first: log_static(entity, 'av1')")
+        if not self._sinks:
+            return
+        value = self._checkers[entity.path](value)
+        frame = int(frame)
+        if self._flusher_error is not None:
+            self._raise_flusher_error()
+        with self._lock:
+            for sink in self._sinks:
+                write_encoded = getattr(sink, "write_encoded", None)
+                if write_encoded is not None:
+                    write_encoded(entity, frame, t_ns, mcap_message)
+                else:
+                    sink.write(entity, frame, t_ns, value)
+            if abs(t_ns - self._last_flush_ns) >= _FLUSH_NS:
+                for sink in self._sim_sinks:
+                    sink.flush()
+                self._last_flush_ns = t_ns
+
     def event(
         self,
         name: str,

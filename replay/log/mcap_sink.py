@@ -319,6 +319,17 @@ class McapSink:
         self._sequence[channel] = seq + 1
         self._pending[self._groups[channel]].append((channel, t_ns, seq, entity, value))
 
+    def write_encoded(self, entity: Entity, frame: int, t_ns: int, data: bytes) -> None:
+        """Buffer one message already encoded (``data``: a message of this entity's channel
+        read from another log of this schema, e.g. a row a branch carries over), written
+        as it is."""
+        channel = self._channels.get(entity.path)
+        if channel is None:
+            channel = self._channel(entity)
+        seq = self._sequence.get(channel, 0)
+        self._sequence[channel] = seq + 1
+        self._pending[self._groups[channel]].append((channel, t_ns, seq, None, data))
+
     def flush(self) -> None:
         """Write the buffered messages, one chunk per group, and push them to the file."""
         encode = self._encode

@@ -101,9 +101,29 @@ def _entities(channels: dict[int, McapChannel]) -> dict[int, Entity]:
     return out
 
 
+def read_mcap_messages(path: Path) -> tuple[Episode, dict[str, list[bytes]]]:
+    """:func:`read_mcap` of a complete ``.mcap``, every entity (media too), and per entity
+    its encoded messages in the order of the episode's rows (time, then logging order): the
+    bytes a log that carries rows over writes as they are (``RunLog.log_encoded``)."""
+    summary = summary_start(path)
+    if summary is None:  # truncated: read_mcap says so in one line
+        return read_mcap(path, None, True, False), {}
+    check_data_crc(path, summary[0])
+    messages: dict[str, list[bytes]] = {}
+    try:
+        ep = _read_indexed(path, *summary, None, True, messages)
+    except LogReadError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any decoder failure is a corrupt file
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise LogReadError(f"{path}: corrupt .mcap ({msg[:200]})") from None
+    return ep, messages
+
+
 def _read_indexed(
-    path: Path, start: int, section: bytes, wanted: set[str] | None, include_heavy: bool
-) -> Episode:
+    path: Path, start: int, section: bytes, wanted: set[str] | None, include_heavy: bool,
+    messages: dict[str, list[bytes]] | None = None,
+) -> Episode:  # fmt: skip
     if not start:
         raise LogReadError(f"{path}: corrupt .mcap (no summary section)")
     summary = parse_summary(start, section)
@@ -116,6 +136,12 @@ def _read_indexed(
         ids = {cid for cid, e in by_id.items() if e.path in read_paths}
         raw = indexed_messages(fh, summary.chunk_indexes, ids)
         rows = _decode_all(by_id, summary.channels, read_paths, raw)
+    if messages is not None:
+        for cid, located in raw.items():
+            t = np.concatenate(located.times) if located.times else np.zeros(0, np.int64)
+            seqs = np.concatenate(located.seqs) if located.seqs else np.zeros(0, np.int64)
+            payloads = located.payloads()
+            messages[by_id[cid].path] = [payloads[i] for i in np.lexsort((seqs, t)).tolist()]
     return _episode(path, by_id, summary.channels, chosen, rows, truncated=False)
 
 

@@ -58,14 +58,14 @@ def test_golden_resimulates_and_branches(name: str, tmp_path: Path) -> None:
     golden = GOLDEN / f"{name}.mcap"
     parent = read_episode(golden)
     assert has_sim_inputs(parent)
-    resimulate(golden, tmp_path / "re")
-    again = compare_episodes(parent, read_episode(tmp_path / "re" / "run.mcap"))
-    assert again.matched, again.first.line() if again.first else ""
+    resimulate(golden, tmp_path / "re")  # bit for bit: the simulator is deterministic
+    again = compare_episodes(parent, read_episode(tmp_path / "re" / "run.mcap"), EXACT)
+    assert again.matched, _why(again)
 
     k = _approach_frame(golden)
     branch(golden, k, BranchChanges(), tmp_path / "same")
-    same = compare_episodes(parent, read_episode(tmp_path / "same" / "run.mcap"))
-    assert same.matched, same.first.line() if same.first else ""
+    same = compare_episodes(parent, read_episode(tmp_path / "same" / "run.mcap"), EXACT)
+    assert same.matched, _why(same)
 
     branch(golden, k, BranchChanges(safe_grasp=False), tmp_path / "nosg")
     child = read_episode(tmp_path / "nosg" / "run.mcap")
