@@ -7,7 +7,10 @@ continues with changes: other controller or gripper parameters, safe grasp
 on or off, or the person's hands frozen or moved from frame K on. Everything
 before K is computed exactly as in the parent (the episode loop is causal), so
 ``handover compare PARENT BRANCH`` names frame K or later as the first
-divergence.
+divergence. The frames before K are re-run without logging and the parent's
+own rows of them are carried into the branch (``replay.carry``), so a branch
+costs about the frames after K; both carry over what the simulator does not
+write (the perception and recording of a ``handover run`` log).
 
 >>> sorted(BRANCH_PARAMETERS)[:3]
 ['close_steps', 'container_constraint_n', 'deliver_timeout_s']
