@@ -195,7 +195,10 @@ def _simulate(
     while frame < max_frames and st.phase != "done":
         if branch is not None and frame == branch.frame:
             cfg = branch.config
-            if isinstance(elog, PrefixLog):
+            if isinstance(elog, PrefixLog) and elog.quiet:
+                # the state reached must be the parent's (else its rows cannot be carried)
+                elog.check_state(schema.ROBOT_JOINTS, scene.joint_angles())
+                elog.check_state(schema.SIM_CONTAINER_POSE, np.concatenate(body.centroid_pose()))
                 elog.go_live()
         pf = min(frame, track.n_frames - 1)
         t, quat = track.centroid_m[pf], track.orientation_xyzw[pf]

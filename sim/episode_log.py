@@ -36,6 +36,11 @@ _OFFSETS = np.array([b.offset_m for b in _BOXES], dtype=np.float64)
 _HAND_KP = [schema.entity(schema.SIM_HAND_KEYPOINTS, side=s) for s in schema.SIDES]
 
 
+class PrefixMismatchError(RuntimeError):
+    """The prefix a branch re-ran is not its parent's (the parent was written by another
+    simulator version, or is itself a branch changed before K): its rows cannot be carried."""
+
+
 class PrefixLog:
     """The log of a branch while it re-runs its parent's prefix (the frames before K).
 
@@ -75,6 +80,19 @@ class PrefixLog:
             raise RuntimeError(f"{path}: rows out of time order; a branch cannot carry them")
         self._last_ns[path] = t_ns
         self.counts[path] = self.counts.get(path, 0) + 1
+
+    def check_state(self, entity: schema.Entity, value: object) -> None:
+        """PrefixMismatchError unless ``value`` is, bit for bit, the parent's last row of
+        ``entity`` counted so far (what the prefix would have logged last)."""
+        n = self.counts.get(entity.path, 0)
+        if n == 0:
+            return
+        ch = self.parent.episode.require(entity, "a branch")
+        got = np.asarray(value, dtype=np.float64)
+        want = np.asarray(ch.values[n - 1], dtype=np.float64)
+        if got.shape != want.shape or got.tobytes() != want.tobytes():
+            raise PrefixMismatchError(f"{ch.path}: at frame {self.frame}, {entity.path} is not the "
+                                 "parent's; its prefix does not replay bit for bit")
 
     def log(self, entity: schema.Entity, value: object, *, frame: int | None = None,
             step: int | None = None) -> None:  # fmt: skip

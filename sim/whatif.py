@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -238,9 +239,16 @@ def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path,
     parent = {"run_id": ep.metadata.get("run_id"), "log": str(log_path), "at_frame": at_frame,
               "changes": changes.describe()}  # fmt: skip
     from sim.episode import BranchPoint
+    from sim.episode_log import PrefixMismatchError
 
-    point = BranchPoint(at_frame, after, None if log_prefix else parent_log)
-    result = _run(parent_log, inputs, est, cfg, out, {"command": "branch", "parent": parent}, point)
+    meta = {"command": "branch", "parent": parent}
+    try:
+        point = BranchPoint(at_frame, after, None if log_prefix else parent_log)
+        result = _run(parent_log, inputs, est, cfg, out, meta, point)
+    except PrefixMismatchError as exc:
+        print(f"branch: {exc}; simulating the prefix again with logging (slower)",
+              file=sys.stderr)  # fmt: skip
+        result = _run(parent_log, inputs, est, cfg, out, meta, BranchPoint(at_frame, after))
     return WhatIfRun(result, est, after)
 
 

@@ -124,7 +124,8 @@ def test_oracle_branch_of_an_oracle_run_changes_nothing(tmp_path: Path) -> None:
         branch(golden, 150, other, tmp_path / "x")
 
 
-def test_carried_prefix_is_the_prefix_run_again(tmp_path: Path) -> None:
+def test_carried_prefix_is_the_prefix_run_again(tmp_path: Path,
+                                                capfd: pytest.CaptureFixture[str]) -> None:
     """A branch re-runs its prefix without logging and carries the parent's rows instead:
     bit for bit the log of a branch that re-ran and logged the prefix, in both formats."""
     golden = GOLDEN / "demo.mcap"
@@ -132,6 +133,7 @@ def test_carried_prefix_is_the_prefix_run_again(tmp_path: Path) -> None:
     k = _grasp_frame(parent)
     changes = BranchChanges(parameters=(("gain", 0.4),))
     branch(golden, k, changes, tmp_path / "fast")
+    assert "does not replay" not in capfd.readouterr().err  # the prefix was carried
     branch(golden, k, changes, tmp_path / "full", log_prefix=True)
     full = read_episode(tmp_path / "full" / "run.mcap")
     for name in ("run.mcap", "run.rrd"):
@@ -195,3 +197,21 @@ def test_branch_of_a_run_log_carries_perception(run_log: Path, tmp_path: Path) -
     assert not diff.matched  # the slower approach changes the run ...
     assert all(d.frame is not None and d.frame >= k for d in diff.divergences), _why(diff)
     assert not any(d.entity in own for d in diff.divergences)  # ... never the perception
+
+
+def test_branch_of_a_branch_after_its_change_reruns_the_prefix(tmp_path: Path,
+                                                               capfd: pytest.CaptureFixture[str]
+                                                               ) -> None:  # fmt: skip
+    """A branch of a branch changed before K (the logged inputs do not say how its run went
+    after its own K): the re-run prefix is not the parent's, which is noticed at K, and the
+    prefix is simulated and logged again instead of carrying rows that do not belong."""
+    golden = GOLDEN / "scripted_low.mcap"
+    branch(golden, 10, BranchChanges(parameters=(("gain", 0.2),)), tmp_path / "b1")
+    parent = tmp_path / "b1" / "run.mcap"
+    changes = BranchChanges(safe_grasp=False)
+    branch(parent, 30, changes, tmp_path / "b2")
+    assert "does not replay bit for bit" in capfd.readouterr().err
+    branch(parent, 30, changes, tmp_path / "ref", log_prefix=True)
+    same = compare_episodes(read_episode(tmp_path / "ref" / "run.mcap"),
+                            read_episode(tmp_path / "b2" / "run.mcap"), EXACT)  # fmt: skip
+    assert same.matched, _why(same)
