@@ -220,6 +220,14 @@ class FrameLogger:
         return [by_body.get(sc.container, 0.0), hands[0], hands[1], table]
 
     def _log_forces(self, step: int) -> None:
+        log = self.log
+        if isinstance(log, PrefixLog) and log.quiet:  # the parent measured the same
+            row = np.asarray(log.parent_row(schema.CONTACT_FORCES), dtype=np.float64)
+            self.hand_force_now = float(row[1]) + float(row[2])
+            self.table_force_now = float(row[3])
+            log.count(schema.CONTACT_FORCES, step=step)
+            log.count(schema.ROBOT_LINK_CONTACT_FORCES, step=step)
+            return
         self.log.log(schema.CONTACT_FORCES, self._forces(), step=step)
         self.log.log(schema.ROBOT_LINK_CONTACT_FORCES, self.link_forces_now, step=step)
 

@@ -127,9 +127,24 @@ class HandBody:
     palm_id: int
     bone_lengths_m: FloatArray
     _last: FloatArray | None = None
-    bone_reach_m: FloatArray | None = None
-    """Per bone, an upper bound of the distance from the palm box to any point of the bone
-    (for pruning closest-point queries); None until posed."""
+    _reach: FloatArray | None = None
+    _reach_from: tuple[FloatArray, tuple[FloatArray, FloatArray, FloatArray]] | None = None
+
+    @property
+    def bone_reach_m(self) -> FloatArray | None:
+        """Per bone, an upper bound of the distance from the palm box to any point of the bone
+        (for pruning closest-point queries); None without a palm. Computed when asked for
+        (a branch's prefix re-poses the hands without asking)."""
+        if self._reach_from is not None:
+            mid, (centre, _, half) = self._reach_from
+            self._reach_from = None
+            self._reach = None
+            if np.all(np.isfinite(centre)):
+                half_len = 0.5 * self.bone_lengths_m + BONE_RADIUS_M + 0.01
+                reach = (np.linalg.norm(mid - centre, axis=1) + half_len
+                         + float(np.linalg.norm(half)))  # fmt: skip
+                self._reach = np.where(np.isfinite(reach), reach, np.inf)
+        return self._reach
 
     @property
     def body_ids(self) -> list[int]:
@@ -226,13 +241,7 @@ class HandBody:
 
     def _update_reach(self, mid: FloatArray,
                       palm: tuple[FloatArray, FloatArray, FloatArray]) -> None:  # fmt: skip
-        centre, _, half = palm
-        if not np.all(np.isfinite(centre)):
-            self.bone_reach_m = None
-            return
-        half_len = 0.5 * self.bone_lengths_m + BONE_RADIUS_M + 0.01
-        reach = np.linalg.norm(mid - centre, axis=1) + half_len + float(np.linalg.norm(half))
-        self.bone_reach_m = np.where(np.isfinite(reach), reach, np.inf)
+        self._reach_from = (mid, palm)  # bone_reach_m computes it when asked for
 
     def remove(self) -> None:
         """Delete the hand's bodies from the simulation."""
