@@ -28,6 +28,7 @@ from replay import schema
 from replay.log.blueprint import default_blueprint
 from replay.log.encoding import dumps, entity_to_json, event_to_text, value_to_json
 from replay.log.keys import COMPONENT_PREFIX, RRD_APP_ID
+from replay.log.palette import ARM_COLOR, GRIPPER_COLOR, SEE_THROUGH, color_of, rgba8
 from replay.log.validate import image_format
 from replay.schema import Calibration, Entity, Event, Kind, Mesh
 
@@ -95,6 +96,10 @@ class RerunSink:
             self._rec.log(entity.path, rr.Points3D.from_fields(show_labels=False), static=True)
         elif entity.kind is Kind.POINTS2D:
             self._rec.log(entity.path, rr.Points2D.from_fields(show_labels=False), static=True)
+        elif entity.kind is Kind.BOXES3D:  # colour and fill once; rows send only the boxes
+            self._rec.log(entity.path, rr.Boxes3D.from_fields(
+                colors=[rgba8(color_of(entity.path))], fill_mode=_fill_mode(entity.path)),
+                static=True)  # fmt: skip
 
     def write_static(self, entity: Entity, value: object) -> None:
         """Log a static value (or a VIDEO entity's codec string)."""
@@ -116,15 +121,18 @@ class RerunSink:
             ]  # fmt: skip
         elif kind is Kind.MESH:
             assert isinstance(value, Mesh)
+            v, t = np.asarray(value.vertices_m), np.asarray(value.triangles)
             parts = [
-                rr.Mesh3D(vertex_positions=np.asarray(value.vertices_m),
-                          triangle_indices=np.asarray(value.triangles)),
+                rr.Mesh3D(vertex_positions=v, triangle_indices=t,
+                          vertex_normals=vertex_normals(v, t),
+                          albedo_factor=rgba8(color_of(path))),
                 _handover(json=value_to_json(kind, value)),
             ]  # fmt: skip
         elif kind is Kind.RECORD:
             parts = [rr.TextDocument(dumps(value), media_type="text/plain")]
             if path == schema.ROBOT_LINK_GEOMETRY.path:
                 self._link_boxes = link_boxes(value)
+                self._link_colors(value)
         elif kind is Kind.TEXT:
             parts = [rr.TextLog(str(value))]
         elif kind is Kind.VECTOR:
@@ -140,6 +148,18 @@ class RerunSink:
             parts = [*self._array_archetype(entity, arr), _handover(values=arr.reshape(-1))]
         self._rec.log(path, *parts, static=True)
 
+    def _link_colors(self, geometry: object) -> None:
+        """The arm's boxes solid, in the colours Foxglove draws them with (logged once,
+        static: the 240 Hz rows carry only the boxes)."""
+        try:
+            names = [str(link.get("name", "")) for link in geometry["links"]]  # type: ignore[index]
+        except (KeyError, TypeError, AttributeError):
+            return
+        colors = [rgba8(GRIPPER_COLOR if ("gripper" in n or "finger" in n) else ARM_COLOR)
+                  for n in names]  # fmt: skip
+        self._rec.log(schema.ROBOT_LINKS.path, rr.Boxes3D.from_fields(
+            colors=colors, fill_mode=rr.components.FillMode.Solid), static=True)  # fmt: skip
+
     def _array_archetype(self, entity: Entity, arr: np.ndarray) -> list[Any]:
         kind = entity.kind
         if kind in (Kind.POINTS3D, Kind.KEYPOINTS3D):
@@ -151,6 +171,11 @@ class RerunSink:
                                half_sizes=[LINK_HALF_SIZE_M] * 3)]  # fmt: skip
         if kind is Kind.POSE:
             return [rr.Transform3D(translation=arr[:3], quaternion=rr.Quaternion(xyzw=arr[3:]))]
+        if kind is Kind.BOXES3D:
+            shown = arr[np.isfinite(arr).all(axis=1)]
+            return [rr.Boxes3D(centers=shown[:, :3], half_sizes=shown[:, 3:6],
+                               quaternions=shown[:, 6:], colors=[rgba8(color_of(entity.path))],
+                               fill_mode=_fill_mode(entity.path))]  # fmt: skip
         return []
 
     # -- time series --------------------------------------------------------
@@ -191,6 +216,13 @@ class RerunSink:
         self._rec.send_columns(entity.path, indexes=indexes, columns=columns)
 
 
+def _fill_mode(path: str) -> rr.components.FillMode:
+    """Solid boxes, or a see-through fill with the edges for :data:`palette.SEE_THROUGH`."""
+    if any(key in path for key in SEE_THROUGH):
+        return rr.components.FillMode.TransparentFillMajorWireframe
+    return rr.components.FillMode.Solid
+
+
 def _media_type(data: bytes) -> str:
     return "image/png" if image_format(data) == "png" else "image/jpeg"
 
@@ -204,6 +236,21 @@ def link_boxes(geometry: object) -> tuple[np.ndarray, np.ndarray] | None:
     except (KeyError, TypeError, ValueError):
         return None
     return (half, offset) if half.ndim == 2 and half.shape[1:] == (3,) == offset.shape[1:] else None
+
+
+def vertex_normals(vertices_m: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Unit vertex normals (V, 3) of a triangle mesh: the area-weighted sum of the normals
+    of the triangles around each vertex (zero for a vertex on none), for Rerun's shading."""
+    v = np.asarray(vertices_m, dtype=np.float64).reshape(-1, 3)
+    t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    out = np.zeros_like(v)
+    if len(t):
+        face = np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
+        for k in range(3):
+            np.add.at(out, t[:, k], face)
+    norm = np.linalg.norm(out, axis=1, keepdims=True)
+    unit: np.ndarray = np.divide(out, norm, out=np.zeros_like(out), where=norm > 0)
+    return unit
 
 
 def rotate(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -266,6 +313,11 @@ def _columns(entity: Entity, values: list[Any], n: int,  # noqa: C901
         view = rr.LineStrips2D.columns(
             strips=[np.vstack([a, a[:1]]) if len(a) else a.reshape(0, 2) for a in arrays]
         )
+    elif kind is Kind.BOXES3D:
+        ok = [np.isfinite(a).all(axis=1) for a in arrays]  # rows with NaN are not drawn
+        shown = rows.reshape(-1, 10)[np.concatenate(ok)] if ok else np.zeros((0, 10))
+        view = rr.Boxes3D.columns(centers=shown[:, :3], half_sizes=shown[:, 3:6],
+                                  quaternions=shown[:, 6:]).partition([int(k.sum()) for k in ok])
     elif kind is Kind.POSES:
         half = np.full((len(rows), 3), LINK_HALF_SIZE_M)
         centers = rows[:, :3]
