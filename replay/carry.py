@@ -30,8 +30,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from replay import schema
-from replay.episode import Channel, Episode
 from replay.log import RunLog, read_episode
+from replay.log_contents import Channel, Episode
 from replay.schema import Event, Kind, Timeline
 
 _NS_PER_STEP_NUM = schema.PHYSICS_RATE_HZ

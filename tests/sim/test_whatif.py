@@ -19,9 +19,9 @@ from replay import schema
 from replay.carry import is_sim_event, is_sim_output
 from replay.compare import Comparison, compare_episodes
 from replay.dataset import RecordingPaths
-from replay.episode import Episode
 from replay.errors import InputError
 from replay.log import read_episode
+from replay.log_contents import Episode
 from replay.sim_inputs import has_sim_inputs, inputs_from_episode
 from replay.tolerances import UNITS, Tolerance, Tolerances
 from sim.whatif import BranchChanges, branch, parse_set, resimulate
