@@ -30,10 +30,51 @@ OPEN_CLEARANCE_M = 0.005
 close: to go around it while the person still moves it, and to let go of it again."""
 
 
+GRIPPER_CLEARANCE_M = 0.01
+"""Least height of the gripper's lowest point above the table top, approaching or
+delivering, m."""
+
+LOW_TARGET_Z_M = TABLE_TOP_Z_M + 0.2
+"""Above this a TCP target cannot bring the tool near the table (the wrist and fingers hang
+a few cm below the TCP): the table floor is only worked out for lower targets, m."""
+
+
 def approach_target(
     st: State, cfg: EpisodeConfig, est: Estimates, track: PersonTrack, pf: int,
     t: FloatArray, base: FloatArray, shoulder: FloatArray, tcp: FloatArray,
     flog: FrameLogger, frame: int,
+) -> FloatArray:  # fmt: skip
+    """The TCP target of this approach frame (world, m), never one that would press the tool
+    into the table: a container standing low (on the table, or held just above it) is
+    approached no lower than the table floor allows, and a goal below it is out of reach."""
+    floor = _TableFloor(tcp, flog)
+    target = _approach_goal(st, cfg, est, track, pf, t, base, shoulder, tcp, flog, frame, floor)
+    if target[2] < LOW_TARGET_Z_M and target[2] < floor.z_m:
+        target = target.copy()
+        target[2] = floor.z_m
+    return target
+
+
+class _TableFloor:
+    """The least TCP height that keeps the tool's lowest point ``GRIPPER_CLEARANCE_M`` above
+    the table top with the tool as it is turned now, m (worked out once, when asked)."""
+
+    def __init__(self, tcp: FloatArray, flog: FrameLogger) -> None:
+        self._tcp_z_m, self._flog = float(tcp[2]), flog
+        self._z_m: float | None = None
+
+    @property
+    def z_m(self) -> float:
+        if self._z_m is None:
+            depth_m = self._tcp_z_m - self._flog.tool_lowest_z()
+            self._z_m = TABLE_TOP_Z_M + GRIPPER_CLEARANCE_M + depth_m
+        return self._z_m
+
+
+def _approach_goal(
+    st: State, cfg: EpisodeConfig, est: Estimates, track: PersonTrack, pf: int,
+    t: FloatArray, base: FloatArray, shoulder: FloatArray, tcp: FloatArray,
+    flog: FrameLogger, frame: int, floor: _TableFloor,
 ) -> FloatArray:  # fmt: skip
     region: SafeRegion = safe_grasp_region(
         t, est.shape_points_m, [track.hands_m[pf, 0], track.hands_m[pf, 1]], est.width_max_m
@@ -95,7 +136,8 @@ def approach_target(
         st.stage = "pre"
         return goal + cfg.hold_standoff_m * u
     reach = float(np.linalg.norm(goal - shoulder))
-    if reach > MAX_REACH_M or goal[2] < TABLE_TOP_Z_M + 0.02:
+    too_low = goal[2] < TABLE_TOP_Z_M + 0.02 or (goal[2] < LOW_TARGET_Z_M and goal[2] < floor.z_m)
+    if reach > MAX_REACH_M or too_low:
         st.out_of_reach_frames += 1
         if st.out_of_reach_frames >= schema.FRAME_RATE_HZ:  # out of reach for a second
             flog.log.event("error", step=st.step, level="error",

@@ -33,7 +33,7 @@ from replay.estimates import Estimates
 from replay.log import RunLog
 from replay.scoring import grasp_force_n
 from sim import robot_model as rm
-from sim.approach import approach_target
+from sim.approach import GRIPPER_CLEARANCE_M, approach_target
 from sim.container_body import (
     ContainerBody,
     band_radius_profile,
@@ -298,8 +298,6 @@ PLACE_SPEED_M_S = 0.05
 """Speed limit of the last descent onto the table, m/s."""
 PLACED_WEIGHT_FRACTION = 0.25
 """The table carries this fraction of the container's estimated weight: placed, let go."""
-GRIPPER_CLEARANCE_M = 0.01
-"""Least height of the gripper's lowest point above the table top at the delivery, m."""
 TABLE_STOP_N = 5.0
 """A robot–table contact force that ends the descent at once (release where it is), N."""
 TOOL_TURN_RAD_S = 0.5

@@ -185,7 +185,7 @@ def test_branch_of_a_run_log_carries_perception(run_log: Path, tmp_path: Path) -
     assert own <= set(again.channels)
     diff = compare_episodes(parent, again)
     assert diff.matched, _why(diff)
-    k = _grasp_frame(parent) // 2  # approaching
+    k = _approach_frame(run_log)
     branch(run_log, k, BranchChanges(), tmp_path / "same")
     same = compare_episodes(parent, read_episode(tmp_path / "same" / "run.mcap",
                                                  include_heavy=True))  # fmt: skip
