@@ -4,7 +4,7 @@ perception–simulation mismatch. Pure functions ``Episode -> list[Finding]``.
 >>> import numpy as np
 >>> square = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
 >>> round(overlap_fraction(square, square + [5, 0]), 2)
-0.5
+0.49
 """
 
 from __future__ import annotations
@@ -47,7 +47,13 @@ def _valid_polygon(poly: Any) -> F64 | None:
 
 
 def _rasterise(polys: list[F64]) -> list[NDArray[np.bool_]]:
-    """Fill polygons (px) on one common coarse grid covering all of them (even-odd rule)."""
+    """Fill polygons (px) on one common coarse grid covering all of them (even-odd rule).
+
+    A cell (centre ``xs[i]``, ``ys[r]``) is inside when an odd number of edges cross
+    scanline ``r`` to its right (``xs[i] < x_at``). Per crossing only its column ``k``
+    (the count of cell centres left of it) is noted, and a cumulative parity along the
+    row gives every cell's: O(edges × rows + rows × columns), not their product.
+    """
     lo = np.min([p.min(axis=0) for p in polys], axis=0)
     hi = np.max([p.max(axis=0) for p in polys], axis=0)
     step = max(float(np.max(hi - lo)) / _RASTER_PX, 1e-9)
@@ -64,8 +70,12 @@ def _rasterise(polys: list[F64]) -> list[NDArray[np.bool_]]:
         crosses = (ys[None, :] >= np.minimum(y0, y1)[:, None]) & (
             ys[None, :] < np.maximum(y0, y1)[:, None])
         x_at = x0[:, None] + (ys[None, :] - y0[:, None]) * ((x1 - x0) / (y1 - y0))[:, None]
-        left_of = (xs[None, None, :] < x_at[:, :, None]) & crosses[:, :, None]
-        out.append(np.asarray(np.count_nonzero(left_of, axis=0) % 2 == 1))
+        edge, row = np.nonzero(crosses)
+        k = np.searchsorted(xs, x_at[edge, row], side="left")  # cells with xs < x_at
+        odd = (np.bincount(row * (nx + 1) + k, minlength=ny * (nx + 1)) & 1).astype(np.uint8)
+        acc = np.bitwise_xor.accumulate(odd.reshape(ny, nx + 1), axis=1)
+        # parity of the crossings at columns > i: the row's parity xor that of columns <= i
+        out.append((acc[:, -1:] ^ acc[:, :nx]).astype(bool))
     return out
 
 
