@@ -6,8 +6,11 @@ in ``perception/…``): scores are re-computed from the raw measurements
 (:mod:`replay.rescore`, so other :class:`ScoreParameters` give another table
 without re-simulating), findings come from :func:`replay.diagnose.diagnose`
 over the run log merged with its perception log. Failed runs are rows too
-(outcome ``failed`` and the reason). Nothing is cached, so the table never
-drifts from the logs.
+(outcome ``failed`` and the reason). The table never drifts from the logs:
+scores are re-computed from them every time, and the findings of a run are
+cached (``.cache/findings/``) under the SHA-256 of its run and perception logs,
+of this package's code and of the thresholds, so a changed log, detector or
+threshold is diagnosed again.
 
 Example::
 
@@ -19,9 +22,13 @@ Example::
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 import io
 import json
 import math
+import os
+import uuid
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -133,13 +140,133 @@ def _log_path(folder: Path) -> Path | None:
     return None
 
 
+# -- the findings cache -------------------------------------------------------------
+CACHE_DIR = ".cache/findings"
+"""Where each run's findings are kept, under the results folder (one JSON per run)."""
+CACHE_FORMAT = 1
+_SOURCES: tuple[str, ...] = ("*.py", "log/*.py")  # the replay modules findings depend on
+
+
+@functools.lru_cache(maxsize=1)
+def code_digest() -> str:
+    """SHA-256 over the source of the ``replay`` package (its modules and its log readers,
+    not the report): any change to a detector or a reader invalidates the cache."""
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256(f"{CACHE_FORMAT}:{schema.SCHEMA_VERSION}".encode())
+    for pattern in _SOURCES:
+        for path in sorted(root.glob(pattern)):
+            h.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()
+
+
+def file_digest(path: Path) -> str:
+    """SHA-256 of a file's bytes (hex)."""
+    with Path(path).open("rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
+
+
+def _thresholds_digest(th: Any) -> str:
+    return hashlib.sha256(json.dumps(dataclasses.asdict(th), sort_keys=True).encode()
+                          ).hexdigest()  # fmt: skip
+
+
+def cache_path(results: Path, key: str) -> Path:
+    """The findings cache file of run ``key`` (``runs/<est>/<cfg>/<C>/<stem>``)."""
+    return Path(results) / CACHE_DIR / f"{key}.json"
+
+
+def cache_key(run_log: Path, perception_log: Path | None, th: Any) -> dict[str, Any]:
+    """What a run's findings depend on: the content digests of its two logs, the code
+    and the thresholds. A cached entry is used only when all of it is equal."""
+    return {"format": CACHE_FORMAT, "code": code_digest(), "thresholds": _thresholds_digest(th),
+            "run_log": [run_log.name, file_digest(run_log)],
+            "perception_log": (None if perception_log is None else
+                               [perception_log.name, file_digest(perception_log)])}  # fmt: skip
+
+
+def _read_cache(path: Path, key: dict[str, Any]) -> list[tuple[str, int]] | None:
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(doc, dict) or doc.get("key") != key:
+        return None
+    try:
+        return [(str(k), int(f)) for k, f in doc["findings"]]
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def _write_cache(results: Path, path: Path, key: dict[str, Any],
+                 findings: list[tuple[str, int]]) -> None:  # fmt: skip
+    """Atomically, through the results folder's scratch (never a half-written file); a
+    results folder that is not writable simply keeps no cache."""
+    doc = {"key": key, "findings": [list(f) for f in findings]}
+    scratch = Path(results) / ".partial"
+    try:
+        scratch.mkdir(exist_ok=True)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = scratch / f"cache-{uuid.uuid4().hex}.tmp"
+        tmp.write_text(json.dumps(doc))
+        os.replace(tmp, path)
+    except OSError:
+        pass
+
+
+# -- rows ----------------------------------------------------------------------------
+def _perception_log(pfolder: Path) -> Path | None:
+    return next((pfolder / n for n in ("perception.mcap", "perception.rrd")
+                 if (pfolder / n).is_file()), None)  # fmt: skip
+
+
+class _Recording:
+    """The perception side of one recording (and estimator), read at most once and only
+    when a run's findings are not cached: its episode and perception-only findings."""
+
+    def __init__(self, log: Path | None) -> None:
+        self.log = log
+        self._digest: str | None = None
+        self._episode: Episode | None = None
+        self._findings: dict[str, list[Finding]] = {}
+
+    def episode(self) -> Episode | None:
+        if self.log is not None and self._episode is None:
+            self._episode = read_episode(self.log)
+        return self._episode
+
+    def findings(self, name: str, detect: Any, th: Any) -> list[Finding]:
+        # perception-only detectors: once per recording, not once per configuration
+        if name not in self._findings:
+            self._findings[name] = detect(self.episode(), th)
+        return self._findings[name]
+
+
+def _diagnose(ep: Episode, rec: _Recording) -> list[tuple[str, int]]:
+    from replay.diagnose import DETECTORS
+    from replay.thresholds import DEFAULT_THRESHOLDS
+
+    perception = rec.episode()
+    merged = merge_episodes(ep, perception)
+    findings: list[Finding] = []
+    for name, detect in DETECTORS.items():
+        if name in PERCEPTION_ONLY and perception is not None:
+            findings += rec.findings(name, detect, DEFAULT_THRESHOLDS)
+        else:
+            findings += detect(merged, DEFAULT_THRESHOLDS)
+    findings.sort(key=lambda f: (f.frame_start, f.kind))  # as replay.diagnose.diagnose
+    return [(f.kind, int(f.frame_start)) for f in findings]
+
+
 def run_row(
     results: Path, folder: Path, params: ScoreParameters,
-    perception_cache: dict[str, Any] | None = None,
+    recording: _Recording | None = None, use_cache: bool = True,
 ) -> dict[str, Any]:  # fmt: skip
-    """One table row from one finished run folder (see the module docstring)."""
-    from replay.diagnose import DETECTORS
-    from replay.rescore import rescore_episode
+    """One table row from one finished run folder (see the module docstring).
+
+    Scores are always re-computed from the run log (its rescore entities only when its
+    findings are cached; the whole log, read once, when they are not).
+    """
+    from replay.rescore import read_for_rescore, rescore_episode
     from replay.thresholds import DEFAULT_THRESHOLDS
 
     results = Path(results)
@@ -154,32 +281,26 @@ def run_row(
     if log is None:
         raise InputError(f"{folder}: finished run without run.mcap or run.rrd; "
                          "delete the folder and run the batch again")  # fmt: skip
-    ep = read_episode(log)
-    _check_version(ep)
-    meta = ep.metadata
     parts = key.split("/")  # runs/<estimator>/<config>/<C>/<stem> -> perception/<estimator>/..
     pkey = "/".join(["perception", parts[1], *parts[3:]])
     pfolder = results / pkey
-    cache = perception_cache if perception_cache is not None else {}
-    if pkey not in cache:
-        plog = next((pfolder / n for n in ("perception.mcap", "perception.rrd")
-                     if (pfolder / n).is_file()), None)  # fmt: skip
-        cache.clear()  # the two configurations of a recording are adjacent: keep one
-        cache[pkey] = read_episode(plog) if plog is not None else None
-    perception = cache[pkey]
+    rec = recording if recording is not None else _Recording(_perception_log(pfolder))
+    findings: list[tuple[str, int]] | None = None
+    ckey: dict[str, Any] = {}
+    if use_cache:
+        ckey = cache_key(log, rec.log, DEFAULT_THRESHOLDS)
+        findings = _read_cache(cache_path(results, key), ckey)
+    if findings is None:
+        ep = read_episode(log)
+        _check_version(ep)
+        findings = _diagnose(ep, rec)
+        if use_cache:
+            _write_cache(results, cache_path(results, key), ckey, findings)
+    else:
+        ep = read_for_rescore(log)
+        _check_version(ep)
+    meta = ep.metadata
     r = rescore_episode(ep, params)
-    merged = merge_episodes(ep, perception)
-    findings: list[Finding] = []
-    for name, detect in DETECTORS.items():
-        if name in PERCEPTION_ONLY and perception is not None:
-            # they read perception entities only: once per recording, not per configuration
-            key_f = f"{pkey}#{name}"
-            if key_f not in cache:
-                cache[key_f] = detect(perception, DEFAULT_THRESHOLDS)
-            findings += cache[key_f]
-        else:
-            findings += detect(merged, DEFAULT_THRESHOLDS)
-    findings.sort(key=lambda f: (f.frame_start, f.kind))  # as replay.diagnose.diagnose
     est: dict[str, Any] = meta["estimates"] if isinstance(meta.get("estimates"), dict) else {}
     ann: dict[str, Any] = meta["annotation"] if isinstance(meta.get("annotation"), dict) else {}
     row.update(
@@ -200,30 +321,81 @@ def run_row(
         row["true_mass_kg"] = _none_nan(r.measurements.true_mass_kg)
     if row["est_mass_kg"] is None:
         row["est_mass_kg"] = _none_nan(r.measurements.estimated_mass_kg)
-    for f in findings:
-        col = f"finding_{f.kind}"
-        if row[col] is None or f.frame_start < row[col]:
-            row[col] = f.frame_start
+    for kind, frame in findings:
+        col = f"finding_{kind}"
+        if row[col] is None or frame < row[col]:
+            row[col] = frame
     row["_measurements"] = r.measurements  # not a column: for parameter sweeps
     row["n_findings"] = len(findings)
-    row["findings"] = "; ".join(f"{f.kind}@{f.frame_start}" for f in findings)
+    row["findings"] = "; ".join(f"{kind}@{frame}" for kind, frame in findings)
     for name in ("run.rrd", "run.mcap"):
         row[name.replace(".", "_")] = f"{key}/{name}" if (folder / name).is_file() else None
     for name in ("perception.rrd", "perception.mcap"):
         row[name.replace(".", "_")] = f"{pkey}/{name}" if (pfolder / name).is_file() else None
     viewable = row["run_rrd"] or row["run_mcap"]
     if findings:
-        first = min(findings, key=lambda f: (f.frame_start, f.kind))
-        row["first_finding_kind"], row["first_finding_frame"] = first.kind, first.frame_start
-        row["view_command"] = f"handover view {results / viewable} --frame {first.frame_start}"
+        first_kind, first_frame = min(findings, key=lambda f: (f[1], f[0]))
+        row["first_finding_kind"], row["first_finding_frame"] = first_kind, first_frame
+        row["view_command"] = f"handover view {results / viewable} --frame {first_frame}"
     else:
         row["view_command"] = f"handover view {results / viewable}"
     return row
 
 
+@dataclasses.dataclass(frozen=True)
+class _Unit:
+    """The runs of one recording and estimator (both configurations): one unit of work."""
+
+    results: str
+    perception_key: str
+    folders: tuple[str, ...]
+    params: ScoreParameters
+    use_cache: bool
+
+
+def _unit_rows(unit: _Unit) -> list[dict[str, Any]]:
+    results = Path(unit.results)
+    rec = _Recording(_perception_log(results / unit.perception_key))
+    return [run_row(results, results / f, unit.params, rec, unit.use_cache)
+            for f in unit.folders]  # fmt: skip
+
+
+def _units(results: Path, folders: list[Path], params: ScoreParameters, use_cache: bool
+           ) -> list[_Unit]:  # fmt: skip
+    by: dict[str, list[str]] = {}
+    for folder in folders:
+        est, _cfg, container, stem = folder.parts[-4:]
+        by.setdefault(f"perception/{est}/{container}/{stem}", []).append(
+            folder.relative_to(results).as_posix())
+    return [_Unit(str(results), pkey, tuple(sorted(keys)), params, use_cache)
+            for pkey, keys in sorted(by.items())]  # fmt: skip
+
+
+MIN_UNITS_FOR_POOL = 8
+"""With ``jobs`` left to the default, fewer recordings than this are read in-process."""
+
+
+def default_jobs() -> int:
+    """Processes for building rows: the CPUs this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
 def build_rows(results: Path, params: ScoreParameters | None = None,
-               progress: bool = False) -> list[dict[str, Any]]:  # fmt: skip
-    """Every row of a results folder (sorted by run key); InputError when it is not one."""
+               progress: bool = False, jobs: int | None = None,
+               use_cache: bool = True) -> list[dict[str, Any]]:  # fmt: skip
+    """Every row of a results folder (sorted by run key); InputError when it is not one.
+
+    The runs of one recording are one unit (its perception log is read at most once);
+    units are spread over ``jobs`` processes (default: the usable CPUs, from
+    :data:`MIN_UNITS_FOR_POOL` recordings on) and gathered in order, so the rows do not
+    depend on ``jobs``. With ``use_cache`` each run's findings
+    are kept in ``RESULTS/.cache/findings/`` keyed by the content digests of its logs,
+    the code and the thresholds (a changed log is diagnosed again); scores are
+    re-computed from the logs every time.
+    """
     results = Path(results)
     if not (results / "batch.json").is_file():
         raise InputError(f"{results}: not a batch results folder (no batch.json); "
@@ -232,24 +404,40 @@ def build_rows(results: Path, params: ScoreParameters | None = None,
     folders = list(iter_run_folders(results))
     if not folders:
         raise InputError(f"{results}: no finished runs yet; run 'handover batch' first")
-    params = params or ScoreParameters()
-    cache: dict[str, Any] = {}
-    # the configurations of one recording one after the other: its perception log is read once
-    def recording_first(i: int) -> tuple[str, ...]:
-        est, cfg, container, stem = folders[i].parts[-4:]
-        return est, container, stem, cfg
-
-    order: Any = sorted(range(len(folders)), key=recording_first)
+    units = _units(results, folders, params or ScoreParameters(), use_cache)
+    if jobs is None:  # a pool's start-up (~1 s) only pays off over a few recordings
+        jobs = default_jobs() if len(units) >= MIN_UNITS_FOR_POOL else 1
+    jobs = min(max(1, int(jobs)), len(units))
+    bar = None
     if progress and len(folders) > 1:
         import sys
 
         from tqdm import tqdm
 
-        order = tqdm(order, desc="results", unit="run", file=sys.stderr, leave=False)
-    rows: list[dict[str, Any] | None] = [None] * len(folders)
-    for i in order:
-        rows[i] = run_row(results, folders[i], params, cache)
-    return [r for r in rows if r is not None]
+        bar = tqdm(total=len(folders), desc="results", unit="run", file=sys.stderr, leave=False)
+    by_key: dict[str, dict[str, Any]] = {}
+    pool = None
+    try:
+        if jobs > 1:
+            import multiprocessing
+
+            # spawn: the caller may have threads (a batch's driver); workers import replay only
+            pool = multiprocessing.get_context("spawn").Pool(jobs)
+            parts: Iterator[list[dict[str, Any]]] = pool.imap(_unit_rows, units, chunksize=1)
+        else:
+            parts = map(_unit_rows, units)
+        for unit_rows in parts:
+            for row in unit_rows:
+                by_key[row["run"]] = row
+            if bar is not None:
+                bar.update(len(unit_rows))
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
+        if bar is not None:
+            bar.close()
+    return [by_key[k] for k in sorted(by_key)]
 
 
 def check_batch_version(results: Path) -> None:

@@ -37,6 +37,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--human-distance", choices=HUMAN_DISTANCE_MODES, default="min")
     parser.add_argument("--sweep", action="append", default=[], metavar="NAME=START:STOP:N",
                         help="curves of the mean scores over one parameter (repeatable)")
+    parser.add_argument("--jobs", type=int, default=None, metavar="N",
+                        help="processes reading the logs (default: the usable CPUs)")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="diagnose every run again (default: reuse the findings cached in "
+                             "RESULTS/.cache/ for logs whose content digest is unchanged)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -55,8 +60,11 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise InputError(f"bad score parameter: {exc}") from None
     sweeps = [parse_sweep(s) for s in args.sweep]
+    if args.jobs is not None and args.jobs < 1:
+        raise InputError(f"--jobs {args.jobs}: need at least 1")
     page = build_report(Path(args.results), Path(args.out), params, sweeps,
-                        progress=not args.no_progress)  # fmt: skip
+                        progress=not args.no_progress, jobs=args.jobs,
+                        use_cache=not args.no_cache)  # fmt: skip
     print(f"wrote {page} (figures .png and tables .csv beside it)")
     return 0
 

@@ -290,11 +290,14 @@ def paper_findings(rows: Sequence[Mapping[str, Any]], c: float) -> list[dict[str
 
 # -- the report ---------------------------------------------------------------------------
 def build_report(results: Path, out: Path, params: ScoreParameters | None = None,
-                 sweeps: Sequence[Sweep] = (), progress: bool = False) -> Path:  # fmt: skip
-    """Write the report of a results folder into ``out``; returns the HTML page's path."""
+                 sweeps: Sequence[Sweep] = (), progress: bool = False,
+                 jobs: int | None = None, use_cache: bool = True) -> Path:  # fmt: skip
+    """Write the report of a results folder into ``out``; returns the HTML page's path.
+
+    ``jobs`` and ``use_cache`` are those of :func:`replay.results_table.build_rows`."""
     params = params or ScoreParameters()
     results, out = Path(results), Path(out)
-    rows = build_rows(results, params, progress=progress)
+    rows = build_rows(results, params, progress=progress, jobs=jobs, use_cache=use_cache)
     out.mkdir(parents=True, exist_ok=True)
     write_results_table(results, params, out_dir=out, rows=rows)
     files: dict[str, list[Path]] = {"figures": [], "tables": [out / "results.csv",

@@ -23,7 +23,7 @@ from replay.cli import main
 from replay.episode_scores import ScoreParameters
 from replay.report.build import build_report, parse_sweep
 from replay.report.challenge import challenge_scores, type1, type2, type3, weighted_f1
-from replay.results_table import build_rows
+from replay.results_table import COLUMNS, build_rows
 
 REPO = Path(__file__).resolve().parents[2]
 HANDOVER = [sys.executable, "-c", "import sys; from replay.cli import main; sys.exit(main())"]
@@ -114,6 +114,46 @@ def test_report_from_another_version(small_batch: Path, tmp_path: Path,
     assert main(["report", str(old), "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "another version" in err
+
+
+def _columns(rows: list[dict[str, object]]) -> list[dict[str, object]]:
+    return [{c: r[c] for c in COLUMNS} for r in rows]
+
+
+def test_findings_cache_follows_the_logs(small_batch: Path, tmp_path: Path,
+                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    """Cold (2 processes) = warm = uncached rows; a cached entry is used only while the
+    run's logs, the code and the thresholds are those it was made from; scores are always
+    re-computed from the logs (other parameters with a warm cache = without)."""
+    from replay import results_table as rt
+
+    res = tmp_path / "res"
+    shutil.copytree(small_batch, res, symlinks=True, ignore=shutil.ignore_patterns(".cache"))
+    fresh = build_rows(res, use_cache=False)
+    assert not (res / rt.CACHE_DIR).exists()
+    cold = build_rows(res, jobs=2)
+    ok = [r["run"] for r in cold if r["outcome"] != "failed"]
+    assert ok and all(rt.cache_path(res, k).is_file() for k in ok)
+    assert not list((res / ".partial").glob("*"))  # no temp file left behind
+    assert _columns(cold) == _columns(fresh) == _columns(build_rows(res, jobs=1))
+    strict = ScoreParameters(eta_m=0.01)
+    assert _columns(build_rows(res, strict)) == _columns(build_rows(res, strict, use_cache=False))
+    # a planted entry with a valid key is what a warm build reads...
+    a, b = ok[0], next(k for k in ok if k.split("/")[2] == ok[0].split("/")[2] and k != ok[0])
+    entry = json.loads(rt.cache_path(res, a).read_text())
+    rt.cache_path(res, a).write_text(json.dumps({**entry, "findings": [["drop", 7]]}))
+    assert next(r for r in build_rows(res) if r["run"] == a)["findings"] == "drop@7"
+    # ...until the code (or the thresholds) change...
+    monkeypatch.setattr(rt, "code_digest", lambda: "another version")
+    assert next(r for r in build_rows(res) if r["run"] == a)["findings"] != "drop@7"
+    monkeypatch.undo()
+    rt.cache_path(res, a).write_text(json.dumps({**entry, "findings": [["drop", 7]]}))
+    # ...or the log changes: another run's log in its place is diagnosed and scored anew
+    shutil.copyfile(res / b / "run.mcap", res / a / "run.mcap")
+    row = next(r for r in build_rows(res) if r["run"] == a)
+    want = next(r for r in build_rows(res, use_cache=False) if r["run"] == a)
+    assert row["findings"] != "drop@7" and _columns([row]) == _columns([want])
+    assert row["findings"] == next(r for r in fresh if r["run"] == b)["findings"]
 
 
 CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
