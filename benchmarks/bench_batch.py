@@ -20,12 +20,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -41,24 +43,36 @@ def subset(dataset: Path, n: int) -> tuple[str, ...]:
 
 
 def time_batch(dataset: Path, ids: tuple[str, ...], workers: int, executor: str,
-               estimator: str) -> dict[str, float]:  # fmt: skip
-    """One fresh batch of ``ids``; wall time, runs, runs/min and the workers' peak RSS."""
+               estimator: str, tasks_per_worker: int = 32) -> dict[str, Any]:  # fmt: skip
+    """One fresh batch of ``ids``; wall time, runs, runs/min, CPU seconds (the workers' own,
+    and the driver's), the workers' peak RSS and its growth from a worker's first task to
+    its last (flat memory: ~0)."""
     out = Path(tempfile.mkdtemp(prefix=f"bench-batch-{executor}{workers}-"))
     try:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         s = run_batch(BatchConfig(dataset=dataset, out=out / "res", workers=workers,
                                   executor=executor, estimators=(estimator,), filter=ids,
-                                  progress=False, table=False))  # fmt: skip
-        wall = time.perf_counter() - t0
+                                  progress=False, table=False,
+                                  tasks_per_worker=tasks_per_worker))  # fmt: skip
+        wall, driver_cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
         shutil.rmtree(out, ignore_errors=True)
     runs = s.done_runs + s.failed_runs
+    per_pid: dict[int, list[float]] = {}
+    for pid, rss in s.task_rss_mb:
+        per_pid.setdefault(pid, []).append(rss)
+    growth = {pid: round(v[-1] - v[0], 1) for pid, v in per_pid.items()}
+    tasks_per_pid = {pid: len(v) for pid, v in per_pid.items()}
     return {"workers": workers, "executor": executor, "wall_s": wall, "runs": runs,
             "failed": s.failed_runs, "runs_per_min": 60.0 * runs / wall,
             "task_s_sum": sum(s.task_seconds), "task_cpu_s_sum": sum(s.task_cpu_s),
             "cpu_s_per_recording": sum(s.task_cpu_s) / max(len(ids), 1),
+            "cpu_s_per_run": sum(s.task_cpu_s) / max(runs, 1), "driver_cpu_s": driver_cpu,
+            "tasks": len(s.task_seconds), "tasks_per_worker_process": tasks_per_pid,
             "worker_peak_rss_mb": max(s.worker_peak_rss_mb.values(), default=0.0),
-            "n_worker_processes": len(s.worker_peak_rss_mb)}  # fmt: skip
+            "worker_rss_growth_first_to_last_task_mb": growth,
+            "n_worker_processes": len(s.worker_peak_rss_mb),
+            "load_after": os.getloadavg()[0]}  # fmt: skip
 
 
 def replicate(source: Path, n_logs: int, dest: Path) -> Path:
@@ -87,44 +101,62 @@ def replicate(source: Path, n_logs: int, dest: Path) -> Path:
     return dest
 
 
-def time_report(results: Path, out: Path) -> dict[str, float]:
-    """``handover report`` in a fresh interpreter: wall time and peak RSS (VmHWM, MB)."""
-    code = ("import sys, time; t=time.perf_counter(); from replay.cli import main; "
+def time_report(results: Path, out: Path, extra: tuple[str, ...] = ()) -> dict[str, float]:
+    """``handover report`` in a fresh interpreter: wall time, CPU seconds (its own and its
+    row processes'), peak RSS of the main process (VmHWM) and of its largest worker."""
+    code = ("import resource, sys, time; t=time.perf_counter(); from replay.cli import main; "
             "rc=main(sys.argv[1:]); print('INSIDE', time.perf_counter()-t, file=sys.stderr); "
             "hwm=[l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
-            "print('HWM', hwm.split()[1], file=sys.stderr); sys.exit(rc)")
+            "print('HWM', hwm.split()[1], file=sys.stderr); "
+            "print('CHILD', resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, "
+            "file=sys.stderr); sys.exit(rc)")
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", code, "report", str(results), "--out", str(out),
-                           "--no-progress"], capture_output=True, text=True, cwd=REPO)
+                           "--no-progress", *extra], capture_output=True, text=True, cwd=REPO)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode:
         raise SystemExit(proc.stderr[-2000:])
-    inside = float(next(ln.split()[1] for ln in proc.stderr.splitlines()
-                        if ln.startswith("INSIDE")))  # fmt: skip
-    hwm = float(next(ln.split()[1] for ln in proc.stderr.splitlines() if ln.startswith("HWM")))
-    return {"wall_s": wall, "inside_s": inside, "peak_rss_mb": hwm / 1024.0}
+
+    def field(name: str) -> float:
+        return float(next(ln.split()[1] for ln in proc.stderr.splitlines()
+                          if ln.startswith(name)))  # fmt: skip
+
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    return {"wall_s": wall, "inside_s": field("INSIDE"), "cpu_s": cpu,
+            "peak_rss_mb": field("HWM") / 1024.0,
+            "worker_peak_rss_mb": field("CHILD") / 1024.0,
+            "load_after": os.getloadavg()[0]}  # fmt: skip
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dataset", type=Path, required=True)
+    ap.add_argument("--dataset", type=Path, default=None, help="needed with --recordings > 0")
     ap.add_argument("--recordings", type=int, default=4, help="0: time the report only")
     ap.add_argument("--estimator", default="vision")
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--ray", action="store_true", help="also on a local Ray instance")
+    ap.add_argument("--tasks-per-worker", type=int, default=32,
+                    help="a worker process is replaced after this many tasks")
     ap.add_argument("--report-from", type=Path, default=None, help="a finished results folder")
     ap.add_argument("--report-logs", type=int, default=224)
+    ap.add_argument("--report-args", default="", help="extra report arguments, e.g. '--jobs 1'")
     ap.add_argument("--json", type=Path, default=None, help="write the figures here")
     args = ap.parse_args()
     doc: dict[str, object] = {"load_before": os.getloadavg()}
+    if args.recordings and args.dataset is None:
+        ap.error("--dataset is needed with --recordings > 0")
     ids = subset(args.dataset, args.recordings) if args.recordings else ()
     doc["recordings"] = list(ids)
     batches = []
     for w in args.workers if ids else []:
-        batches.append(time_batch(args.dataset, ids, w, "local", args.estimator))
+        batches.append(time_batch(args.dataset, ids, w, "local", args.estimator,
+                                  args.tasks_per_worker))
         print(json.dumps(batches[-1]), flush=True)
     if args.ray and ids:
-        batches.append(time_batch(args.dataset, ids, max(args.workers), "ray", args.estimator))
+        batches.append(time_batch(args.dataset, ids, max(args.workers), "ray", args.estimator,
+                                  args.tasks_per_worker))
         print(json.dumps(batches[-1]), flush=True)
     doc["batches"] = batches
     local = {b["workers"]: b for b in batches if b["executor"] == "local"}
@@ -143,10 +175,19 @@ def main() -> int:
         tmp = Path(tempfile.mkdtemp(prefix="bench-report-"))
         try:
             res = replicate(args.report_from, args.report_logs, tmp / "res")
-            doc["report"] = {"logs": args.report_logs, **time_report(res, tmp / "report")}
+            shutil.rmtree(res / ".cache", ignore_errors=True)  # cold: no findings cached
+            extra = tuple(args.report_args.split()) if args.report_args else ()
+            doc["report"] = {"logs": args.report_logs,
+                             **time_report(res, tmp / "report", extra)}  # fmt: skip
+            print(json.dumps({"cold": doc["report"]}), flush=True)
+            # warm: the findings cached by the first report, scores re-computed from the logs
+            doc["report_warm"] = time_report(res, tmp / "report2", extra)
+            print(json.dumps({"warm": doc["report_warm"]}), flush=True)
+            # other parameters, warm: still re-scored from every log
+            doc["report_warm_c"] = time_report(res, tmp / "report3", (*extra, "--c", "0.99"))
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
-        print(json.dumps(doc["report"]), flush=True)
+        print(json.dumps({"warm --c 0.99": doc["report_warm_c"]}), flush=True)
     doc["load_after"] = os.getloadavg()
     print(json.dumps({k: v for k, v in doc.items() if k != "batches"}, indent=1))
     if args.json:

@@ -28,6 +28,7 @@ Example::
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import fnmatch
 import json
@@ -70,7 +71,7 @@ class BatchConfig:
     safe_grasp: str = "both"  # on | off | both
     seed: int = 0
     filter: tuple[str, ...] = ()  # globs over recording ids, e.g. "C1/*" or "*/s0_*" (any)
-    tasks_per_worker: int = 8  # a worker process is replaced after this many tasks
+    tasks_per_worker: int = 32  # a worker process is replaced after this many tasks
     retry_failed: bool = False
     formats: tuple[str, ...] = ("rrd", "mcap")
     progress: bool = True
@@ -82,7 +83,9 @@ class Task:
     """One unit of work: the estimates of one recording by one estimator, then its runs.
 
     ``estimates_npz`` holds finished estimates (perception is skipped) or None;
-    ``runs`` pairs each configuration to simulate with its folder key.
+    ``runs`` pairs each configuration to simulate with its folder key. With
+    ``perceive_only`` the task stops after the estimates (its runs come back failed
+    only when the estimates fail): the batch then queues one task per run.
     """
 
     dataset_root: str
@@ -94,6 +97,7 @@ class Task:
     formats: tuple[str, ...]
     estimates_npz: bytes | None = None
     vision_npz: bytes | None = None
+    perceive_only: bool = False  # estimate only; ``runs`` are named to fail with it
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,6 +136,8 @@ class BatchSummary:
     task_seconds: list[float] = dataclasses.field(default_factory=list)
     task_cpu_s: list[float] = dataclasses.field(default_factory=list)
     worker_peak_rss_mb: dict[int, float] = dataclasses.field(default_factory=dict)
+    task_rss_mb: list[tuple[int, float]] = dataclasses.field(default_factory=list)
+    """(worker pid, its peak RSS after the task) per task, in the order they finished."""
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
@@ -278,6 +284,9 @@ def run_task(task: Task) -> TaskResult:
                 est = estimate(task.estimator, rec_path, pdir, task.seed, task.formats, vision)
                 folders.append(FolderResult(task.perception_key, "ok", "", _read_files(pdir),
                                             "perception"))  # fmt: skip
+                if task.perceive_only:
+                    return TaskResult(tuple(folders), time.perf_counter() - t0, _peak_rss_mb(),
+                                      os.getpid(), _cpu_s() - c0)  # fmt: skip
             else:
                 from replay.estimates import Estimates
 
@@ -411,6 +420,56 @@ def plan_tasks(cfg: BatchConfig, recs: Sequence[RecordingPaths], summary: BatchS
     return tasks
 
 
+class TaskQueue:
+    """The tasks of a batch in the order workers should take them.
+
+    A recording to perceive is first one ``perceive_only`` task; when its estimates
+    are in (:meth:`done`), its simulations — one task per configuration — go to the
+    front, ahead of the next perception: each recording is finished soon after it
+    starts, and the batch ends on small tasks that spread over the workers.
+    Recordings with finished estimates are one task per configuration from the start.
+
+    >>> q = TaskQueue([Task("ds", "C1/a", "oracle", "perception/oracle/C1/a",
+    ...                     (("sg", "runs/oracle/sg/C1/a"),), 0, ())])
+    >>> t = q.pop(); t.perceive_only, q.pop()
+    (True, None)
+    """
+
+    def __init__(self, tasks: Sequence[Task]) -> None:
+        self._ready: collections.deque[Task] = collections.deque()
+        self._waiting: dict[str, Task] = {}  # perception key -> its task (runs to follow)
+        for t in tasks:
+            if t.estimates_npz is None and t.runs:
+                self._ready.append(dataclasses.replace(t, perceive_only=True))
+            else:
+                self._ready.extend(self._per_run(t, t.estimates_npz))
+
+    @staticmethod
+    def _per_run(task: Task, npz: bytes | None) -> list[Task]:
+        return [dataclasses.replace(task, runs=(run,), estimates_npz=npz, vision_npz=None,
+                                    perceive_only=False) for run in task.runs]  # fmt: skip
+
+    def pop(self) -> Task | None:
+        """The next task to start, or None when none is ready."""
+        if self._ready:
+            task = self._ready.popleft()
+            if task.perceive_only:
+                self._waiting[task.perception_key] = task
+            return task
+        return None
+
+    def done(self, result: TaskResult) -> None:
+        """Queue the simulations of a recording whose estimates ``result`` brings."""
+        for folder in result.folders:
+            task = self._waiting.pop(folder.key, None) if folder.kind == "perception" else None
+            if task is not None and folder.status == "ok":
+                self._ready.extendleft(reversed(self._per_run(task,
+                                                              folder.files["estimates.npz"])))
+
+    def __len__(self) -> int:
+        return len(self._ready)
+
+
 def run_batch(cfg: BatchConfig, executor: Any = None,
               on_result: Callable[[TaskResult], None] | None = None) -> BatchSummary:  # fmt: skip
     """Run (or continue) a batch; returns its summary. InputError for bad input.
@@ -437,6 +496,7 @@ def run_batch(cfg: BatchConfig, executor: Any = None,
     tasks.sort(key=lambda t: (t.estimates_npz is not None, t.recording_id.split("/")[-1],
                               t.recording_id, t.estimator))
     todo_runs = sum(len(t.runs) for t in tasks)
+    ready = TaskQueue(tasks)
     bar = _progress(cfg, summary.planned_runs, summary.skipped_runs + summary.failed_runs)
     own = executor is None
     if tasks:
@@ -446,8 +506,9 @@ def run_batch(cfg: BatchConfig, executor: Any = None,
             executor = make_executor(cfg.executor, cfg.workers, cfg.tasks_per_worker,
                                      cfg.address)  # fmt: skip
         try:
-            for result in executor.map_unordered(run_task, tasks):
+            for result in executor.map_queue(run_task, ready.pop):
                 _install(out, scratch, result, summary, bar)
+                ready.done(result)
                 if on_result is not None:
                     on_result(result)
         finally:
@@ -474,6 +535,7 @@ def _install(out: Path, scratch: Path, result: TaskResult, summary: BatchSummary
     pid = result.pid
     summary.worker_peak_rss_mb[pid] = max(summary.worker_peak_rss_mb.get(pid, 0.0),
                                           result.peak_rss_mb)  # fmt: skip
+    summary.task_rss_mb.append((pid, result.peak_rss_mb))
     # perception first: a run folder never exists without the estimates it came from
     for folder in sorted(result.folders, key=lambda f: f.kind != "perception"):
         install_folder(out, folder, scratch)

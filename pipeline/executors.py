@@ -1,6 +1,9 @@
 """Executors of a batch: the same task function on a local process pool or on Ray.
 
-Both map a picklable function over tasks and yield the results as they finish:
+Both map a picklable function over tasks and yield the results as they finish,
+either over a fixed list (``map_unordered``) or pulling each next task from a
+callable when a worker frees up (``map_queue``: the caller may add tasks after
+each result, e.g. the simulations of a recording once its perception is done):
 
 * :class:`LocalExecutor`: ``multiprocessing`` with the *spawn* start method (a
   worker never inherits the driver's threads — RunLog's flusher thread is not
@@ -15,12 +18,16 @@ Both map a picklable function over tasks and yield the results as they finish:
 >>> ex = LocalExecutor(1, 2)
 >>> sorted(ex.map_unordered(abs, [-1, -2]))
 [1, 2]
+>>> todo = [-1, -2]
+>>> sorted(ex.map_queue(abs, lambda: todo.pop() if todo else None))
+[1, 2]
 >>> ex.close()
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import queue
 import socket
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
@@ -33,11 +40,34 @@ class LocalExecutor:
 
     def __init__(self, workers: int, tasks_per_worker: int = 8) -> None:
         ctx = multiprocessing.get_context("spawn")
+        self.workers = workers
         self.pool = ctx.Pool(processes=workers, maxtasksperchild=max(1, tasks_per_worker))
 
     def map_unordered(self, fn: Callable[[Any], Any], tasks: Iterable[Any]) -> Iterator[Any]:
         """``fn(task)`` for every task, in the order they finish."""
         yield from self.pool.imap_unordered(fn, tasks, chunksize=1)
+
+    def map_queue(self, fn: Callable[[Any], Any], next_task: Callable[[], Any]) -> Iterator[Any]:
+        """``fn(task)`` for tasks pulled from ``next_task()`` (None: nothing ready) whenever a
+        worker is free, in the order they finish; ends when nothing is running or ready.
+        Between two results the caller may make new tasks ready."""
+        done: queue.SimpleQueue[tuple[bool, Any]] = queue.SimpleQueue()
+        running = 0
+        while True:
+            while running < self.workers:
+                task = next_task()
+                if task is None:
+                    break
+                self.pool.apply_async(fn, (task,), callback=lambda r: done.put((True, r)),
+                                      error_callback=lambda e: done.put((False, e)))  # fmt: skip
+                running += 1
+            if not running:
+                return
+            ok, value = done.get()
+            running -= 1
+            if not ok:
+                raise value
+            yield value
 
     def close(self) -> None:
         """Stop the workers."""
@@ -98,6 +128,22 @@ class RayExecutor:
             nxt = next(pending, None)
             if nxt is not None:
                 in_flight.append(remote.remote(nxt))
+            yield ray.get(done[0])
+
+    def map_queue(self, fn: Callable[[Any], Any], next_task: Callable[[], Any]) -> Iterator[Any]:
+        """As :meth:`LocalExecutor.map_queue`, one task per cluster CPU in flight."""
+        ray = self.ray
+        remote = ray.remote(num_cpus=1, max_calls=self.max_calls, max_retries=0)(fn)
+        in_flight: list[Any] = []
+        while True:
+            while len(in_flight) < self.cpus:
+                task = next_task()
+                if task is None:
+                    break
+                in_flight.append(remote.remote(task))
+            if not in_flight:
+                return
+            done, in_flight = ray.wait(in_flight, num_returns=1)
             yield ray.get(done[0])
 
     def close(self) -> None:

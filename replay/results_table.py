@@ -199,12 +199,13 @@ def _read_cache(path: Path, key: dict[str, Any]) -> list[tuple[str, int]] | None
 
 def _write_cache(results: Path, path: Path, key: dict[str, Any],
                  findings: list[tuple[str, int]]) -> None:  # fmt: skip
-    """Atomically, through the results folder's scratch (never a half-written file); a
-    results folder that is not writable simply keeps no cache."""
+    """Atomically, through the cache's scratch folder (a killed writer leaves no
+    half-written entry, only a temp file there); a results folder that is not writable
+    simply keeps no cache."""
     doc = {"key": key, "findings": [list(f) for f in findings]}
-    scratch = Path(results) / ".partial"
+    scratch = Path(results) / CACHE_DIR / ".partial"
     try:
-        scratch.mkdir(exist_ok=True)
+        scratch.mkdir(parents=True, exist_ok=True)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = scratch / f"cache-{uuid.uuid4().hex}.tmp"
         tmp.write_text(json.dumps(doc))

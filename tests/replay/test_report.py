@@ -134,7 +134,7 @@ def test_findings_cache_follows_the_logs(small_batch: Path, tmp_path: Path,
     cold = build_rows(res, jobs=2)
     ok = [r["run"] for r in cold if r["outcome"] != "failed"]
     assert ok and all(rt.cache_path(res, k).is_file() for k in ok)
-    assert not list((res / ".partial").glob("*"))  # no temp file left behind
+    assert not list((res / rt.CACHE_DIR / ".partial").glob("*"))  # no temp file left
     assert _columns(cold) == _columns(fresh) == _columns(build_rows(res, jobs=1))
     strict = ScoreParameters(eta_m=0.01)
     assert _columns(build_rows(res, strict)) == _columns(build_rows(res, strict, use_cache=False))
