@@ -43,7 +43,7 @@ def subset(dataset: Path, n: int) -> tuple[str, ...]:
 
 
 def time_batch(dataset: Path, ids: tuple[str, ...], workers: int, executor: str,
-               estimator: str, tasks_per_worker: int = 32) -> dict[str, Any]:  # fmt: skip
+               estimator: str, tasks_per_worker: int = 24) -> dict[str, Any]:  # fmt: skip
     """One fresh batch of ``ids``; wall time, runs, runs/min, CPU seconds (the workers' own,
     and the driver's), the workers' peak RSS and its growth from a worker's first task to
     its last (flat memory: ~0)."""
@@ -71,6 +71,7 @@ def time_batch(dataset: Path, ids: tuple[str, ...], workers: int, executor: str,
             "tasks": len(s.task_seconds), "tasks_per_worker_process": tasks_per_pid,
             "worker_peak_rss_mb": max(s.worker_peak_rss_mb.values(), default=0.0),
             "worker_rss_growth_first_to_last_task_mb": growth,
+            "worker_peak_rss_series_mb": {pid: [round(x) for x in v] for pid, v in per_pid.items()},
             "n_worker_processes": len(s.worker_peak_rss_mb),
             "load_after": os.getloadavg()[0]}  # fmt: skip
 
@@ -137,7 +138,7 @@ def main() -> int:
     ap.add_argument("--estimator", default="vision")
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--ray", action="store_true", help="also on a local Ray instance")
-    ap.add_argument("--tasks-per-worker", type=int, default=32,
+    ap.add_argument("--tasks-per-worker", type=int, default=24,
                     help="a worker process is replaced after this many tasks")
     ap.add_argument("--report-from", type=Path, default=None, help="a finished results folder")
     ap.add_argument("--report-logs", type=int, default=224)

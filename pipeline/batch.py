@@ -7,6 +7,8 @@ Results folder layout (everything a run needs to be re-scored lives in its folde
       perception/<estimator>/<C>/<stem>/           estimates.npz, perception.rrd/.mcap, DONE.json
       runs/<estimator>/<sg|nosg>/<C>/<stem>/       run.rrd, run.mcap, scores.json, DONE.json
       results.parquet, results.csv                 the table, rebuilt from the logs
+      .cache/findings/runs/...json                 each run's findings, keyed by its logs'
+                                                   digests (replay.results_table)
       .partial/                                    scratch (emptied at start; never read)
 
 A folder is *finished* when its completion marker ``DONE.json`` exists; it is
@@ -71,7 +73,7 @@ class BatchConfig:
     safe_grasp: str = "both"  # on | off | both
     seed: int = 0
     filter: tuple[str, ...] = ()  # globs over recording ids, e.g. "C1/*" or "*/s0_*" (any)
-    tasks_per_worker: int = 32  # a worker process is replaced after this many tasks
+    tasks_per_worker: int = 24  # a worker process is replaced after this many tasks (8 recordings)
     retry_failed: bool = False
     formats: tuple[str, ...] = ("rrd", "mcap")
     progress: bool = True

@@ -148,7 +148,7 @@ def _batch_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--filter", nargs="+", default=[], metavar="GLOB",
                    help="recording ids to run (any glob matches), e.g. 'C1/*' '*/s1_*'")
-    p.add_argument("--tasks-per-worker", type=int, default=32,
+    p.add_argument("--tasks-per-worker", type=int, default=24,
                    help="replace a worker process after this many tasks (a perception or a "
                         "simulation each; keeps memory flat)")
     p.add_argument("--retry-failed", action="store_true", help="run failed runs again")
