@@ -19,6 +19,7 @@ from replay.errors import InputError
 from replay.estimates import Estimates
 from replay.estimator import Estimator, OracleEstimator, available, load_estimator
 from replay.log import read_episode
+from tests.pipeline.conftest import make_dataset
 
 REPO = Path(__file__).resolve().parents[2]
 DEMO = REPO / "recordings" / "demo"
@@ -95,6 +96,19 @@ def test_a_plugin_estimator_through_simulate_and_run(plugin_env: dict[str, str],
     est = Estimates.load(tmp_path / "r" / "estimates.npz")
     assert est.mass_kg == pytest.approx(2 * oracle.mass_kg)
 
+    # the same plug-in over a dataset: handover batch resolves it through the registry
+    ds = make_dataset(tmp_path / "ds", ("demo",))
+    batch = _handover("batch", ds, "--out", tmp_path / "b", "--estimator", "toy:1.5",
+                      "--safe-grasp", "on", "--no-progress", env=plugin_env)  # fmt: skip
+    assert batch.returncode == 0, batch.stderr[-2000:]
+    rid = "C4/s0_fi0_fu0_b0_l0"
+    bdoc = json.loads((tmp_path / "b" / "runs" / "toy-1.5" / "sg" / rid / "scores.json"
+                       ).read_text())  # fmt: skip
+    assert bdoc["source"] == "toy"
+    assert bdoc["measurements"]["estimated_mass_kg"] == pytest.approx(1.5 * oracle.mass_kg)
+    plog = read_episode(tmp_path / "b" / "perception" / "toy-1.5" / rid / "perception.mcap")
+    assert len(plog.require(schema.MASS_ESTIMATE)) > 0  # its own logging, in the batch's log
+
 
 HEAD_2021 = (
     "Configuration ID,Container capacity,Container mass,Filling mass,None,Pasta,Rice,Water,"
@@ -123,3 +137,32 @@ def test_csv_estimator_through_run(tiny_recording: RecordingPaths, tmp_path: Pat
     missing = _handover("run", tiny_recording.root, "--estimator", f"csv:{tmp_path}/no.csv",
                         "--out", out)  # fmt: skip
     assert missing.returncode == 2 and "no.csv: CSV not found" in missing.stderr
+
+
+def test_csv_estimator_builds_on_the_vision_estimates_it_is_given(tmp_path: Path) -> None:
+    """``settings["vision_estimates"]`` (what ``handover batch`` passes): the CSV's
+    properties on the trajectories it returns, asked once, nothing perceived; estimates of
+    another recording are refused in one line."""
+    import dataclasses
+
+    from replay.estimator import EstimatorOptions
+
+    given = load_estimator("oracle").estimate(DEMO)
+    asked: list[object] = []
+
+    def vision_estimates(recording: object) -> Estimates:
+        asked.append(recording)
+        return given
+
+    csv = tmp_path / "BIT.csv"
+    csv.write_text(HEAD_2021 + "\n0,300,90,0,1,0,0,0,0,1,0,0,0,85,57,95,-1,-1,-1,-1\n")
+    options = EstimatorOptions(settings={"vision_estimates": vision_estimates})
+    est = load_estimator(f"csv:{csv}", options).estimate(DEMO)
+    assert asked == [DEMO]
+    assert est.source == "csv:BIT" and est.volume_ml == 300.0
+    assert est.mass_kg == pytest.approx(0.090) and est.height_m == pytest.approx(0.095)
+    np.testing.assert_array_equal(est.centroid_m, given.centroid_m)  # the given trajectories
+    other = dataclasses.replace(given, recording_id="C1/s0_fi0_fu0_b0_l0")
+    wrong = EstimatorOptions(settings={"vision_estimates": lambda recording: other})
+    with pytest.raises(InputError, match="vision estimates given are of C1/s0_fi0_fu0_b0_l0"):
+        load_estimator(f"csv:{csv}", wrong).estimate(DEMO)
