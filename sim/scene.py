@@ -46,6 +46,9 @@ CLOSEST_QUERY_M = 1.0
 # pad height (tool x) vertical (up).
 TOOL_QUAT_XYZW = (0.5, -0.5, 0.5, 0.5)
 TOOL_ROTATION = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+_ARM_FORCES_N = [t * 4 for t in rm.UR5_MAX_TORQUES_NM]  # the arm's motors: torque limits
+_ARM_POSITION_GAINS = [0.3] * 6
+_ARM_VELOCITY_GAINS = [1.0] * 6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,9 +111,13 @@ class Scene:
         (damped least squares from ``q0``, within the ±2π joint limits)."""
         return self.ik_with_residual(position_m, q0)[0]
 
-    def ik_with_residual(self, position_m: FloatArray, q0: FloatArray) -> tuple[FloatArray, float]:
-        """:meth:`ik` and the TCP position error (m) its solution leaves."""
-        return kin.ik(np.asarray(position_m, np.float64), TOOL_ROTATION, q0, self.base_transform,
+    def ik_with_residual(
+        self, position_m: FloatArray, q0: FloatArray, rotation: FloatArray | None = None
+    ) -> tuple[FloatArray, float]:
+        """:meth:`ik` and the TCP position error (m) its solution leaves; ``rotation`` (3×3,
+        world) instead of the tool orientation when given (a turned tool at the delivery)."""
+        rot = TOOL_ROTATION if rotation is None else np.asarray(rotation, np.float64)
+        return kin.ik(np.asarray(position_m, np.float64), rot, q0, self.base_transform,
                       rest=np.asarray(HOME_JOINTS_RAD))  # fmt: skip
 
     @property
@@ -124,9 +131,9 @@ class Scene:
         vel = np.zeros(6) if qdot is None else np.asarray(qdot, np.float64)
         p.setJointMotorControlArray(
             self.robot, self.arm_joints, p.POSITION_CONTROL,
-            targetPositions=[float(v) for v in q], targetVelocities=[float(v) for v in vel],
-            forces=[t * 4 for t in rm.UR5_MAX_TORQUES_NM], positionGains=[0.3] * 6,
-            velocityGains=[1.0] * 6, physicsClientId=self.client,
+            targetPositions=np.asarray(q, np.float64).tolist(), targetVelocities=vel.tolist(),
+            forces=_ARM_FORCES_N, positionGains=_ARM_POSITION_GAINS,
+            velocityGains=_ARM_VELOCITY_GAINS, physicsClientId=self.client,
         )  # fmt: skip
 
     def command_gripper(self, width_m: float, force_n: float) -> None:
@@ -206,6 +213,13 @@ class Scene:
             mine = c[1] == self.robot
             out.append((c[3] if mine else c[4], c[2] if mine else c[1], abs(c[9])))
         return out
+
+    def container_table_force(self) -> float:
+        """Σ |normal force| between the container and the tables, N (what the table carries)."""
+        return float(sum(
+            abs(c[9]) for t in self.tables
+            for c in p.getContactPoints(self.container, t, physicsClientId=self.client)
+        ))  # fmt: skip
 
     def finger_contacts(self) -> int:
         """Number of contact points between the pads and the container."""
