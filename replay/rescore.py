@@ -45,6 +45,10 @@ EXECUTED_OUTCOMES: frozenset[str] = frozenset({"delivered", "dropped", "tipped_o
 REQUIRED: tuple[str, ...] = (schema.MASSES.path, schema.HAND_DISTANCE.path)
 """Entities without which no score can be computed (the others may be absent: NE runs)."""
 
+UNSIMULATED_OUTCOMES: frozenset[str] = frozenset({"invalid_estimates"})
+"""Outcomes decided before the first physics step (the simulator refused the estimates):
+such a run has no robot–hand distance, and every score but δ_m is NE."""
+
 
 @dataclasses.dataclass(frozen=True)
 class RescoreResult:
@@ -106,14 +110,17 @@ def _grasp_time_ns(ep: Episode) -> int | None:
 def measurements_from_episode(ep: Episode) -> Measurements:
     """The raw measurements of an episode; InputError naming a missing needed entity."""
     masses = ep.require(schema.MASSES, "ψ_f and δ_m (estimated and true mass)")
-    dist = ep.require(schema.HAND_DISTANCE, "ψ_h (robot–hand distance)")
-    d = np.asarray(dist.values, dtype=np.float64)[:, schema.HAND_DISTANCE.fields.index("min_m")]
     outcome = ep.get(schema.OUTCOME.path)
     final = str(outcome.values[-1]) if outcome is not None and len(outcome) else None
+    dist = ep.get(schema.HAND_DISTANCE.path)
+    if dist is None and final not in UNSIMULATED_OUTCOMES:
+        dist = ep.require(schema.HAND_DISTANCE, "ψ_h (robot–hand distance)")
+    d = (np.empty(0) if dist is None else
+         np.asarray(dist.values, dtype=np.float64)[:, schema.HAND_DISTANCE.fields.index("min_m")])
     grasp_ns = _grasp_time_ns(ep)
     executed = final in EXECUTED_OUTCOMES if final is not None else grasp_ns is not None
     at_grasp = math.nan
-    if grasp_ns is not None:
+    if grasp_ns is not None and dist is not None:
         before = np.flatnonzero(np.asarray(dist.times_ns) <= grasp_ns)
         at_grasp = float(d[before[-1]]) if before.size else math.nan
     forces = ep.get(schema.GRASP_FORCES.path)

@@ -283,9 +283,28 @@ def paper_findings(rows: Sequence[Mapping[str, Any]], c: float) -> list[dict[str
             "ours": f"{ok}/{len(ds)} delivered runs with Δ ≥ 0.8 (min {np.nanmin(ds):.3f})",
             "paper": "Δ ≥ 0.8 in every delivered run",
             "agrees": ok == len(ds),
-            "why": "" if ok == len(ds) else "some runs slid or were released off target",
+            "why": "" if ok == len(ds) else _why_delivery_short(
+                [r for r, d in zip(held_runs, ds, strict=True) if not d >= 0.8]),
         })  # fmt: skip
     return found
+
+
+def _why_delivery_short(short: list[dict[str, Any]]) -> str:
+    """Why delivered runs ended below Δ = 0.8, from their rows: how many slipped in the
+    gripper (a ``slip`` finding) and how many had their mass underestimated by more than
+    half (the grip force is set from the estimated mass)."""
+    slipped = [r for r in short if "slip@" in str(r.get("findings") or "")]
+    light = [_num(r.get("delta_m")) for r in short if _num(r.get("delta_m")) < -0.5]
+    parts = [f"{len(short)} delivered run(s) below 0.8"]
+    if slipped:
+        parts.append(f"{len(slipped)} of them slipped in the gripper on the way (slip finding)")
+    if light:
+        parts.append(f"{len(light)} had the mass underestimated by more than half (δ_m "
+                     f"{min(light):.2f} to {max(light):.2f}): the grip is set for the estimated "
+                     "mass, so the container slides in the gripper and is set down off target")
+    if not slipped and not light:
+        parts.append("released off target without a slip or a mass error: see their findings")
+    return "; ".join(parts)
 
 
 # -- the report ---------------------------------------------------------------------------

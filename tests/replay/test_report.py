@@ -200,3 +200,16 @@ def test_report_page_in_headless_chromium(small_batch: Path, tmp_path: Path) -> 
     console_errors = [ln for ln in proc.stderr.splitlines()
                       if "CONSOLE" in ln and ("ERROR" in ln or "Uncaught" in ln)]  # fmt: skip
     assert console_errors == []
+
+
+def test_why_delivery_short_names_slips_and_light_masses() -> None:
+    """The report's reason for delivered runs below Δ = 0.8 comes from their rows."""
+    from replay.report.build import _why_delivery_short
+
+    why = _why_delivery_short([
+        {"findings": "hand_missing@14; slip@267", "delta_m": -0.96},
+        {"findings": "", "delta_m": -0.10},
+    ])  # fmt: skip
+    assert why.startswith("2 delivered run(s) below 0.8")
+    assert "1 of them slipped" in why and "1 had the mass underestimated" in why
+    assert "released off target" in _why_delivery_short([{"findings": "", "delta_m": 0.0}])

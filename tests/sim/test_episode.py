@@ -7,14 +7,17 @@ behaviour tested (where the robot grasps, whether it holds) does not depend on i
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from replay import schema
+from replay.diagnose import diagnose
 from replay.episode_scores import scores_from_measurements
 from replay.log import RunLog, read_episode
+from replay.rescore import rescore_file
 from sim.episode import EpisodeConfig, EpisodeResult, run_episode
 from sim.scripted import scripted_case
 
@@ -140,6 +143,13 @@ def test_bad_estimates_end_in_a_named_outcome(tmp_path: Path, change: str, outco
     assert str(ep.require(schema.OUTCOME).values[-1]) == outcome
     names = [e.name for e in ep.require(schema.EVENTS).values]
     assert "outcome" in names
+    # the log of a refused or held-back run still re-scores (NE) and diagnoses
+    again = rescore_file(tmp_path / "out" / "run.mcap")
+    assert again.outcome == outcome and again.matches_live
+    assert math.isnan(again.scores.delivery_1)
+    assert math.isnan(again.scores.human_safety_1) == (outcome == "invalid_estimates")
+    kinds = {f.kind for f in diagnose(read_episode(tmp_path / "out" / "run.mcap"))}
+    assert "not_executed" in kinds
 
 
 def test_target_switch_between_disjoint_regions_is_an_event(tmp_path: Path) -> None:
