@@ -261,23 +261,7 @@ class RunLog:
             self._last_step = int(step)
         else:
             raise SchemaError(f"{entity.path}: static, use log_static()")
-        if frame < 0:
-            raise SchemaError(f"{entity.path}: negative time (frame {frame})")
-        if entity.kind is Kind.VIDEO and entity.path not in self._codec:
-            raise SchemaError(f"{entity.path}: declare the codec first: log_static(entity, 'av1')")
-        if not self._sinks:
-            return
-        value = self._checkers[entity.path](value)
-        frame = int(frame)
-        if self._flusher_error is not None:
-            self._raise_flusher_error()
-        with self._lock:
-            for sink in self._sinks:
-                sink.write(entity, frame, t_ns, value)
-            if abs(t_ns - self._last_flush_ns) >= _FLUSH_NS:
-                for sink in self._sim_sinks:
-                    sink.flush()
-                self._last_flush_ns = t_ns
+        self._write_row(entity, value, int(frame), t_ns, None)
 
     def log_encoded(
         self, entity: Entity, value: object, mcap_message: bytes, *, frame: int | None = None,
@@ -298,6 +282,13 @@ class RunLog:
         else:  # static, or the wrong time argument: log() says which
             self.log(entity, value, frame=frame, step=step)
             return
+        self._write_row(entity, value, int(frame), t_ns, mcap_message)
+
+    def _write_row(
+        self, entity: Entity, value: object, frame: int, t_ns: int, mcap_message: bytes | None
+    ) -> None:
+        """The checks and the sinks' writes of one timed row of :meth:`log` or
+        :meth:`log_encoded` (``mcap_message``: the encoded row, given to sinks that take it)."""
         if frame < 0:
             raise SchemaError(f"{entity.path}: negative time (frame {frame})")
         if entity.kind is Kind.VIDEO and entity.path not in self._codec:
@@ -305,12 +296,12 @@ class RunLog:
         if not self._sinks:
             return
         value = self._checkers[entity.path](value)
-        frame = int(frame)
         if self._flusher_error is not None:
             self._raise_flusher_error()
         with self._lock:
             for sink in self._sinks:
-                write_encoded = getattr(sink, "write_encoded", None)
+                write_encoded = (None if mcap_message is None
+                                 else getattr(sink, "write_encoded", None))  # fmt: skip
                 if write_encoded is not None:
                     write_encoded(entity, frame, t_ns, mcap_message)
                 else:

@@ -307,23 +307,23 @@ class McapSink:
 
         It is encoded at the next :meth:`flush`, in one loop with the others: encoding
         between physics steps ran ~2.5× slower than in a loop (cold caches)."""
-        channel = self._channels.get(entity.path)
-        if channel is None:
-            channel = self._channel(entity)
-        seq = self._sequence.get(channel, 0)
-        self._sequence[channel] = seq + 1
-        self._pending[self._groups[channel]].append((channel, t_ns, seq, entity, value))
+        self._buffer(entity, t_ns, entity, value)
 
     def write_encoded(self, entity: Entity, frame: int, t_ns: int, data: bytes) -> None:
         """Buffer one message already encoded (``data``: a message of this entity's channel
         read from another log of this schema, e.g. a row a branch carries over), written
         as it is."""
+        self._buffer(entity, t_ns, None, data)
+
+    def _buffer(self, entity: Entity, t_ns: int, to_encode: Entity | None, value: object) -> None:
+        """Queue one message of ``entity``'s channel at ``t_ns`` for the next flush
+        (``to_encode`` None: ``value`` is the message's bytes already)."""
         channel = self._channels.get(entity.path)
         if channel is None:
             channel = self._channel(entity)
         seq = self._sequence.get(channel, 0)
         self._sequence[channel] = seq + 1
-        self._pending[self._groups[channel]].append((channel, t_ns, seq, None, data))
+        self._pending[self._groups[channel]].append((channel, t_ns, seq, to_encode, value))
 
     def flush(self) -> None:
         """Write the buffered messages, one chunk per group, and push them to the file."""
