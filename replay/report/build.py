@@ -289,7 +289,7 @@ def paper_findings(rows: Sequence[Mapping[str, Any]], c: float) -> list[dict[str
     return found
 
 
-def _why_delivery_short(short: list[dict[str, Any]]) -> str:
+def _why_delivery_short(short: Sequence[Mapping[str, Any]]) -> str:
     """Why delivered runs ended below Δ = 0.8, from their rows: how many slipped in the
     gripper (a ``slip`` finding) and how many had their mass underestimated by more than
     half (the grip force is set from the estimated mass)."""
