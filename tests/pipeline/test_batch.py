@@ -193,7 +193,8 @@ def test_csv_estimator_through_the_registry_reaches_scores_and_table(tmp_path: P
     team.parent.mkdir()
     # config id, capacity mL, container mass g, filling mass g, type probs, type, level
     # probs, level, width top / bottom mm, height mm, then the columns we do not read
-    team.write_text(HEAD_2021 + "\n0,300,90,0,1,0,0,0,0,1,0,0,0,85,57,95,-1,-1,-1,-1\n")
+    # (a top 65 mm wide: the 85 mm gripper must clear the simulated body by 5 mm where it closes)
+    team.write_text(HEAD_2021 + "\n0,300,90,0,1,0,0,0,0,1,0,0,0,65,57,95,-1,-1,-1,-1\n")
     out = tmp_path / "res"
     code = main(["batch", str(ds), "--out", str(out), "--estimator", f"csv:{team}",
                  "--safe-grasp", "on", "--no-progress"])  # fmt: skip
@@ -210,7 +211,7 @@ def test_csv_estimator_through_the_registry_reaches_scores_and_table(tmp_path: P
     (row,) = table(out)
     assert row["estimator"] == "csv-BIT" and row["configuration"] == "SG"
     assert row["est_capacity_ml"] == 300.0 and row["est_filling"] == "empty"
-    assert row["est_width_top_m"] == pytest.approx(0.085)
+    assert row["est_width_top_m"] == pytest.approx(0.065)
     assert row["est_width_bottom_m"] == pytest.approx(0.057)
     assert row["est_height_m"] == pytest.approx(0.095)
     assert row["est_container_mass_kg"] == pytest.approx(0.090)
