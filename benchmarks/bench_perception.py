@@ -46,6 +46,7 @@ import statistics
 import sys
 import tempfile
 import time
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -76,10 +77,37 @@ def _cameras() -> list:  # type: ignore[type-arg]
     return out
 
 
-def make_recording(root: Path, n_frames: int) -> Path:
-    """A 720p stereo recording in the CCM old layout; returns the dataset root."""
+def write_h264(path: Path, frames_bgr: Iterable[np.ndarray]) -> None:
+    """Encode W×H BGR frames to an H.264 file at the schema's frame rate (the benchmark's
+    recordings: veryfast, CRF 23, no B-frames)."""
     import av
 
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with av.open(str(path), "w") as box:
+        s = box.add_stream("libx264", rate=FRAME_RATE_HZ)
+        s.width, s.height, s.pix_fmt = W, H, "yuv420p"
+        s.options = {"preset": "veryfast", "crf": "23", "bf": "0"}
+        for img in frames_bgr:
+            for pkt in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+                box.mux(pkt)
+        for pkt in s.encode():
+            box.mux(pkt)
+
+
+def _rendered(prof: np.ndarray, cent_m: np.ndarray, cam: object, bg: np.ndarray,
+              masks_out: np.ndarray) -> Iterator[np.ndarray]:
+    """The frames of one view: the revolution body over ``bg``, its masks kept in
+    ``masks_out`` (n_frames, H, W) as they are drawn."""
+    for f, c in enumerate(cent_m):
+        m = render_revolution_mask(prof, c, cam)
+        masks_out[f] = m
+        img = bg.copy()
+        img[m] = (190, 200, 210)
+        yield img
+
+
+def make_recording(root: Path, n_frames: int) -> Path:
+    """A 720p stereo recording in the CCM old layout; returns the dataset root."""
     from replay.dataset import GroundTruth, RecordingPaths
 
     rec = RecordingPaths(root, "C1", "s0_fi3_fu2_b0_l0")
@@ -93,20 +121,7 @@ def make_recording(root: Path, n_frames: int) -> Path:
     for v, cam in enumerate(cams):
         r = cam.camera_from_world[:3, :3]
         write_ccm_pickle(rec.calibration(v + 1), cam.k, r, cam.camera_from_world[:3, 3])
-        rec.video(v + 1).parent.mkdir(parents=True, exist_ok=True)
-        with av.open(str(rec.video(v + 1)), "w") as box:
-            s = box.add_stream("libx264", rate=FRAME_RATE_HZ)
-            s.width, s.height, s.pix_fmt = W, H, "yuv420p"
-            s.options = {"preset": "veryfast", "crf": "23", "bf": "0"}
-            for f in range(n_frames):
-                m = render_revolution_mask(prof, cent[f], cam)
-                masks[f, v] = m
-                img = bg[v].copy()
-                img[m] = (190, 200, 210)
-                for pkt in s.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
-                    box.mux(pkt)
-            for pkt in s.encode():
-                box.mux(pkt)
+        write_h264(rec.video(v + 1), _rendered(prof, cent, cam, bg[v], masks[:, v]))
     pose = np.zeros((n_frames, 7))
     pose[:, :3], pose[:, 6] = cent, 1.0
     gt = GroundTruth(pose, pose.copy(), np.full((n_frames, 2, 21, 3), np.nan),
@@ -119,7 +134,6 @@ def make_recording(root: Path, n_frames: int) -> Path:
 
 def real_recording(root: Path, n_frames: int) -> Path:
     """A 1280×720 H.264 stereo recording from two real CCM frames, panned sideways."""
-    import av
     import cv2
 
     from replay.dataset import RecordingPaths
@@ -133,19 +147,11 @@ def real_recording(root: Path, n_frames: int) -> Path:
             raise SystemExit(f"error: {frames_dir / name}: absent (--source real needs it)")
         write_ccm_pickle(rec.calibration(v + 1), cam.k, cam.camera_from_world[:3, :3],
                          cam.camera_from_world[:3, 3])  # fmt: skip
-        rec.video(v + 1).parent.mkdir(parents=True, exist_ok=True)
-        with av.open(str(rec.video(v + 1)), "w") as box:
-            s = box.add_stream("libx264", rate=FRAME_RATE_HZ)
-            s.width, s.height, s.pix_fmt = W, H, "yuv420p"
-            s.options = {"preset": "veryfast", "crf": "23", "bf": "0"}
-            for f in range(n_frames):
-                dx = 12.0 * np.sin(2 * np.pi * f / 60)
-                m = np.float32([[1, 0, dx], [0, 1, 0]])
-                moved = cv2.warpAffine(img, m, (W, H), borderMode=cv2.BORDER_REPLICATE)
-                for pkt in s.encode(av.VideoFrame.from_ndarray(moved, format="bgr24")):
-                    box.mux(pkt)
-            for pkt in s.encode():
-                box.mux(pkt)
+        shifts = (np.float32([[1, 0, 12.0 * np.sin(2 * np.pi * f / 60)], [0, 1, 0]])
+                  for f in range(n_frames))  # fmt: skip
+        write_h264(rec.video(v + 1), (cv2.warpAffine(img, m, (W, H),
+                                                     borderMode=cv2.BORDER_REPLICATE)
+                                      for m in shifts))  # fmt: skip
     return root
 
 
