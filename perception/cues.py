@@ -226,15 +226,31 @@ def ray_segments(projection: FloatArray, shape_lowres: tuple[int, int], scale: i
     return a, b, hit
 
 
-def epipolar_lookup(p_from: FloatArray, p_to: FloatArray, shape_from: tuple[int, int],
-                    scale_from: int, shape_to: tuple[int, int], scale_to: int,
-                    workspace: Workspace, max_samples: int = 160) -> NDArray[np.int32]:
-    """For every low-res pixel of the ``from`` view, the low-res pixels of the ``to`` view
-    on its epipolar segment — the image of the part of its ray inside the working volume
-    — as flat indices (h·w, ``max_samples``) int32, sampled every low-res pixel along the
-    segment (longer segments more sparsely); :data:`OUTSIDE` where the ``to`` camera does
-    not see the point (outside its image or behind it), :data:`MISSING` in unused slots
-    and for rays that miss the volume. Pure."""
+@dataclasses.dataclass(frozen=True)
+class EpipolarSegments:
+    """Per low-res pixel of the ``from`` view (h·w rows): where the image of the part of
+    its ray inside the working volume lies in the ``to`` view — its start ``start_px``
+    and extent ``delta_px`` (float32 (h·w, 2), ``to``-view low-res px), its number of
+    samples ``n_samples`` (h·w,), whether the ``to`` camera sees the segment in front
+    (``front``) and whether the ray crosses the volume behind it (``behind``). The cheap
+    per-pixel part of :func:`epipolar_lookup`; :func:`segment_samples` expands rows of it
+    into lookup rows (only the rows needed, see :class:`StereoCue`)."""
+
+    start_px: NDArray[np.float32]
+    delta_px: NDArray[np.float32]
+    n_samples: NDArray[np.int64]
+    front: NDArray[np.bool_]
+    behind: NDArray[np.bool_]
+    shape_to: tuple[int, int]
+    scale_to: int
+    max_samples: int
+
+
+def epipolar_segments(p_from: FloatArray, p_to: FloatArray, shape_from: tuple[int, int],
+                      scale_from: int, shape_to: tuple[int, int], scale_to: int,
+                      workspace: Workspace, max_samples: int = 160) -> EpipolarSegments:
+    """The epipolar segments of every low-res pixel of the ``from`` view in the ``to``
+    view (see :class:`EpipolarSegments` and :func:`epipolar_lookup`). Pure."""
     a, b, hit = ray_segments(p_from, shape_from, scale_from, workspace)
     p = np.asarray(p_to, np.float64)
     ha, hb = a @ p[:, :3].T + p[:, 3], b @ p[:, :3].T + p[:, 3]
@@ -244,22 +260,73 @@ def epipolar_lookup(p_from: FloatArray, p_to: FloatArray, shape_from: tuple[int,
         ub = np.where(front[:, None], hb[:, :2] / hb[:, 2:3], 0.0) / scale_to
     length = np.linalg.norm(ub - ua, axis=1)
     n = np.clip(np.ceil(length).astype(np.int64) + 1, 2, max_samples)
-    k = np.arange(max_samples)[None, :]
+    return EpipolarSegments(ua.astype(np.float32), (ub - ua).astype(np.float32), n, front,
+                            hit & ~front, shape_to, scale_to, max_samples)
+
+
+def segment_samples(seg: EpipolarSegments, rows: NDArray[np.intp] | None = None
+                    ) -> NDArray[np.int32]:
+    """Lookup rows (len(rows), ``max_samples``) int32 of :func:`epipolar_lookup` for the
+    ``from``-view pixels ``rows`` (flat indices; None = all): the same values as the full
+    lookup's rows, bit for bit (element-wise arithmetic only). Pure."""
+    sl = slice(None) if rows is None else rows
+    n, front = seg.n_samples[sl], seg.front[sl]
+    start, delta = seg.start_px[sl], seg.delta_px[sl]
+    k = np.arange(seg.max_samples)[None, :]
     frac = (k / np.maximum(n - 1, 1)[:, None]).astype(np.float32)
     used = (k < n[:, None]) & front[:, None]
-    u = ua[:, 0:1].astype(np.float32) + frac * (ub - ua)[:, 0:1].astype(np.float32)
-    v = ua[:, 1:2].astype(np.float32) + frac * (ub - ua)[:, 1:2].astype(np.float32)
-    h, w = shape_to
+    u = start[:, 0:1] + frac * delta[:, 0:1]
+    v = start[:, 1:2] + frac * delta[:, 1:2]
+    h, w = seg.shape_to
     # low-res pixel j covers full-res [j·s, (j+1)·s): centre-based coordinates + 0.5
-    col = np.floor(u + 0.5 / scale_to)
-    row = np.floor(v + 0.5 / scale_to)
+    col = np.floor(u + 0.5 / seg.scale_to)
+    row = np.floor(v + 0.5 / seg.scale_to)
     seen = (col >= 0) & (col < w) & (row >= 0) & (row < h)
     idx = np.full(used.shape, MISSING, np.int32)
     idx[used] = OUTSIDE
     ok = used & seen
     idx[ok] = (row[ok] * w + col[ok]).astype(np.int32)
-    idx[hit & ~front, 0] = OUTSIDE  # the volume part of the ray is behind the other camera
+    idx[seg.behind[sl], 0] = OUTSIDE  # the volume part of the ray is behind the other camera
     return idx
+
+
+def epipolar_lookup(p_from: FloatArray, p_to: FloatArray, shape_from: tuple[int, int],
+                    scale_from: int, shape_to: tuple[int, int], scale_to: int,
+                    workspace: Workspace, max_samples: int = 160) -> NDArray[np.int32]:
+    """For every low-res pixel of the ``from`` view, the low-res pixels of the ``to`` view
+    on its epipolar segment — the image of the part of its ray inside the working volume
+    — as flat indices (h·w, ``max_samples``) int32, sampled every low-res pixel along the
+    segment (longer segments more sparsely); :data:`OUTSIDE` where the ``to`` camera does
+    not see the point (outside its image or behind it), :data:`MISSING` in unused slots
+    and for rays that miss the volume. Pure."""
+    return segment_samples(epipolar_segments(p_from, p_to, shape_from, scale_from,
+                                             shape_to, scale_to, workspace, max_samples))
+
+
+def _support_map(other_object_prob: NDArray[np.float32],
+                 other_unknown: NDArray[np.bool_] | None, tolerance_px: int,
+                 outside: float) -> NDArray[np.float32]:
+    """The other view's object probability as :func:`stereo_support` reads it (dilated,
+    1 on unknown pixels), flat, followed by the two slots of :func:`_slots`."""
+    prob = np.asarray(other_object_prob, np.float32)
+    if tolerance_px > 0:
+        k = np.ones((2 * tolerance_px + 1, 2 * tolerance_px + 1), np.uint8)
+        prob = np.asarray(cv2.dilate(prob, k), np.float32)
+    if other_unknown is not None:
+        prob = np.asarray(np.where(other_unknown, np.float32(1.0), prob), np.float32)
+    return np.concatenate([prob.ravel(), np.array([outside, 0.0], np.float32)])
+
+
+def _slots(lookup: NDArray[np.int32], n_pixels: int) -> NDArray[np.int32]:
+    """Lookup entries as indices into :func:`_support_map`: a pixel is itself,
+    :data:`OUTSIDE` the ``outside`` slot (``n_pixels``), :data:`MISSING` the 0 slot
+    (``n_pixels + 1``)."""
+    return np.asarray(np.where(lookup >= 0, lookup, n_pixels - 1 - lookup), np.int32)
+
+
+def _lookup_of_slots(slots: NDArray[np.int32], n_pixels: int) -> NDArray[np.int32]:
+    """The inverse of :func:`_slots`."""
+    return np.asarray(np.where(slots < n_pixels, slots, n_pixels - 1 - slots), np.int32)
 
 
 def stereo_support(lookup: NDArray[np.int32], other_object_prob: NDArray[np.float32],
@@ -277,47 +344,78 @@ def stereo_support(lookup: NDArray[np.int32], other_object_prob: NDArray[np.floa
     0. With
     ``active`` (h, w) only those pixels are computed (the others get 1: the cost is
     then proportional to the object's area, not the frame's). Pure."""
-    prob = np.asarray(other_object_prob, np.float32)
-    if tolerance_px > 0:
-        k = np.ones((2 * tolerance_px + 1, 2 * tolerance_px + 1), np.uint8)
-        prob = np.asarray(cv2.dilate(prob, k), np.float32)
-    if other_unknown is not None:
-        prob = np.asarray(np.where(other_unknown, np.float32(1.0), prob), np.float32)
-    flat = np.concatenate([prob.ravel(), np.array([outside, 0.0], np.float32)])
+    flat = _support_map(other_object_prob, other_unknown, tolerance_px, outside)
+    n_pixels = flat.size - 2
     if active is None:
-        lk = lookup
-    else:
-        sel = np.flatnonzero(np.asarray(active).ravel())
-        lk = lookup[sel]
-    # OUTSIDE (-1) → the ``outside`` slot, MISSING (-2) → the 0.0 slot
-    best = flat[np.where(lk >= 0, lk, flat.size + lk)].max(axis=1)
-    if active is None:
-        return np.asarray(best.reshape(shape_from), np.float32)
+        return np.asarray(flat[_slots(lookup, n_pixels)].max(axis=1).reshape(shape_from),
+                          np.float32)
+    sel = np.flatnonzero(np.asarray(active).ravel())
     out = np.ones(shape_from[0] * shape_from[1], np.float32)
-    out[sel] = best
+    out[sel] = flat[_slots(lookup[sel], n_pixels)].max(axis=1)
     return out.reshape(shape_from)
 
 
-@dataclasses.dataclass(frozen=True)
 class StereoCue:
-    """The epipolar lookups of one calibrated pair at one low-res frame size (build once
-    per recording with :meth:`build`); :meth:`supports` gives both views' supports."""
+    """The stereo cue of one calibrated pair at one low-res frame size (build once per
+    recording with :meth:`build`); :meth:`supports` gives both views' supports.
 
-    lookups: tuple[NDArray[np.int32], NDArray[np.int32]]
-    shape_lowres: tuple[int, int]
-    tolerance_px: int = 1
-    outside_support: float = 0.0
-    min_object_prob: float = 0.02  # pixels below this are left as they are (not computed)
+    The epipolar segments of every pixel are computed at build time; their lookup rows
+    (:func:`segment_samples`, ``max_samples`` indices each) only when a pixel is first
+    active, and then kept: a frame costs in proportion to the object's area and a
+    recording in proportion to the area its objects ever covered, not to the frame's
+    (the results equal :func:`stereo_support` on the full :attr:`lookups`, tested)."""
+
+    def __init__(self, segments: tuple[EpipolarSegments, EpipolarSegments],
+                 shape_lowres: tuple[int, int], tolerance_px: int = 1,
+                 outside_support: float = 0.0, min_object_prob: float = 0.02) -> None:
+        self.segments = segments
+        self.shape_lowres = shape_lowres
+        self.tolerance_px = tolerance_px
+        self.outside_support = outside_support
+        self.min_object_prob = min_object_prob  # pixels below this are left as they are
+        n = shape_lowres[0] * shape_lowres[1]
+        # lookup rows as _slots indices; np.empty: memory only for the rows ever filled
+        self._slots = [np.empty((n, s.max_samples), np.int32) for s in segments]
+        self._filled = [np.zeros(n, bool) for _ in segments]
 
     @classmethod
     def build(cls, projections: tuple[FloatArray, FloatArray], shape_lowres: tuple[int, int],
               scale: int, params: CueParams | None = None) -> StereoCue:
-        """Lookups view 1 → 2 and 2 → 1 for frames of ``shape_lowres`` at ``scale``."""
+        """Segments view 1 → 2 and 2 → 1 for frames of ``shape_lowres`` at ``scale``."""
         c = params or CueParams()
         p1, p2 = projections
         args = (shape_lowres, scale, shape_lowres, scale, c.workspace, c.stereo_samples)
-        return cls((epipolar_lookup(p1, p2, *args), epipolar_lookup(p2, p1, *args)),
+        return cls((epipolar_segments(p1, p2, *args), epipolar_segments(p2, p1, *args)),
                    shape_lowres, c.stereo_tolerance_px, c.outside_support)
+
+    def _rows(self, view: int, sel: NDArray[np.intp]) -> NDArray[np.int32]:
+        """Lookup rows ``sel`` of view ``view`` as :func:`_slots` indices (filled on
+        first use)."""
+        filled, slots = self._filled[view], self._slots[view]
+        new = sel[~filled[sel]]
+        if new.size:
+            slots[new] = _slots(segment_samples(self.segments[view], new), filled.size)
+            filled[new] = True
+        return slots[sel]
+
+    @property
+    def lookups(self) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+        """The full lookups view 1 → 2 and 2 → 1 (as :func:`epipolar_lookup`)."""
+        every = np.arange(self.shape_lowres[0] * self.shape_lowres[1])
+        n = every.size
+        return (_lookup_of_slots(self._rows(0, every), n),
+                _lookup_of_slots(self._rows(1, every), n))
+
+    def _support(self, view: int, object_prob: NDArray[np.float32],
+                 other_prob: NDArray[np.float32],
+                 other_unknown: NDArray[np.bool_] | None) -> NDArray[np.float32]:
+        flat = _support_map(other_prob, other_unknown, self.tolerance_px,
+                            self.outside_support)
+        sel = np.flatnonzero(np.asarray(object_prob).ravel() >= self.min_object_prob)
+        out = np.ones(self.shape_lowres[0] * self.shape_lowres[1], np.float32)
+        if sel.size:
+            out[sel] = flat[self._rows(view, sel)].max(axis=1)
+        return out.reshape(self.shape_lowres)
 
     def supports(self, object_probs: tuple[NDArray[np.float32], NDArray[np.float32]],
                  unknown: tuple[NDArray[np.bool_] | None, NDArray[np.bool_] | None]
@@ -325,12 +423,8 @@ class StereoCue:
         """Support of view 1 by view 2 and of view 2 by view 1 (see :func:`stereo_support`),
         computed where a view's object probability reaches ``min_object_prob`` (1
         elsewhere); ``unknown[v]``: pixels of view v that cannot refute (hands)."""
-        a1, a2 = (np.asarray(p) >= self.min_object_prob for p in object_probs)
-        s1 = stereo_support(self.lookups[0], object_probs[1], self.shape_lowres, unknown[1],
-                            self.tolerance_px, a1, self.outside_support)
-        s2 = stereo_support(self.lookups[1], object_probs[0], self.shape_lowres, unknown[0],
-                            self.tolerance_px, a2, self.outside_support)
-        return s1, s2
+        p1, p2 = object_probs
+        return (self._support(0, p1, p2, unknown[1]), self._support(1, p2, p1, unknown[0]))
 
 
 def workspace_support(projection: FloatArray, shape_lowres: tuple[int, int], scale: int,

@@ -72,9 +72,20 @@ class CueCombiner:
     def apply(self, segs: list[Segmentation],
               hands_px: tuple[FloatArray | None, FloatArray | None]) -> list[Segmentation]:
         """The segmentations with cue-combined probabilities and their candidates."""
-        shape = (int(segs[0].probs.shape[1]), int(segs[0].probs.shape[2]))
-        scale = segs[0].scale
+        fused = self.combine([sg.probs for sg in segs], segs[0].scale, hands_px)
+        return [sg if p is None else
+                Segmentation(p, sg.scale, sg.frame_shape, candidates_from_probs(p, sg.scale))
+                for sg, p in zip(segs, fused, strict=True)]
+
+    def combine(self, probs: list[NDArray[np.float32]], scale: int,
+                hands_px: tuple[FloatArray | None, FloatArray | None]
+                ) -> list[NDArray[np.float32] | None]:
+        """The network's probabilities (3, h, w) of each view at 1/``scale`` combined with
+        the cues (:func:`perception.cues.fuse_cues`); None where no cue applies (the
+        probabilities stay as they are)."""
+        shape = (int(probs[0].shape[1]), int(probs[0].shape[2]))
         c = self.params
+        object_probs = [np.asarray(p[1] + p[2], np.float32) for p in probs]
         grips: list[NDArray[np.float32] | None] = [None, None]
         own: list[NDArray[np.bool_] | None] = [None, None]
         unknown: list[NDArray[np.bool_] | None] = [None, None]
@@ -83,7 +94,7 @@ class CueCombiner:
                 continue
             kp = np.asarray(hp, np.float64)
             if "hands" in self.cues:
-                grips[v] = container_grip(segs[v].probs, kp, scale, c.grip_sigma_palm,
+                grips[v] = container_grip(probs[v], kp, scale, c.grip_sigma_palm,
                                           c.grip_elongation)
                 if c.hand_suppress > 0:
                     own[v] = hand_pixels(kp, shape, scale, c.finger_width_of_palm)
@@ -91,12 +102,12 @@ class CueCombiner:
                 low = kp.reshape(-1, 21, kp.shape[-1])[..., :2] / scale
                 unknown[v] = hand_occlusion_mask(low, shape)
         supports: tuple[NDArray[np.float32] | None, NDArray[np.float32] | None] = (None, None)
-        if self.projections is not None and len(segs) == 2:
+        if self.projections is not None and len(probs) == 2:
             if "stereo" in self.cues:
                 if self._stereo is None or self._stereo.shape_lowres != shape:
                     self._stereo = StereoCue.build(self.projections, shape, scale, c)
                 supports = self._stereo.supports(
-                    (segs[0].object_prob, segs[1].object_prob), (unknown[0], unknown[1]))
+                    (object_probs[0], object_probs[1]), (unknown[0], unknown[1]))
             elif "table" in self.cues:
                 if self._table is None or self._table[0].shape != shape:
                     self._table = (workspace_support(self.projections[0], shape, scale,
@@ -104,15 +115,8 @@ class CueCombiner:
                                    workspace_support(self.projections[1], shape, scale,
                                                      c.workspace))
                 supports = self._table
-        out = []
-        for v, sg in enumerate(segs):
-            if grips[v] is None and supports[v] is None:
-                out.append(sg)
-                continue
-            p = fuse_cues(sg.probs, grips[v], supports[v], c, own[v])
-            out.append(Segmentation(p, sg.scale, sg.frame_shape,
-                                    candidates_from_probs(p, sg.scale)))
-        return out
+        return [None if grips[v] is None and supports[v] is None else
+                fuse_cues(p, grips[v], supports[v], c, own[v]) for v, p in enumerate(probs)]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,9 +165,16 @@ class PixelStage:
              = (None, None)) -> PixelFrame:
         """Process one stereo pair (full-resolution BGR frames of one size); ``hands_px``
         per view: 2D hand keypoints (..., 2) px, NaN = missing, or None."""
-        segs = self.segmenter.segment_batch([view1_bgr, view2_bgr])
-        if self.cues is not None:
-            segs = self.cues.apply(segs, hands_px)
+        if self.cues is None:
+            segs = self.segmenter.segment_batch([view1_bgr, view2_bgr])
+        else:  # the candidates of the combined probabilities only
+            raw = self.segmenter.probabilities([view1_bgr, view2_bgr])
+            scale = self.segmenter.scale_of(view1_bgr)
+            shape = (int(view1_bgr.shape[0]), int(view1_bgr.shape[1]))
+            fused = self.cues.combine(list(raw), scale, hands_px)
+            maps = [r if f is None else f for r, f in zip(raw, fused, strict=True)]
+            segs = [Segmentation(m, scale, shape, candidates_from_probs(m, scale))
+                    for m in maps]
         tracks = tuple(t.update(None, hands_px[i], segmentation=segs[i])
                        for i, t in enumerate(self.trackers))
         probs = np.full((2, len(FILLING_CLASSES)), np.nan)

@@ -182,13 +182,18 @@ def candidates_from_probs(probs: NDArray[np.float32], scale: int,
     for k in range(1, n):
         if stats[k, cv2.CC_STAT_AREA] < MIN_AREA_LOWRES_PX:
             continue
-        m = labels == k
         x, y, w, h = (int(v) for v in stats[k, :4])
+        # within the component's box only (the same pixels in the same order as on the
+        # whole map, so the same means bit for bit: the cost is the object's, not the frame's)
+        box = (slice(y, y + h), slice(x, x + w))
+        sub = labels[box] == k
+        m = np.zeros(labels.shape, bool)
+        m[box] = sub
         out.append(Candidate(
             box_px=np.array([x, y, x + w, y + h], np.float64) * scale,
             mask_lowres=m, scale=scale,
             area_px=float(stats[k, cv2.CC_STAT_AREA] * scale * scale),
-            score=float(probs[1][m].mean()), jug_score=float(probs[2][m].mean()),
+            score=float(probs[1][box][sub].mean()), jug_score=float(probs[2][box][sub].mean()),
         ))
     return tuple(sorted(out, key=lambda c: (-c.score, c.box_px[0], c.box_px[1])))
 

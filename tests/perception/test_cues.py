@@ -11,11 +11,13 @@ import pytest
 
 from perception.cues import (
     MISSING,
+    OUTSIDE,
     CueParams,
     StereoCue,
     Workspace,
     container_grip,
     epipolar_lookup,
+    epipolar_segments,
     fuse_cues,
     grip_centre_px,
     grip_prior,
@@ -24,6 +26,7 @@ from perception.cues import (
     holding_weights,
     palm_length_px,
     ray_segments,
+    segment_samples,
     stereo_support,
     workspace_support,
 )
@@ -158,6 +161,44 @@ def test_stereo_support_keeps_a_consistent_object_and_drops_a_phantom() -> None:
     assert s1h[real1].min() > 0.9
     s1n = stereo_support(cue.lookups[0], p2_hidden, shape, None)
     assert s1n[real1].max() < 0.5
+
+
+def test_lookup_rows_on_demand_equal_the_full_lookup() -> None:
+    """StereoCue fills a pixel's lookup row when the pixel is first active: the rows, and
+    the supports of any sequence of frames, equal those of the whole lookup built at
+    once; a sample the other camera does not see counts as ``outside_support``."""
+    p1, p2 = two_cameras()
+    shape, scale = (60, 80), 4
+    full = epipolar_lookup(p1, p2, shape, scale, shape, scale, Workspace())
+    seg = epipolar_segments(p1, p2, shape, scale, shape, scale, Workspace())
+    rng = np.random.default_rng(3)
+    rows = np.sort(rng.choice(full.shape[0], 500, replace=False))
+    assert np.array_equal(segment_samples(seg, rows), full[rows])
+    cue = StereoCue.build((p1, p2), shape, scale)
+    for _ in range(4):  # moving blobs: rows filled frame by frame
+        probs = []
+        for _v in range(2):
+            m = np.zeros(shape, np.float32)
+            y, x = rng.integers(5, 55), rng.integers(5, 75)
+            m[y - 5:y + 5, x - 4:x + 4] = rng.uniform(0.3, 1.0)
+            m[rng.random(shape) < 0.02] = 0.05
+            probs.append(m)
+        unknown = rng.random(shape) < 0.05
+        s1, s2 = cue.supports((probs[0], probs[1]), (None, unknown))
+        a1, a2 = probs[0] >= 0.02, probs[1] >= 0.02
+        e1 = stereo_support(full, probs[1], shape, unknown, active=a1)
+        assert np.array_equal(s1, e1) and (s1[~a1] == 1).all()
+        assert np.array_equal(s2, stereo_support(cue.lookups[1], probs[0], shape, active=a2))
+    assert np.array_equal(cue.lookups[0], full)
+    # OUTSIDE samples read outside_support, MISSING ones 0 (a row of each kind)
+    out_row = np.flatnonzero((full == OUTSIDE).any(axis=1) & (full < 0).all(axis=1))
+    assert out_row.size
+    s = stereo_support(full, np.zeros(shape, np.float32), shape, outside=0.5)
+    assert (s.ravel()[out_row] == 0.5).all()
+    miss_row = np.flatnonzero((full == MISSING).all(axis=1))
+    assert miss_row.size
+    s = stereo_support(full, np.ones(shape, np.float32), shape, outside=0.5)
+    assert (s.ravel()[miss_row] == 0.0).all()
 
 
 def test_fuse_cues_is_a_distribution_and_moves_the_container_probability() -> None:
