@@ -60,10 +60,11 @@ def hand_occlusion_mask(
         pts[ok] = np.round(xy[ok]).astype(np.int32)
         if hull and ok.sum() >= 3:
             cv2.fillPoly(out, [cv2.convexHull(pts[ok])], 1)
+        xy_px = [(int(x), int(y)) for x, y in pts.tolist()]  # once per hand, not per bone
+        seen = ok.tolist()
         for i, j in HAND_SKELETON:
-            if ok[i] and ok[j]:
-                cv2.line(out, tuple(int(v) for v in pts[i]), tuple(int(v) for v in pts[j]), 1,
-                         thickness=width, lineType=cv2.LINE_8)  # fmt: skip
+            if seen[i] and seen[j]:
+                cv2.line(out, xy_px[i], xy_px[j], 1, thickness=width, lineType=cv2.LINE_8)
     return out.astype(bool)
 
 
