@@ -268,6 +268,7 @@ def bench_perceive(
     rec_arg: Path, masks: str, log: bool, out: Path, weights: str | None = None,
     hands: str = "auto", stages: StageTimer | None = None, hands_parallel: bool = True,
     landmark_model: str = "full", decode_ahead: int = 2, repeat: int = 1,
+    cues: str | None = None,
 ) -> tuple[float, int, dict]:  # type: ignore[type-arg]
     """Best wall time of ``repeat`` timed runs (after a 2-frame warm-up), frame count and
     the run's ``extra`` with ``cpu_s`` (process CPU time of that run, all threads)."""
@@ -279,8 +280,12 @@ def bench_perceive(
     from perception.perceive_log import perceive_to_dir
 
     det = HandDetectorConfig(landmark_model=landmark_model)
-    ahead = ({"decode_ahead": decode_ahead} if "decode_ahead" in
-             {f.name for f in dataclasses.fields(PerceptionConfig)} else {})  # older code
+    fields = {f.name for f in dataclasses.fields(PerceptionConfig)}
+    ahead = {"decode_ahead": decode_ahead} if "decode_ahead" in fields else {}  # older code
+    if cues is not None:
+        if "cues" not in fields:
+            raise SystemExit("error: --cues: this code has no cues (PerceptionConfig.cues)")
+        ahead["cues"] = cues
     cfg = PerceptionConfig(masks=masks, segmentation_weights=weights, hands=hands,
                            hands_in_parallel=hands_parallel, hand_detector=det,
                            **ahead)  # fmt: skip
@@ -358,6 +363,8 @@ def main() -> int:
                     help="the real hand detector in the main thread (default: a worker)")
     ap.add_argument("--decode-ahead", type=int, default=2,
                     help="frame pairs decoded ahead in a thread (0: in the loop)")
+    ap.add_argument("--cues", default=None,
+                    help="--cues of perceive (default: the code's default, hands,stereo)")
     ap.add_argument("--code", type=Path, default=None,
                     help="time the code of another checkout (its perception/, replay/)")
     ap.add_argument("--repeat", type=int, default=1,
@@ -388,7 +395,7 @@ def main() -> int:
                                              weights if masks == "tracker" else None,
                                              args.hands, timer, not args.hands_serial,
                                              args.landmark_model, args.decode_ahead,
-                                             args.repeat)  # fmt: skip
+                                             args.repeat, args.cues)  # fmt: skip
                 det = extra.get("hand_detector")
                 runs = (f", hand model runs palm {det['palm_runs']} landmark "
                         f"{det['landmark_runs']}" if det else "")  # fmt: skip
@@ -427,7 +434,9 @@ def main() -> int:
         what = f"recording {args.recording}" if args.recording else f"{args.source} {W}x{H}"
         what += "" if CODE == ROOT else f", code {CODE}"
         print(f"RESULT {what}, {n} pairs, hands {args.hands}"
-              f"{' serial' if args.hands_serial else ''}, best of {args.repeat}: {line} "
+              f"{' serial' if args.hands_serial else ''}"
+              f"{'' if args.cues is None else f', cues {args.cues}'}, "
+              f"best of {args.repeat}: {line} "
               f"(load average {load0[0]:.1f} -> {load1[0]:.1f}, {os.cpu_count()} cores)")
     for cid, ms, cpu, ratio in [] if args.skip_lode else bench_lode(args.lode_repeats):
         print(f"LoDE {cid} 720p masks        : {ms:6.1f} ms/frame wall, {cpu:5.1f} ms CPU "
