@@ -31,8 +31,10 @@ function here, and :func:`fuse_cues` combines them with the network's probabilit
   two masks, at the network's resolution. Pixels without support are scaled down to
   ``stereo_floor`` of their object probability.
 
-The lookups depend only on the calibrations and the frame size: build them once per
-recording (:class:`StereoCue`).
+The lookups depend only on the calibrations and the frame size: :class:`StereoCue` is
+built once per recording (the segments of every pixel) and expands a pixel's lookup row
+(up to ``stereo_samples`` other-view pixels) when the pixel is first active, so the cost
+follows the objects' area, not the frame's.
 
 >>> import numpy as np
 >>> kp = np.full((21, 2), np.nan); kp[0] = (40, 60); kp[9] = (40, 40)
