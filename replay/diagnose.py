@@ -373,6 +373,22 @@ DETECTORS: dict[str, Detector] = {
 """Every detector by name, in reporting order."""
 
 
+NOT_READ: frozenset[str] = frozenset(
+    e.path for e in (
+        schema.ROBOT_JOINTS, schema.ROBOT_LINKS, schema.ROBOT_LINK_GEOMETRY, schema.GRIPPER,
+        schema.SIM_CONTAINER_MESH, schema.SIM_TABLES, schema.SIM_PERSON,
+        schema.SAFE_REGION_POINTS, schema.SIM_INPUT_CONTAINER_POSE, schema.SIM_INPUT_SHAPE,
+        schema.SIM_INPUT_PROFILE, schema.SIM_INPUT_PROPERTIES, schema.SIM_INPUT_CONFIG,
+        schema.SIM_INPUT_SOURCE,
+        *(schema.entity(schema.SIM_INPUT_HAND_KEYPOINTS, side=s) for s in schema.SIDES),
+    )
+)  # fmt: skip
+"""Run-log entities no detector reads (the viewers' 3D scene, the joint angles and the
+simulator's inputs): a reader that only diagnoses may leave them out
+(``read_episode(..., exclude=NOT_READ)``: a third of a run log's decoding); the findings
+are the same (tested on the goldens and the diagnosis corpus)."""
+
+
 def diagnose(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> list[Finding]:
     """All findings of every detector, sorted by first frame then kind."""
     found = [f for detector in DETECTORS.values() for f in detector(ep, th)]

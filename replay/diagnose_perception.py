@@ -46,37 +46,44 @@ def _valid_polygon(poly: Any) -> F64 | None:
     return arr
 
 
-def _rasterise(polys: list[F64]) -> list[NDArray[np.bool_]]:
-    """Fill polygons (px) on one common coarse grid covering all of them (even-odd rule).
+def _rasterise(polys: list[F64]) -> NDArray[np.bool_]:
+    """Fill polygons (px) on one common coarse grid covering all of them (even-odd rule):
+    (len(polys), rows, columns) cells.
 
     A cell (centre ``xs[i]``, ``ys[r]``) is inside when an odd number of edges cross
     scanline ``r`` to its right (``xs[i] < x_at``). Per crossing only its column ``k``
     (the count of cell centres left of it) is noted, and a cumulative parity along the
-    row gives every cell's: O(edges × rows + rows × columns), not their product.
+    row gives every cell's: O(crossings + rows × columns), not edges × cells. The edges
+    of all the polygons go through each step at once.
     """
-    lo = np.min([p.min(axis=0) for p in polys], axis=0)
-    hi = np.max([p.max(axis=0) for p in polys], axis=0)
+    start = np.concatenate(polys)
+    lo, hi = start.min(axis=0), start.max(axis=0)
     step = max(float(np.max(hi - lo)) / _RASTER_PX, 1e-9)
     nx, ny = (int(n) + 1 for n in np.ceil((hi - lo) / step))
     xs = lo[0] + (np.arange(nx) + 0.5) * step
     ys = lo[1] + (np.arange(ny) + 0.5) * step
-    out = []
-    for p in polys:
-        x0, y0 = p[:, 0], p[:, 1]
-        x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-        keep = y0 != y1  # horizontal edges cross no scanline
-        x0, y0, x1, y1 = x0[keep], y0[keep], x1[keep], y1[keep]
-        # per edge and scanline: does the edge cross it, and where (all edges at once)
-        crosses = (ys[None, :] >= np.minimum(y0, y1)[:, None]) & (
-            ys[None, :] < np.maximum(y0, y1)[:, None])
-        x_at = x0[:, None] + (ys[None, :] - y0[:, None]) * ((x1 - x0) / (y1 - y0))[:, None]
-        edge, row = np.nonzero(crosses)
-        k = np.searchsorted(xs, x_at[edge, row], side="left")  # cells with xs < x_at
-        odd = (np.bincount(row * (nx + 1) + k, minlength=ny * (nx + 1)) & 1).astype(np.uint8)
-        acc = np.bitwise_xor.accumulate(odd.reshape(ny, nx + 1), axis=1)
-        # parity of the crossings at columns > i: the row's parity xor that of columns <= i
-        out.append((acc[:, -1:] ^ acc[:, :nx]).astype(bool))
-    return out
+    # each vertex's successor around its own polygon
+    nxt = np.arange(1, len(start) + 1)
+    ends = np.cumsum([len(p) for p in polys])
+    nxt[ends - 1] = ends - np.array([len(p) for p in polys])
+    owner = np.repeat(np.arange(len(polys)), [len(p) for p in polys])
+    x0, y0 = start[:, 0], start[:, 1]
+    x1, y1 = x0[nxt], y0[nxt]
+    keep = y0 != y1  # horizontal edges cross no scanline
+    x0, y0, x1, y1, owner = x0[keep], y0[keep], x1[keep], y1[keep], owner[keep]
+    # the scanlines an edge crosses (min(y) <= ys < max(y)) are one run of rows
+    first = np.searchsorted(ys, np.minimum(y0, y1), side="left")
+    count = np.searchsorted(ys, np.maximum(y0, y1), side="left") - first
+    edge = np.repeat(np.arange(len(x0)), count)
+    row = first[edge] + np.arange(len(edge)) - np.repeat(np.cumsum(count) - count, count)
+    x_at = x0[edge] + (ys[row] - y0[edge]) * ((x1 - x0) / (y1 - y0))[edge]
+    k = np.searchsorted(xs, x_at, side="left")  # cells with xs < x_at
+    cell = (owner[edge] * ny + row) * (nx + 1) + k
+    odd = (np.bincount(cell, minlength=len(polys) * ny * (nx + 1)) & 1).astype(np.uint8)
+    acc = np.bitwise_xor.accumulate(odd.reshape(len(polys), ny, nx + 1), axis=2)
+    # parity of the crossings at columns > i: the row's parity xor that of columns <= i
+    inside: NDArray[np.bool_] = (acc[:, :, -1:] ^ acc[:, :, :nx]).astype(bool)
+    return inside
 
 
 def overlap_fraction(tracked: F64, other: F64) -> float:

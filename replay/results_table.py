@@ -267,7 +267,7 @@ def run_row(
     Scores are always re-computed from the run log (its rescore entities only when its
     findings are cached; the whole log, read once, when they are not).
     """
-    from replay.rescore import read_for_rescore, rescore_episode
+    from replay.rescore import NEEDED, read_for_rescore, rescore_episode
     from replay.thresholds import DEFAULT_THRESHOLDS
 
     results = Path(results)
@@ -292,7 +292,9 @@ def run_row(
         ckey = cache_key(log, rec.log, DEFAULT_THRESHOLDS)
         findings = _read_cache(cache_path(results, key), ckey)
     if findings is None:
-        ep = read_episode(log)
+        from replay.diagnose import NOT_READ
+
+        ep = read_episode(log, exclude=NOT_READ - set(NEEDED))
         _check_version(ep)
         findings = _diagnose(ep, rec)
         if use_cache:

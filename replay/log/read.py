@@ -34,11 +34,13 @@ def read_episode(
     entities: Iterable[str | Entity] | None = None,
     include_heavy: bool = False,
     allow_truncated: bool = False,
+    exclude: Iterable[str | Entity] = (),
 ) -> Episode:
     """Read a ``.rrd`` or ``.mcap`` run log into an :class:`Episode`.
 
     ``entities`` limits the paths read (heavy VIDEO/IMAGE entities are read
-    only when named here or with ``include_heavy``). A truncated file (writer
+    only when named here or with ``include_heavy``); ``exclude`` names paths not to read
+    (for a reader that needs all but a few). A truncated file (writer
     killed) raises :class:`LogReadError` unless ``allow_truncated``, which
     reads its complete prefix. Every problem is one :class:`LogReadError` line
     naming the file.
@@ -47,14 +49,15 @@ def read_episode(
     head = check_file(p)
     wanted = None if entities is None else {e.path if isinstance(e, Entity) else e.lstrip("/")
                                             for e in entities}  # fmt: skip
+    skip = frozenset(e.path if isinstance(e, Entity) else e.lstrip("/") for e in exclude)
     if head.startswith(MCAP_MAGIC):
         from replay.log.read_mcap import read_mcap
 
-        return read_mcap(p, wanted, include_heavy, allow_truncated)
+        return read_mcap(p, wanted, include_heavy, allow_truncated, skip)
     if head.startswith(RRD_MAGIC):
         from replay.log.read_rrd import read_rrd
 
-        return read_rrd(p, wanted, include_heavy, allow_truncated)
+        return read_rrd(p, wanted, include_heavy, allow_truncated, skip)
     raise LogReadError(
         f"{p}: not a Rerun .rrd or MCAP file (starts with {head[:8]!r}); "
         "pass a log written by handover"

@@ -38,13 +38,16 @@ def check_header(path: Path, header: Mapping[str, Any]) -> None:
 
 
 def select(
-    entities: Mapping[str, Entity], wanted: set[str] | None, include_heavy: bool
+    entities: Mapping[str, Entity], wanted: set[str] | None, include_heavy: bool,
+    exclude: frozenset[str] = frozenset(),
 ) -> list[Entity]:
-    """Entities to read, sorted by path: the named ones, else all but heavy (unless asked)."""
+    """Entities to read, sorted by path: the named ones, else all but heavy (unless asked),
+    less those in ``exclude``."""
     if wanted is not None:
-        chosen = [e for p, e in entities.items() if p in wanted]
+        chosen = [e for p, e in entities.items() if p in wanted and p not in exclude]
     else:
-        chosen = [e for e in entities.values() if include_heavy or e.kind not in HEAVY_KINDS]
+        chosen = [e for e in entities.values() if (include_heavy or e.kind not in HEAVY_KINDS)
+                  and e.path not in exclude]  # fmt: skip
     return sorted(chosen, key=lambda e: e.path)
 
 

@@ -66,7 +66,8 @@ _LEVEL = {Log.DEBUG: "debug", Log.INFO: "info", Log.WARNING: "warn", Log.ERROR: 
 
 
 def read_mcap(
-    path: Path, wanted: set[str] | None, include_heavy: bool, allow_truncated: bool
+    path: Path, wanted: set[str] | None, include_heavy: bool, allow_truncated: bool,
+    exclude: frozenset[str] = frozenset(),
 ) -> Episode:
     """See :func:`replay.log.read.read_episode`."""
     summary = summary_start(path)
@@ -77,8 +78,8 @@ def read_mcap(
                            f"{read_hint()}")  # fmt: skip
     try:
         if summary is not None:
-            return _read_indexed(path, *summary, wanted, include_heavy)
-        return _read_stream(path, wanted, include_heavy)
+            return _read_indexed(path, *summary, wanted, include_heavy, exclude=exclude)
+        return _read_stream(path, wanted, include_heavy, exclude)
     except LogReadError:
         raise
     except Exception as exc:  # noqa: BLE001 - any decoder failure is a corrupt file
@@ -125,7 +126,7 @@ def read_mcap_messages(path: Path) -> tuple[Episode, dict[str, list[bytes]]]:
 
 def _read_indexed(
     path: Path, start: int, section: bytes, wanted: set[str] | None, include_heavy: bool,
-    messages: dict[str, list[bytes]] | None = None,
+    messages: dict[str, list[bytes]] | None = None, exclude: frozenset[str] = frozenset(),
 ) -> Episode:  # fmt: skip
     if not start:
         raise LogReadError(f"{path}: corrupt .mcap (no summary section)")
@@ -133,7 +134,7 @@ def _read_indexed(
     with path.open("rb") as fh:
         _header(path, [read_metadata(fh, *at) for at in summary.metadata_offsets])
         by_id = _entities(summary.channels)
-        chosen = select({e.path: e for e in by_id.values()}, wanted, include_heavy)
+        chosen = select({e.path: e for e in by_id.values()}, wanted, include_heavy, exclude)
         # meta/run is always read: it is the episode's metadata.
         read_paths = {e.path for e in chosen} | {META_RUN.path}
         ids = {cid for cid, e in by_id.items() if e.path in read_paths}
@@ -148,7 +149,8 @@ def _read_indexed(
     return _episode(path, by_id, summary.channels, chosen, rows, truncated=False)
 
 
-def _read_stream(path: Path, wanted: set[str] | None, include_heavy: bool) -> Episode:
+def _read_stream(path: Path, wanted: set[str] | None, include_heavy: bool,
+                 exclude: frozenset[str] = frozenset()) -> Episode:  # fmt: skip
     channels: dict[int, McapChannel] = {}
     metadata: list[Metadata] = []
     raw: list[tuple[McapChannel, Message]] = []
@@ -169,7 +171,7 @@ def _read_stream(path: Path, wanted: set[str] | None, include_heavy: bool) -> Ep
                 raw.append((channels[record.channel_id], record))
     _header(path, metadata)
     by_id = _entities(channels)
-    chosen = select({e.path: e for e in by_id.values()}, wanted, include_heavy)
+    chosen = select({e.path: e for e in by_id.values()}, wanted, include_heavy, exclude)
     read_paths = {e.path for e in chosen} | {META_RUN.path}
     rows = _collect(by_id, channels, read_paths, iter(raw))
     return _episode(path, by_id, channels, chosen, rows, truncated=True)

@@ -71,7 +71,8 @@ def _prefix_file(path: Path, n_bytes: int) -> Iterator[Path]:
 
 
 def read_rrd(
-    path: Path, wanted: set[str] | None, include_heavy: bool, allow_truncated: bool
+    path: Path, wanted: set[str] | None, include_heavy: bool, allow_truncated: bool,
+    exclude: frozenset[str] = frozenset(),
 ) -> Episode:
     """See :func:`replay.log.read.read_episode`."""
     try:
@@ -79,13 +80,13 @@ def read_rrd(
             warnings.simplefilter("ignore")
             stream = RrdReader(path).store().stream()  # the footer's manifest: complete
     except Exception as exc:  # noqa: BLE001 - killed writer, legacy or corrupt: see below
-        return _read_incomplete(path, wanted, include_heavy, allow_truncated, exc)
-    return _read(path, stream, wanted, include_heavy, truncated=False)
+        return _read_incomplete(path, wanted, include_heavy, allow_truncated, exc, exclude)
+    return _read(path, stream, wanted, include_heavy, truncated=False, exclude=exclude)
 
 
 def _read_incomplete(
     path: Path, wanted: set[str] | None, include_heavy: bool, allow_truncated: bool,
-    error: Exception,
+    error: Exception, exclude: frozenset[str] = frozenset(),
 ) -> Episode:
     """A file Rerun would not open as complete: a killed writer's (no footer, maybe a cut
     message) or a corrupt one (framing, or a footer Rerun refused)."""
@@ -106,7 +107,7 @@ def _read_incomplete(
             raise LogReadError(f"{path}: truncated .rrd with no complete run metadata; nothing "
                                f"readable was written before the writer died ({msg[:120]})"
                                ) from None  # fmt: skip
-        return _read(path, stream, wanted, include_heavy, truncated=True)
+        return _read(path, stream, wanted, include_heavy, truncated=True, exclude=exclude)
 
 
 def _read(
@@ -115,6 +116,7 @@ def _read(
     wanted: set[str] | None,
     include_heavy: bool,
     truncated: bool,
+    exclude: frozenset[str] = frozenset(),
 ) -> Episode:
     try:
         # One pass: exact-value components only (heavy blobs only when they may be wanted),
@@ -138,7 +140,7 @@ def _read(
             raise LogReadError(f"{path}: a Rerun file but not a handover run log (no meta/run)")
         metadata = meta.values[-1]
         check_header(path, metadata)
-        chosen = select(entities, wanted, include_heavy)
+        chosen = select(entities, wanted, include_heavy, exclude)
         for e in chosen:
             rows.setdefault(e.path, Rows())
         selected = {e.path for e in chosen if e.timeline is not Timeline.STATIC}

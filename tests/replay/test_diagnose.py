@@ -15,6 +15,7 @@ from replay.findings import Finding
 from replay.log import read_episode
 from tests.replay.handover_cases import Faults, write_case
 
+GOLDEN_DIR = Path(__file__).resolve().parents[2] / "recordings" / "golden"
 CASES: dict[str, Faults] = {
     "clean": Faults(),
     "clean_nogt": Faults(gt=False),
@@ -130,6 +131,64 @@ def test_overlap_fraction_of_polygons():
     assert dxp.overlap_fraction(sq, sq) == pytest.approx(1.0, abs=0.02)
     assert dxp.overlap_fraction(sq, sq + [50, 0]) == pytest.approx(0.5, abs=0.02)
     assert dxp.overlap_fraction(sq, sq + [200, 0]) == 0.0
+
+
+def _even_odd_reference(polys: list, lo, step: float, nx: int, ny: int):
+    """Cell centres inside each polygon by the plain even-odd test, cell by cell."""
+    import numpy as np
+
+    out = []
+    for poly in polys:
+        grid = np.zeros((ny, nx), dtype=bool)
+        for r in range(ny):
+            y = lo[1] + (r + 0.5) * step
+            for i in range(nx):
+                x = lo[0] + (i + 0.5) * step
+                inside = False
+                for (x0, y0), (x1, y1) in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+                    if y0 != y1 and min(y0, y1) <= y < max(y0, y1):
+                        inside ^= x < x0 + (y - y0) * ((x1 - x0) / (y1 - y0))
+                grid[r, i] = inside
+        out.append(grid)
+    return out
+
+
+def test_rasterise_equals_the_plain_even_odd_rule():
+    """The scanline rasteriser gives, cell for cell, what the even-odd test gives for every
+    cell centre: random star-shaped and self-crossing polygons of several sizes."""
+    import numpy as np
+
+    rng = np.random.default_rng(7)
+    for n in (3, 5, 12, 40):
+        ang = np.sort(rng.uniform(0, 2 * np.pi, n))
+        star = np.stack([np.cos(ang), np.sin(ang)], 1) * rng.uniform(5, 60, (n, 1)) + 50
+        messy = rng.uniform(0, 30, (n, 2))  # edges crossing each other
+        polys = [star, messy]
+        got = dxp._rasterise(polys)
+        both = np.concatenate(polys)
+        lo, hi = both.min(axis=0), both.max(axis=0)
+        step = max(float(np.max(hi - lo)) / dxp._RASTER_PX, 1e-9)
+        nx, ny = (int(v) + 1 for v in np.ceil((hi - lo) / step))
+        want = _even_odd_reference(polys, lo, step, nx, ny)
+        assert got.shape == (2, ny, nx)
+        assert (got[0] == want[0]).all() and (got[1] == want[1]).all()
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in GOLDEN_DIR.glob("*.mcap")))
+def test_findings_do_not_read_the_entities_left_out(name: str):
+    """Reading a golden log without ``NOT_READ`` (as the results table does) gives the same
+    findings, to the last field."""
+    path = GOLDEN_DIR / f"{name}.mcap"
+    full = dx.diagnose(read_episode(path))
+    lean = dx.diagnose(read_episode(path, exclude=dx.NOT_READ))
+    assert [f.as_dict() for f in lean] == [f.as_dict() for f in full]
+
+
+def test_case_findings_do_not_read_the_entities_left_out(logs, episodes):
+    """The same on every synthetic failure case."""
+    for name, path in logs.items():
+        lean = dx.diagnose(read_episode(path, exclude=dx.NOT_READ))
+        assert [f.as_dict() for f in lean] == [f.as_dict() for f in dx.diagnose(episodes[name])]
 
 
 def test_finding_validates_kind_and_severity():
