@@ -123,16 +123,20 @@ def _can_spawn_viewer() -> bool:
                                            or os.environ.get("WAYLAND_DISPLAY"))  # fmt: skip
 
 
-def open_live_sinks(config: LiveConfig, recording_id: str, foxglove_mirror: bool = False
-                    ) -> tuple[list[Any], _FoxgloveWriter | None]:  # fmt: skip
+def open_live_sinks(config: LiveConfig, recording_id: str, foxglove_mirror: bool = False,
+                    rerun_mirror: bool = False) -> tuple[list[Any], _FoxgloveWriter | None,
+                                                         str | None]:  # fmt: skip
     """The live sinks of ``config`` for a run whose Rerun recording id is ``recording_id``,
-    and with ``foxglove_mirror`` the Foxglove server's writer instead of a sink of its own
-    (for the ``.mcap``'s sink to mirror: each message is encoded once for both).
+    with ``foxglove_mirror`` the Foxglove server's writer instead of a sink of its own
+    (for the ``.mcap``'s sink to mirror: each message is encoded once for both), and with
+    ``rerun_mirror`` the viewer's gRPC URL instead of a Rerun sink of its own (for the
+    ``.rrd``'s sink to send its stream to as well; a spawned viewer is started here).
 
     Raises :class:`~replay.errors.InputError` (one line) when a viewer cannot be
     spawned (no display) or the Foxglove port cannot be bound."""
     sinks: list[Any] = []
     writer: _FoxgloveWriter | None = None
+    mirror_url: str | None = None
     try:
         if config.foxglove_port is not None:
             if foxglove_mirror:
@@ -150,7 +154,10 @@ def open_live_sinks(config: LiveConfig, recording_id: str, foxglove_mirror: bool
             if config.rerun_url == SPAWN and not _can_spawn_viewer():
                 raise InputError("--live: no display to spawn a Rerun viewer on; start one "
                                  "where there is (rerun) and pass --connect URL")  # fmt: skip
-            sinks.append(live_rerun_sink(recording_id, config.rerun_url))
+            if rerun_mirror:
+                mirror_url = spawn_viewer() if config.rerun_url == SPAWN else config.rerun_url
+            else:
+                sinks.append(live_rerun_sink(recording_id, config.rerun_url))
             where = "a spawned viewer" if config.rerun_url == SPAWN else config.rerun_url
             print(f"live: streaming to Rerun ({where})", file=sys.stderr, flush=True)
     except BaseException:
@@ -159,7 +166,19 @@ def open_live_sinks(config: LiveConfig, recording_id: str, foxglove_mirror: bool
         if writer is not None:
             writer.finish()
         raise
-    return sinks, writer
+    return sinks, writer, mirror_url
+
+
+VIEWER_PORT = 9876
+"""The gRPC port of a viewer ``--live`` spawns (Rerun's default)."""
+
+
+def spawn_viewer() -> str:
+    """Start a Rerun viewer (or find the one already on :data:`VIEWER_PORT`); its gRPC URL."""
+    import rerun as rr
+
+    rr.spawn(port=VIEWER_PORT, connect=False)
+    return f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"
 
 
 def live_rerun_sink(recording_id: str, url: str) -> RerunSink:
@@ -180,10 +199,17 @@ def live_rerun_sink(recording_id: str, url: str) -> RerunSink:
 
 
 LINGER_S = 0.15
-"""At the end of a run with a Foxglove client, wait this long before stopping the server
-(the SDK drops what is still queued for a client when it stops). A localhost client got its
-last message 8–31 ms after the end (5 runs of bench_live's episode, load average ≈ 9 on 2
-cores, 2026-12-18); 0.5 s before, a third of a short run's wall time."""
+"""At the end of a run with a Foxglove client, where the kernel's socket queues cannot be
+read (not Linux): wait this long before stopping the server (the SDK drops what is still
+queued for a client when it stops). A localhost client got its last message 8–31 ms after
+the end (5 runs of bench_live's episode, load average ≈ 9 on 2 cores, 2026-12-18)."""
+DRAIN_POLL_S = 0.005
+DRAIN_QUIET_POLLS = 6
+DRAIN_MAX_S = 1.0
+"""On Linux the server stops once every client connection's send queue
+(:func:`unsent_bytes`) has been empty for :data:`DRAIN_QUIET_POLLS` polls
+:data:`DRAIN_POLL_S` apart (the SDK writes its queue into the socket as it can), and at
+the latest after :data:`DRAIN_MAX_S`."""
 BACKLOG_MESSAGES = 1 << 16
 """Messages buffered per Foxglove client (the SDK drops the oldest beyond it): a simulated
 second is ~2,000 messages sent at once."""
@@ -266,7 +292,7 @@ class _FoxgloveWriter:
         with self._lock:
             clients = bool(self._subscriptions)
         if clients:  # the SDK drops a client's queue when the server stops
-            time.sleep(LINGER_S)
+            drain(self.port)
         for channel in self._channels:
             channel.close()
         self.server.stop()
@@ -281,6 +307,38 @@ class _FoxgloveWriter:
                 self._subscriptions.add((client_id, channel_id))
             else:
                 self._subscriptions.discard((client_id, channel_id))
+
+
+def unsent_bytes(port: int) -> int | None:
+    """Bytes the kernel holds unacknowledged on the established TCP connections of local
+    ``port`` (``/proc/net/tcp`` and ``tcp6``: their ``tx_queue``); None where those files
+    cannot be read."""
+    total, seen = 0, False
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = Path(name).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        seen = True
+        for line in lines:
+            cols = line.split()
+            if len(cols) > 4 and cols[3] == "01" and int(cols[1].rsplit(":", 1)[1], 16) == port:
+                total += int(cols[4].split(":")[0], 16)  # ESTABLISHED; tx_queue:rx_queue
+    return total if seen else None
+
+
+def drain(port: int) -> None:
+    """Wait until the clients of the server on ``port`` have been sent what is queued (see
+    :data:`DRAIN_QUIET_POLLS`); :data:`LINGER_S` where the queues cannot be read."""
+    deadline = time.monotonic() + DRAIN_MAX_S
+    quiet = 0
+    while quiet < DRAIN_QUIET_POLLS and time.monotonic() < deadline:
+        queued = unsent_bytes(port)
+        if queued is None:
+            time.sleep(LINGER_S)
+            return
+        quiet = quiet + 1 if queued == 0 else 0
+        time.sleep(DRAIN_POLL_S)
 
 
 class _Listener(_ServerListener):

@@ -55,15 +55,21 @@ class RerunSink:
     wall_clock_flush = True  # Rerun's cost is per column batch: send few, large ones
 
     def __init__(self, path: Path, recording_id: str,
-                 connect: Callable[[rr.RecordingStream], None] | None = None) -> None:  # fmt: skip
+                 connect: Callable[[rr.RecordingStream], None] | None = None,
+                 also_to: str | None = None) -> None:  # fmt: skip
         """``connect`` opens the stream's destination (default: save to ``path``); a live
-        sink passes one that spawns or connects to a viewer instead."""
+        sink passes one that spawns or connects to a viewer instead. ``also_to``: a viewer's
+        gRPC URL the same stream is sent to besides the file (``--live`` with a ``.rrd``:
+        its rows are turned into columns once for both)."""
         self.path = path
         self._rec = rr.RecordingStream(RRD_APP_ID, recording_id=recording_id, send_properties=False)
-        if connect is None:
-            self._rec.save(str(path), default_blueprint=default_blueprint())
-        else:
+        if connect is not None:
             connect(self._rec)
+        elif also_to is not None:
+            self._rec.set_sinks(rr.FileSink(str(path)), rr.GrpcSink(also_to),
+                                default_blueprint=default_blueprint())  # fmt: skip
+        else:
+            self._rec.save(str(path), default_blueprint=default_blueprint())
         self._declared: set[str] = set()
         self._buffers: dict[str, tuple[Entity, list[int], list[int], list[Any]]] = {}
         self._link_boxes: tuple[np.ndarray, np.ndarray] | None = None
