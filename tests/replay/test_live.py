@@ -231,3 +231,36 @@ def test_keypoint_labels_are_off_by_default(tmp_path: Path) -> None:
                 values = pa.array(col).flatten().to_pylist()
                 shown[chunk.entity_path.lstrip("/")] = values
     assert shown == {hand3d.path: [False], hand2d.path: [False]}
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads Linux's /proc/net/tcp")
+def test_unsent_bytes_sees_a_client_that_has_not_read_yet() -> None:
+    """The Foxglove server's drain (``replay.log.live.drain``) watches the kernel's send
+    queue of its port: data a client has not taken in counts until it reads it."""
+    from replay.log.live import drain, unsent_bytes
+
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        port = server.getsockname()[1]
+        with socket.socket() as client:
+            client.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            client.connect(("127.0.0.1", port))
+            conn, _ = server.accept()
+            with conn:
+                conn.setblocking(False)
+                sent = 0
+                try:
+                    while sent < 8 << 20:
+                        sent += conn.send(b"x" * 65536)
+                except BlockingIOError:
+                    pass  # the client's window and the server's buffer are full
+                assert (unsent_bytes(port) or 0) > 0
+                got = 0
+                client.settimeout(5)
+                while got < sent:
+                    got += len(client.recv(1 << 20))
+                t0 = time.monotonic()
+                drain(port)  # returns once the queue stays empty, well before its cap
+                assert unsent_bytes(port) == 0
+                assert time.monotonic() - t0 < 0.5
