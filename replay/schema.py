@@ -463,6 +463,12 @@ SIM_INPUT_CONFIG = Entity(
     "The episode configuration the simulator ran with (sim.episode_state.EpisodeConfig; "
     "paths as text, score parameters as a dict).",
 )  # fmt: skip
+SIM_INPUT_CONFIG_CHANGE = Entity(
+    "sim/inputs/config_change", Kind.RECORD, F,
+    "The configuration in effect from this video frame on, where the run changed it (a "
+    "what-if branch and its ancestors), as SIM_INPUT_CONFIG records it. No rows when the "
+    "run kept one configuration.",
+)  # fmt: skip
 SIM_INPUT_SOURCE = Entity(
     "sim/inputs/source", Kind.RECORD, S,
     "Where the estimates came from: source, recording_id, filling_class.",
@@ -474,7 +480,8 @@ del S, F, T
 
 SIM_INPUTS: tuple[Entity, ...] = (
     SIM_INPUT_CONTAINER_POSE, SIM_INPUT_HAND_KEYPOINTS, SIM_INPUT_SHAPE, SIM_INPUT_PROFILE,
-    SIM_INPUT_PROPERTIES, SIM_INPUT_SOURCE, SIM_INPUT_CONFIG, MASSES, META_RUN,
+    SIM_INPUT_PROPERTIES, SIM_INPUT_SOURCE, SIM_INPUT_CONFIG, SIM_INPUT_CONFIG_CHANGE, MASSES,
+    META_RUN,
 )  # fmt: skip
 """Entities a simulator run reads from (with ``meta/run``'s seed): enough to run it
 again. Every other ``sim/``, ``robot/``, ``world/sim/`` entity, ``scores`` and ``events``

@@ -31,13 +31,24 @@ FloatArray = np.ndarray
 
 @dataclasses.dataclass(frozen=True)
 class SimInputs:
-    """A logged run's inputs: estimates, true mass (kg), config (as logged), seed, metadata."""
+    """A logged run's inputs: estimates, true mass (kg), config (as logged), seed, metadata,
+    and the configurations it changed to during the run: (video frame, config as logged),
+    in frame order (a what-if branch's)."""
 
     estimates: Estimates
     true_mass_kg: float
     config: dict[str, Any]
     seed: int
     metadata: dict[str, Any]
+    config_changes: tuple[tuple[int, dict[str, Any]], ...] = ()
+
+    def config_at(self, frame: int) -> dict[str, Any]:
+        """The configuration in effect at video frame ``frame``."""
+        out = self.config
+        for at, config in self.config_changes:
+            if at <= frame:
+                out = config
+        return out
 
 
 def has_sim_inputs(ep: Episode) -> bool:
@@ -93,8 +104,20 @@ def inputs_from_episode(ep: Episode) -> SimInputs:
         frame_rate_hz=props["frame_rate_hz"],
     )
     masses = np.asarray(ep.require(schema.MASSES).last(), np.float64)
-    return SimInputs(est, float(masses[1]), config,
-                     int(ep.metadata.get("seed", 0)), dict(ep.metadata))  # fmt: skip
+    return SimInputs(est, float(masses[1]), config, int(ep.metadata.get("seed", 0)),
+                     dict(ep.metadata), _config_changes(ep))  # fmt: skip
+
+
+def _config_changes(ep: Episode) -> tuple[tuple[int, dict[str, Any]], ...]:
+    """SIM_INPUT_CONFIG_CHANGE's rows as (frame, config) pairs in frame order."""
+    ch = ep.get(schema.SIM_INPUT_CONFIG_CHANGE.path)
+    if ch is None or not len(ch):
+        return ()
+    for value in ch.values:
+        if not isinstance(value, dict):
+            raise InputError(f"{ep.path}: {ch.path} holds {type(value).__name__} rows, not "
+                             "configurations; the log is corrupt")  # fmt: skip
+    return tuple((int(f), dict(v)) for f, v in zip(ch.frames, ch.values, strict=True))
 
 
 def _per_frame(ep: Episode, path: str, n_frames: int, shape: tuple[int, ...]) -> FloatArray:

@@ -112,15 +112,21 @@ def _finish(
 def run_episode(
     est: Estimates, true_mass_kg: float, cfg: EpisodeConfig, log: RunLog,
     branch: BranchPoint | None = None,
+    config_changes: tuple[tuple[int, EpisodeConfig], ...] = (),
 ) -> EpisodeResult:  # fmt: skip
     """Simulate one handover from ``est`` with a container of true mass ``true_mass_kg`` (kg),
     logging to ``log``. Bad estimates end in a named outcome, never an exception.
-    ``branch`` (:class:`BranchPoint`) runs a what-if branch of a logged run."""
+    ``branch`` (:class:`BranchPoint`) runs a what-if branch of a logged run;
+    ``config_changes``: (video frame, configuration in effect from it on) — a logged
+    branch's own, when it is simulated again. Every change is logged with the inputs."""
     st = State()
     elog: EpisodeLog = log
     if branch is not None and branch.parent is not None:
         elog = PrefixLog(log, branch.parent, branch.frame)  # the prefix: counted, carried
-    log_inputs(elog, est, config_record(cfg))
+    switches = dict(config_changes)
+    if branch is not None:
+        switches[branch.frame] = branch.config
+    log_inputs(elog, est, config_record(cfg), _effective_changes(cfg, switches))
     log.log_static(schema.MASSES, [float(est.mass_kg), float(true_mass_kg)])
     log.log_static(
         schema.ROBOT_LINK_GEOMETRY,
@@ -146,9 +152,23 @@ def run_episode(
     log.log_static(schema.SIM_CONTAINER_MESH, schema.Mesh(mesh.vertices, mesh.faces))
     scene = build_scene(SceneConfig(solver_iterations=cfg.solver_iterations), cfg.cache_dir)
     try:
-        return _simulate(scene, est, track, mesh, true_mass_kg, cfg, log, elog, st, branch)
+        return _simulate(scene, est, track, mesh, true_mass_kg, cfg, log, elog, st, branch,
+                         dict(config_changes))
     finally:
         scene.close()
+
+
+def _effective_changes(cfg: EpisodeConfig, switches: dict[int, EpisodeConfig]
+                       ) -> tuple[tuple[int, dict[str, object]], ...]:  # fmt: skip
+    """The rows of SIM_INPUT_CONFIG_CHANGE: each switch that changes the configuration in
+    effect, (frame, its record), in frame order."""
+    out: list[tuple[int, dict[str, object]]] = []
+    current = cfg
+    for frame in sorted(switches):
+        if switches[frame] != current:
+            current = switches[frame]
+            out.append((int(frame), config_record(current)))
+    return tuple(out)
 
 
 def _invalid_reason(est: Estimates, track: PersonTrack, true_mass_kg: float) -> str:
@@ -166,7 +186,7 @@ def _invalid_reason(est: Estimates, track: PersonTrack, true_mass_kg: float) -> 
 def _simulate(
     scene: Scene, est: Estimates, track: PersonTrack, mesh: object, true_mass_kg: float,
     cfg: EpisodeConfig, log: RunLog, elog: EpisodeLog, st: State,
-    branch: BranchPoint | None = None,
+    branch: BranchPoint | None = None, switches: dict[int, EpisodeConfig] | None = None,
 ) -> EpisodeResult:  # fmt: skip
     client = scene.client
     parts = convex_parts(mesh, cfg.cache_dir)  # type: ignore[arg-type]
@@ -207,6 +227,8 @@ def _simulate(
     max_frames = track.n_frames + int(budget_s * schema.FRAME_RATE_HZ)
     flog.phase(st.step, st.phase)
     while frame < max_frames and st.phase != "done":
+        if switches and frame in switches:
+            cfg = switches[frame]
         if branch is not None and frame == branch.frame:
             cfg = branch.config
             if isinstance(elog, PrefixLog) and elog.quiet:

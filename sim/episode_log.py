@@ -327,9 +327,11 @@ class FrameLogger:
         return out
 
 
-def log_inputs(log: EpisodeLog, est: Estimates, config: dict[str, object]) -> None:
+def log_inputs(log: EpisodeLog, est: Estimates, config: dict[str, object],
+               config_changes: tuple[tuple[int, dict[str, object]], ...] = ()) -> None:  # fmt: skip
     """Log everything the simulator reads from ``est`` and its ``config`` (the episode
-    configuration as a JSON-ready dict) (schema.SIM_INPUTS), exactly, so the run can be
+    configuration as a JSON-ready dict; ``config_changes``: (video frame, the configuration
+    from it on) where it changes) (schema.SIM_INPUTS), exactly, so the run can be
     simulated again from its log (``replay.sim_inputs.inputs_from_episode``). Into a
     :class:`PrefixLog` the per-frame inputs before its frame K are only counted (a branch's
     inputs before K are its parent's, carried over)."""
@@ -350,6 +352,9 @@ def log_inputs(log: EpisodeLog, est: Estimates, config: dict[str, object]) -> No
     poses = np.concatenate([est.centroid_m, est.orientation_xyzw], axis=1)
     hands = [schema.entity(schema.SIM_INPUT_HAND_KEYPOINTS, side=s) for s in schema.SIDES]
     prefix = log.frame if isinstance(log, PrefixLog) and log.quiet else 0
+    for frame, changed in config_changes:
+        out = log if frame < prefix else (log.run_log if isinstance(log, PrefixLog) else log)
+        out.log(schema.SIM_INPUT_CONFIG_CHANGE, changed, frame=frame)
     for frame in range(est.n_frames):
         out = log if frame < prefix else (log.run_log if isinstance(log, PrefixLog) else log)
         out.log(schema.SIM_INPUT_CONTAINER_POSE, poses[frame], frame=frame)

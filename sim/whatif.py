@@ -159,6 +159,18 @@ def _from_estimator(est: Estimates, at_frame: int, changes: BranchChanges) -> Es
     return dataclasses.replace(est, **arrays)
 
 
+def _changed_config(cfg: EpisodeConfig, changes: BranchChanges) -> EpisodeConfig:
+    """``cfg`` with the safe-grasp switch and the ``--set`` parameters of ``changes``."""
+    if changes.safe_grasp is not None:
+        cfg = dataclasses.replace(cfg, safe_grasp=changes.safe_grasp)
+    for name, value in changes.parameters:
+        kind = type(getattr(EpisodeConfig(), name) or 0.0)
+        # a field named at run time (a known numeric EpisodeConfig field, see parse_set)
+        field_value: dict[str, Any] = {name: int(value) if kind is int else value}
+        cfg = dataclasses.replace(cfg, **field_value)
+    return cfg
+
+
 def _changed_estimates(est: Estimates, at_frame: int, changes: BranchChanges) -> Estimates:
     """``est`` with per-frame arrays from another estimator, and the hands frozen at frame K
     and/or offset (m, world), from frame K on."""
@@ -175,7 +187,8 @@ def _changed_estimates(est: Estimates, at_frame: int, changes: BranchChanges) ->
 
 
 def _run(parent: ParentLog, inputs: SimInputs, est: Estimates, cfg: EpisodeConfig, out: Path,
-         metadata: dict[str, Any], branch_point: BranchPoint | None) -> EpisodeResult:
+         metadata: dict[str, Any], branch_point: BranchPoint | None,
+         config_changes: tuple[tuple[int, EpisodeConfig], ...] = ()) -> EpisodeResult:
     """Simulate into ``out/run.{rrd,mcap}``; the parent's rows the simulator does not write
     are carried over (``replay.carry``): at the start for a re-simulation, at frame K with
     the prefix's own rows for a branch."""
@@ -189,7 +202,7 @@ def _run(parent: ParentLog, inputs: SimInputs, est: Estimates, cfg: EpisodeConfi
                 seed=inputs.seed) as log:  # fmt: skip
         if branch_point is None or branch_point.parent is None:
             carry_rows(log, parent, {})  # perception, recording: everything but the simulation
-        return run_episode(est, inputs.true_mass_kg, cfg, log, branch_point)
+        return run_episode(est, inputs.true_mass_kg, cfg, log, branch_point, config_changes)
 
 
 def resimulate(log_path: Path, out: Path) -> WhatIfRun:
@@ -197,8 +210,9 @@ def resimulate(log_path: Path, out: Path) -> WhatIfRun:
     parent = read_parent(log_path)
     inputs = inputs_from_episode(parent.episode)
     cfg = config_from_logged(inputs.config)
+    changes = tuple((k, config_from_logged(c)) for k, c in inputs.config_changes)
     meta = {"command": "resimulate", "resimulated_from": str(log_path)}
-    result = _run(parent, inputs, inputs.estimates, cfg, out, meta, None)
+    result = _run(parent, inputs, inputs.estimates, cfg, out, meta, None, changes)
     return WhatIfRun(result, inputs.estimates, cfg)
 
 
@@ -227,14 +241,11 @@ def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path,
         raise InputError(f"--at-frame {at_frame}: outside the run (frames 0-{last - 1}); "
                          "pick a frame before the run ended")  # fmt: skip
     cfg = config_from_logged(inputs.config)
-    after = cfg
-    if changes.safe_grasp is not None:
-        after = dataclasses.replace(after, safe_grasp=changes.safe_grasp)
-    for name, value in changes.parameters:
-        kind = type(getattr(EpisodeConfig(), name) or 0.0)
-        # a field named at run time (a known numeric EpisodeConfig field, see parse_set)
-        field_value: dict[str, Any] = {name: int(value) if kind is int else value}
-        after = dataclasses.replace(after, **field_value)
+    after = _changed_config(config_from_logged(inputs.config_at(at_frame)), changes)
+    # the parent's own changes: as they were before K, with this branch's on top after it
+    switches = tuple((k, config_from_logged(c) if k < at_frame
+                      else _changed_config(config_from_logged(c), changes))
+                     for k, c in inputs.config_changes if k != at_frame)  # fmt: skip
     est = _changed_estimates(inputs.estimates, at_frame, changes)
     parent = {"run_id": ep.metadata.get("run_id"), "log": str(log_path), "at_frame": at_frame,
               "changes": changes.describe()}  # fmt: skip
@@ -244,11 +255,12 @@ def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path,
     meta = {"command": "branch", "parent": parent}
     try:
         point = BranchPoint(at_frame, after, None if log_prefix else parent_log)
-        result = _run(parent_log, inputs, est, cfg, out, meta, point)
+        result = _run(parent_log, inputs, est, cfg, out, meta, point, switches)
     except PrefixMismatchError as exc:
         print(f"branch: {exc}; simulating the prefix again with logging (slower)",
               file=sys.stderr)  # fmt: skip
-        result = _run(parent_log, inputs, est, cfg, out, meta, BranchPoint(at_frame, after))
+        result = _run(parent_log, inputs, est, cfg, out, meta, BranchPoint(at_frame, after),
+                      switches)  # fmt: skip
     return WhatIfRun(result, est, after)
 
 

@@ -199,19 +199,40 @@ def test_branch_of_a_run_log_carries_perception(run_log: Path, tmp_path: Path) -
     assert not any(d.entity in own for d in diff.divergences)  # ... never the perception
 
 
-def test_branch_of_a_branch_after_its_change_reruns_the_prefix(tmp_path: Path,
-                                                               capfd: pytest.CaptureFixture[str]
-                                                               ) -> None:  # fmt: skip
-    """A branch of a branch changed before K (the logged inputs do not say how its run went
-    after its own K): the re-run prefix is not the parent's, which is noticed at K, and the
-    prefix is simulated and logged again instead of carrying rows that do not belong."""
+def test_a_branch_log_holds_its_own_change(tmp_path: Path,
+                                           capfd: pytest.CaptureFixture[str]) -> None:
+    """A branch logs where its configuration changed (SIM_INPUT_CONFIG_CHANGE rows), so the
+    branch re-simulates to itself from its log alone, and a branch of it replays its prefix
+    (the parent's change included) bit for bit and carries it."""
     golden = GOLDEN / "scripted_low.mcap"
     branch(golden, 10, BranchChanges(parameters=(("gain", 0.2),)), tmp_path / "b1")
     parent = tmp_path / "b1" / "run.mcap"
+    inputs = inputs_from_episode(read_episode(parent))
+    assert [k for k, _ in inputs.config_changes] == [10]
+    assert inputs.config_at(9)["gain"] != 0.2 and inputs.config_at(10)["gain"] == 0.2
+    resimulate(parent, tmp_path / "again")
+    again = compare_episodes(read_episode(parent), read_episode(tmp_path / "again" / "run.mcap"),
+                             EXACT)  # fmt: skip
+    assert again.matched, _why(again)
     changes = BranchChanges(safe_grasp=False)
     branch(parent, 30, changes, tmp_path / "b2")
-    assert "does not replay bit for bit" in capfd.readouterr().err
+    assert "does not replay bit for bit" not in capfd.readouterr().err  # carried, not re-run
     branch(parent, 30, changes, tmp_path / "ref", log_prefix=True)
-    same = compare_episodes(read_episode(tmp_path / "ref" / "run.mcap"),
-                            read_episode(tmp_path / "b2" / "run.mcap"), EXACT)  # fmt: skip
+    b2 = read_episode(tmp_path / "b2" / "run.mcap")
+    same = compare_episodes(read_episode(tmp_path / "ref" / "run.mcap"), b2, EXACT)
     assert same.matched, _why(same)
+    both = inputs_from_episode(b2)
+    assert [k for k, _ in both.config_changes] == [10, 30]
+    assert both.config_at(30)["gain"] == 0.2 and both.config_at(30)["safe_grasp"] is False
+
+
+def test_a_branch_before_its_parents_change_keeps_it_after(tmp_path: Path) -> None:
+    """Branching a branch before the frame its parent changed at: this branch's change holds
+    from its own K, and the parent's later change still comes, with this one on top."""
+    golden = GOLDEN / "scripted_low.mcap"
+    branch(golden, 40, BranchChanges(parameters=(("gain", 0.2),)), tmp_path / "b1")
+    branch(tmp_path / "b1" / "run.mcap", 20, BranchChanges(safe_grasp=False), tmp_path / "b2")
+    inputs = inputs_from_episode(read_episode(tmp_path / "b2" / "run.mcap"))
+    assert [k for k, _ in inputs.config_changes] == [20, 40]
+    assert inputs.config_at(20)["safe_grasp"] is False and inputs.config_at(20)["gain"] != 0.2
+    assert inputs.config_at(40)["safe_grasp"] is False and inputs.config_at(40)["gain"] == 0.2
