@@ -157,7 +157,12 @@ def _class_probs(row: dict[str, Any]) -> np.ndarray | None:
 def rescale_profile(
     profile_m: np.ndarray, width_top_m: float, width_bottom_m: float, height_m: float
 ) -> np.ndarray:
-    """Our profile (H, 2) rescaled to the given widths and height (NaN inputs keep ours)."""
+    """Our profile (H, 2) rescaled to the given widths and height (NaN inputs keep ours).
+
+    Radii are scaled by a factor linear in height from the bottom's to the top's, each the
+    given radius over our widest radius in that end's :data:`END_BAND` of the height (a
+    visual hull's rim and base taper over the last millimetres: scaling by the end samples
+    alone would blow the body up); the end rows then take the given radii exactly."""
     prof = np.asarray(profile_m, dtype=np.float64)
     if len(prof) < 2:
         if not all(math.isfinite(v) for v in (width_top_m, width_bottom_m, height_m)):
@@ -170,9 +175,20 @@ def rescale_profile(
         z = (z - z[0]) * height_m / h0
         z -= z[-1] / 2
     u = (z - z[0]) / max(z[-1] - z[0], 1e-9)
-    s_bot = width_bottom_m / (2 * r[0]) if math.isfinite(width_bottom_m) and r[0] > 0 else 1.0
-    s_top = width_top_m / (2 * r[-1]) if math.isfinite(width_top_m) and r[-1] > 0 else 1.0
-    return np.stack([z, r * (s_bot + (s_top - s_bot) * u)], axis=1)
+    r_bot, r_top = float(np.max(r[u <= END_BAND])), float(np.max(r[u >= 1 - END_BAND]))
+    bot_ok, top_ok = math.isfinite(width_bottom_m) and r_bot > 0, math.isfinite(width_top_m) and r_top > 0
+    s_bot = width_bottom_m / (2 * r_bot) if bot_ok else 1.0
+    s_top = width_top_m / (2 * r_top) if top_ok else 1.0
+    out = np.stack([z, r * (s_bot + (s_top - s_bot) * u)], axis=1)
+    if bot_ok:
+        out[0, 1] = width_bottom_m / 2
+    if top_ok:
+        out[-1, 1] = width_top_m / 2
+    return out
+
+
+END_BAND = 0.15
+"""Fraction of the height at each end whose widest radius is matched to the given width."""
 
 
 def apply_properties(est: Estimates, row: dict[str, Any], source: str) -> Estimates:
@@ -224,7 +240,8 @@ def apply_properties(est: Estimates, row: dict[str, Any], source: str) -> Estima
     total = (m_c if math.isfinite(m_c) else 0.0) + m_f
     return dataclasses.replace(
         est, source=source, width_top_m=top, width_bottom_m=bot,
-        width_max_m=max(top, bot) if math.isfinite(top) and math.isfinite(bot) else est.width_max_m,
+        width_max_m=(float(2 * np.max(profile[:, 1])) if len(profile) >= 2 and dims_changed
+                     else est.width_max_m),
         height_m=height, width_profile_m=profile, shape_points_m=pts, volume_ml=volume,
         filling_probs=filling_probs, filling_class=label, container_mass_kg=m_c,
         filling_mass_kg=float(m_f), mass_kg=float(total),

@@ -98,3 +98,17 @@ def test_oracle_from_ground_truth_keeps_our_trajectories(tiny_recording) -> None
     assert new.mass_kg == pytest.approx(0.478)
     np.testing.assert_array_equal(new.centroid_m, ours.centroid_m)
     np.testing.assert_array_equal(new.width_profile_m, gt.width_profile_m)
+
+
+def test_rescaled_profile_does_not_blow_up_a_tapered_base() -> None:
+    """A visual hull's base tapers over its last millimetres (here 44 → 58 mm across in the
+    lowest 15 %): scaling to a CSV's 57 mm bottom by the lowest sample alone made the lower
+    body 77 mm wide under a 65 mm top. The end bands' widest radii set the scale; the ends
+    take the CSV's widths."""
+    z = np.linspace(-0.047, 0.047, 13)
+    r = np.array([21.8, 24.6, 29.1, 32.4, 33.4, 33.4, 34.0, 38.0, 38.1, 40.3, 42.2, 42.1,
+                  42.4]) / 1000  # fmt: skip
+    out = rescale_profile(np.stack([z, r], axis=1), 0.065, 0.057, 0.095)
+    assert 2 * out[0, 1] == pytest.approx(0.057) and 2 * out[-1, 1] == pytest.approx(0.065)
+    assert np.ptp(out[:, 0]) == pytest.approx(0.095)
+    assert 2 * out[:, 1].max() < 0.065 * 1.1  # before: 0.077
