@@ -176,7 +176,8 @@ def rescale_profile(
         z -= z[-1] / 2
     u = (z - z[0]) / max(z[-1] - z[0], 1e-9)
     r_bot, r_top = float(np.max(r[u <= END_BAND])), float(np.max(r[u >= 1 - END_BAND]))
-    bot_ok, top_ok = math.isfinite(width_bottom_m) and r_bot > 0, math.isfinite(width_top_m) and r_top > 0
+    bot_ok = math.isfinite(width_bottom_m) and r_bot > 0
+    top_ok = math.isfinite(width_top_m) and r_top > 0
     s_bot = width_bottom_m / (2 * r_bot) if bot_ok else 1.0
     s_top = width_top_m / (2 * r_top) if top_ok else 1.0
     out = np.stack([z, r * (s_bot + (s_top - s_bot) * u)], axis=1)
