@@ -32,7 +32,8 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from pipeline.batch import BatchConfig, plan_recordings, run_batch  # noqa: E402
+from pipeline.batch import run_batch  # noqa: E402
+from pipeline.batch_plan import BatchConfig, plan_recordings  # noqa: E402
 
 
 def subset(dataset: Path, n: int) -> tuple[str, ...]:

@@ -160,7 +160,8 @@ def _batch_run(args: argparse.Namespace) -> int:
     """Run or continue the batch, rebuild the results table, print a summary."""
     import sys
 
-    from pipeline.batch import BatchConfig, run_batch
+    from pipeline.batch import run_batch
+    from pipeline.batch_plan import BatchConfig
 
     cfg = BatchConfig(
         dataset=args.dataset, out=args.out, workers=args.workers, executor=args.executor,

@@ -19,7 +19,8 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from pipeline.batch import BatchConfig, run_batch
+from pipeline.batch import run_batch
+from pipeline.batch_plan import BatchConfig
 from replay import schema
 from replay.cli import main
 from replay.log import read_episode
