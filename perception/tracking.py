@@ -113,6 +113,17 @@ def iou(a: NDArray[np.bool_], b: NDArray[np.bool_]) -> float:
     return float(inter / union) if union else 0.0
 
 
+def iou_with_candidate(a: NDArray[np.bool_], a_area: int, c: Candidate) -> float:
+    """:func:`iou` of mask ``a`` (``a_area`` pixels) and a candidate's low-res mask, the
+    intersection counted inside the candidate's box only (the same value: integer counts;
+    the cost is the candidate's area, not the frame's)."""
+    x0, y0, x1, y1 = (int(v) // c.scale for v in c.box_px)
+    box = (slice(y0, y1), slice(x0, x1))
+    inter = int(np.count_nonzero(a[box] & c.mask_lowres[box]))
+    union = a_area + int(round(c.area_px)) // (c.scale * c.scale) - inter
+    return float(inter / union) if union else 0.0
+
+
 def shift_mask(mask: NDArray[np.bool_], dx: float, dy: float) -> NDArray[np.bool_]:
     """Translate a mask by (dx, dy) pixels (integer-rounded, zero fill)."""
     dx, dy = int(round(dx)), int(round(dy))
@@ -264,8 +275,9 @@ class ContainerTracker:
             return self._start(seg, hands_px, "none")
         prev = shift_mask(self._mask, *(self._velocity / seg.scale))
         best, best_iou = None, 0.0
+        prev_area = int(np.count_nonzero(prev))
         for c in seg.candidates:
-            v = iou(prev, c.mask_lowres)
+            v = iou_with_candidate(prev, prev_area, c)
             if v > best_iou:
                 best, best_iou = c, v
         if best is None or best_iou < p.min_iou:

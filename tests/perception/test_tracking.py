@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from perception.segmentation import Segmentation, candidates_from_probs
-from perception.tracking import ContainerTracker, TrackerParams, iou
+from perception.tracking import ContainerTracker, TrackerParams, iou, iou_with_candidate
 
 H, W, SCALE = 90, 160, 4
 
@@ -154,3 +154,20 @@ def test_specks_never_start_a_track() -> None:
     cup = disc(80, 40, 8)
     r = tr.update(None, segmentation=seg_of(speck | cup, None))
     assert not r.lost and r.reinitialised and iou(r.mask, cup) == 1.0
+
+
+def test_iou_with_a_candidate_equals_the_full_frame_iou() -> None:
+    rng = np.random.default_rng(5)
+    overlapping = 0
+    for _ in range(20):
+        objs = disc(*rng.uniform(10, 80, 2), rng.uniform(2, 12)) | disc(
+            *rng.uniform(60, 150, 1), rng.uniform(10, 80), rng.uniform(2, 12))
+        seg = seg_of(objs, None)
+        # the objects moved a little (overlapping) and a disc elsewhere
+        prev = np.roll(objs, tuple(rng.integers(-4, 5, 2)), axis=(0, 1)) | disc(
+            *rng.uniform(0, 160, 1), rng.uniform(0, 90), rng.uniform(0, 15))
+        for c in seg.candidates:
+            v = iou(prev, c.mask_lowres)
+            overlapping += v > 0
+            assert iou_with_candidate(prev, int(prev.sum()), c) == v
+    assert overlapping >= 20
