@@ -173,13 +173,11 @@ class RunLog:
         normalize(schema.META_RUN, self.metadata)  # refuse bad metadata before any file exists
         live_sinks: list[_Sink] = []
         mirror: Any = None  # the Foxglove server's writer, fed by the .mcap's sink
-        viewer_url: str | None = None  # a viewer the .rrd's stream is also sent to
         if live is not None and live.enabled:  # first: a live sink that cannot open leaves no file
             from replay.log.live import open_live_sinks
 
             rec_id = f"{recording_id}/{self.run_id}" if recording_id else self.run_id
-            live_sinks, mirror, viewer_url = open_live_sinks(
-                live, rec_id, foxglove_mirror="mcap" in formats, rerun_mirror="rrd" in formats)
+            live_sinks, mirror = open_live_sinks(live, rec_id, foxglove_mirror="mcap" in formats)
         if formats:
             self.out_dir.mkdir(parents=True, exist_ok=True)
         try:
@@ -187,7 +185,7 @@ class RunLog:
                 from replay.log.rerun_sink import RerunSink
 
                 rec_id = f"{recording_id}/{self.run_id}" if recording_id else self.run_id
-                self._sinks.append(RerunSink(self.paths["rrd"], rec_id, also_to=viewer_url))
+                self._sinks.append(RerunSink(self.paths["rrd"], rec_id))
             if "mcap" in formats:
                 from replay.log.mcap_sink import McapSink
 

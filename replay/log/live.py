@@ -123,20 +123,16 @@ def _can_spawn_viewer() -> bool:
                                            or os.environ.get("WAYLAND_DISPLAY"))  # fmt: skip
 
 
-def open_live_sinks(config: LiveConfig, recording_id: str, foxglove_mirror: bool = False,
-                    rerun_mirror: bool = False) -> tuple[list[Any], _FoxgloveWriter | None,
-                                                         str | None]:  # fmt: skip
+def open_live_sinks(config: LiveConfig, recording_id: str, foxglove_mirror: bool = False
+                    ) -> tuple[list[Any], _FoxgloveWriter | None]:  # fmt: skip
     """The live sinks of ``config`` for a run whose Rerun recording id is ``recording_id``,
-    with ``foxglove_mirror`` the Foxglove server's writer instead of a sink of its own
-    (for the ``.mcap``'s sink to mirror: each message is encoded once for both), and with
-    ``rerun_mirror`` the viewer's gRPC URL instead of a Rerun sink of its own (for the
-    ``.rrd``'s sink to send its stream to as well; a spawned viewer is started here).
+    and with ``foxglove_mirror`` the Foxglove server's writer instead of a sink of its own
+    (for the ``.mcap``'s sink to mirror: each message is encoded once for both).
 
     Raises :class:`~replay.errors.InputError` (one line) when a viewer cannot be
     spawned (no display) or the Foxglove port cannot be bound."""
     sinks: list[Any] = []
     writer: _FoxgloveWriter | None = None
-    mirror_url: str | None = None
     try:
         if config.foxglove_port is not None:
             if foxglove_mirror:
@@ -154,10 +150,9 @@ def open_live_sinks(config: LiveConfig, recording_id: str, foxglove_mirror: bool
             if config.rerun_url == SPAWN and not _can_spawn_viewer():
                 raise InputError("--live: no display to spawn a Rerun viewer on; start one "
                                  "where there is (rerun) and pass --connect URL")  # fmt: skip
-            if rerun_mirror:
-                mirror_url = spawn_viewer() if config.rerun_url == SPAWN else config.rerun_url
-            else:
-                sinks.append(live_rerun_sink(recording_id, config.rerun_url))
+            if config.rerun_url != SPAWN:
+                check_viewer_answers(config.rerun_url)
+            sinks.append(live_rerun_sink(recording_id, config.rerun_url))
             where = "a spawned viewer" if config.rerun_url == SPAWN else config.rerun_url
             print(f"live: streaming to Rerun ({where})", file=sys.stderr, flush=True)
     except BaseException:
@@ -166,19 +161,30 @@ def open_live_sinks(config: LiveConfig, recording_id: str, foxglove_mirror: bool
         if writer is not None:
             writer.finish()
         raise
-    return sinks, writer, mirror_url
+    return sinks, writer
 
 
-VIEWER_PORT = 9876
-"""The gRPC port of a viewer ``--live`` spawns (Rerun's default)."""
+VIEWER_PROBE_S = 2.0
+"""How long ``--connect`` waits for the viewer's port to accept a connection, s."""
 
 
-def spawn_viewer() -> str:
-    """Start a Rerun viewer (or find the one already on :data:`VIEWER_PORT`); its gRPC URL."""
-    import rerun as rr
+def check_viewer_answers(url: str) -> None:
+    """InputError (one line) unless something accepts TCP connections at the host and port
+    of the Rerun gRPC URL ``url`` (``rerun+http://HOST:PORT/proxy``; Rerun's 9876 when no
+    port): a run never starts streaming to nobody (Rerun would fail its first flush after 7 s,
+    with a traceback)."""
+    import socket
+    from urllib.parse import urlsplit
 
-    rr.spawn(port=VIEWER_PORT, connect=False)
-    return f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"
+    parts = urlsplit(url.split("+", 1)[-1] if url.startswith("rerun+") else url)
+    host, port = parts.hostname or "127.0.0.1", parts.port or 9876
+    try:
+        with socket.create_connection((host, port), timeout=VIEWER_PROBE_S):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise InputError(f"--connect {url}: no Rerun viewer answers at {host}:{port} ({reason}); "
+                         "start one (rerun, or rerun --serve-grpc) and try again") from None
 
 
 def live_rerun_sink(recording_id: str, url: str) -> RerunSink:

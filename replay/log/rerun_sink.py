@@ -16,6 +16,7 @@ VIDEO entities take their codec with ``log.log_static(video_entity, "av1")``
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -55,21 +56,17 @@ class RerunSink:
     wall_clock_flush = True  # Rerun's cost is per column batch: send few, large ones
 
     def __init__(self, path: Path, recording_id: str,
-                 connect: Callable[[rr.RecordingStream], None] | None = None,
-                 also_to: str | None = None) -> None:  # fmt: skip
+                 connect: Callable[[rr.RecordingStream], None] | None = None) -> None:  # fmt: skip
         """``connect`` opens the stream's destination (default: save to ``path``); a live
-        sink passes one that spawns or connects to a viewer instead. ``also_to``: a viewer's
-        gRPC URL the same stream is sent to besides the file (``--live`` with a ``.rrd``:
-        its rows are turned into columns once for both)."""
+        sink passes one that spawns or connects to a viewer instead."""
         self.path = path
         self._rec = rr.RecordingStream(RRD_APP_ID, recording_id=recording_id, send_properties=False)
-        if connect is not None:
-            connect(self._rec)
-        elif also_to is not None:
-            self._rec.set_sinks(rr.FileSink(str(path)), rr.GrpcSink(also_to),
-                                default_blueprint=default_blueprint())  # fmt: skip
-        else:
+        self._live = connect is not None
+        self._lost = False  # a live viewer that went away: the run goes on without it
+        if connect is None:
             self._rec.save(str(path), default_blueprint=default_blueprint())
+        else:
+            connect(self._rec)
         self._declared: set[str] = set()
         self._buffers: dict[str, tuple[Entity, list[int], list[int], list[Any]]] = {}
         self._link_boxes: tuple[np.ndarray, np.ndarray] | None = None
@@ -188,6 +185,8 @@ class RerunSink:
     # -- time series --------------------------------------------------------
     def write(self, entity: Entity, frame: int, t_ns: int, value: object) -> None:
         """Buffer one row; it is sent at the next :meth:`flush`."""
+        if self._lost:
+            return
         if entity.path not in self._declared:
             self._declare(entity)
         buf = self._buffers.get(entity.path)
@@ -198,19 +197,32 @@ class RerunSink:
         buf[3].append(value)
 
     def flush(self) -> None:
-        """Send every buffered row as columns and push them to the file."""
+        """Send every buffered row as columns and push them to the file (or the viewer: one
+        that stops answering is dropped with a warning, the run and its files go on)."""
+        if self._lost:
+            return
         for entity, frames, times, values in self._buffers.values():
             if frames:
                 self._send(entity, frames, times, values)
         self._buffers.clear()
-        self._rec.flush()
+        if not self._live:
+            self._rec.flush()
+            return
+        try:
+            self._rec.flush()
+        except RuntimeError as exc:  # the gRPC client gave up on the viewer
+            self._lost = True
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            print(f"live: the Rerun viewer stopped answering ({first}); the run goes on "
+                  "and its files are complete", file=sys.stderr, flush=True)  # fmt: skip
 
     def close(self) -> None:
         """Flush and write the footer (the footer is written even if the flush fails)."""
         try:
             self.flush()
         finally:
-            self._rec.disconnect()
+            if not self._lost:
+                self._rec.disconnect()
 
     def _send(self, entity: Entity, frames: list[int], times: list[int], values: list[Any]) -> None:
         n = len(frames)

@@ -84,20 +84,34 @@ def baseline(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def test_rerun_grpc_server_receives_the_run_while_it_is_written(
-        tmp_path: Path, baseline: Path) -> None:  # fmt: skip
-    port, saved = _free_port(), tmp_path / "received.rrd"
+def _rerun_server(port: int, saved: Path) -> subprocess.Popen[bytes]:
+    """A headless Rerun gRPC server on localhost saving what it receives, once it listens."""
     server = subprocess.Popen([rerun_cli(), "--serve-grpc", "--port", str(port), "--bind",
                                "127.0.0.1", "--save", str(saved)], env=ENV,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.monotonic() + 30
+    while True:  # wait until the server listens
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return server
+        assert time.monotonic() < deadline and server.poll() is None, "no gRPC server"
+        time.sleep(0.1)
+
+
+def _stop(server: subprocess.Popen[bytes]) -> None:
+    server.send_signal(signal.SIGINT)
     try:
-        deadline = time.monotonic() + 30
-        while True:  # wait until the server listens
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    break
-            assert time.monotonic() < deadline and server.poll() is None, "no gRPC server"
-            time.sleep(0.1)
+        server.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        server.kill()
+        server.wait()
+
+
+def test_rerun_grpc_server_receives_the_run_while_it_is_written(
+        tmp_path: Path, baseline: Path) -> None:  # fmt: skip
+    port, saved = _free_port(), tmp_path / "received.rrd"
+    server = _rerun_server(port, saved)
+    try:
         header_size = saved.stat().st_size if saved.exists() else 0
         run = _simulate(tmp_path / "live", "--connect", f"rerun+http://127.0.0.1:{port}/proxy")
         grew_during_run = False
@@ -110,12 +124,7 @@ def test_rerun_grpc_server_receives_the_run_while_it_is_written(
         assert "live: streaming to Rerun" in err
         assert grew_during_run, "the gRPC server received nothing while the run was going on"
     finally:
-        server.send_signal(signal.SIGINT)
-        try:
-            server.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
+        _stop(server)
     _assert_same_content(saved, tmp_path / "live" / "run.rrd", streamed=True)  # the viewer's
     assert (tmp_path / "live" / "run.mcap").read_bytes() == (baseline / "run.mcap").read_bytes()
     _assert_same_content(tmp_path / "live" / "run.rrd", baseline / "run.rrd")
@@ -208,6 +217,32 @@ def test_live_refuses_bad_options(tmp_path: Path) -> None:
                            capture_output=True, text=True)  # fmt: skip
     assert spawn.returncode == 2 and "no display" in spawn.stderr, spawn.stderr
     assert not list((tmp_path / "b").glob("run.*")), "a refused live option left files"
+
+
+def test_a_viewer_that_does_not_answer_is_refused_before_the_run(tmp_path: Path) -> None:
+    port = _free_port()  # nothing listens there
+    run = subprocess.run([HANDOVER, *RUN, "--out", str(tmp_path / "a"), "--connect",
+                          f"rerun+http://127.0.0.1:{port}/proxy"], env=ENV,
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert run.returncode == 2 and "no Rerun viewer answers at 127.0.0.1:" in run.stderr
+    assert "Traceback" not in run.stderr and run.stderr.count("error:") == 1, run.stderr
+    assert not list((tmp_path / "a").glob("run.*")), "a refused live option left files"
+
+
+def test_a_viewer_that_goes_away_does_not_stop_the_run(tmp_path: Path, baseline: Path) -> None:
+    """The viewer is killed while the run streams to it: one warning, the run finishes and
+    its files are those of a run without --live."""
+    port = _free_port()
+    server = _rerun_server(port, tmp_path / "received.rrd")
+    run = _simulate(tmp_path / "live", "--connect", f"rerun+http://127.0.0.1:{port}/proxy")
+    time.sleep(0.5)
+    server.kill()
+    server.wait()
+    _, err = run.communicate(timeout=300)
+    assert run.returncode == 0, err
+    assert "Traceback" not in err, err
+    assert (tmp_path / "live" / "run.mcap").read_bytes() == (baseline / "run.mcap").read_bytes()
+    _assert_same_content(tmp_path / "live" / "run.rrd", baseline / "run.rrd")
 
 
 def test_keypoint_labels_are_off_by_default(tmp_path: Path) -> None:
