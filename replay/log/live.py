@@ -210,12 +210,14 @@ read (not Linux): wait this long before stopping the server (the SDK drops what 
 queued for a client when it stops). A localhost client got its last message 8–31 ms after
 the end (5 runs of bench_live's episode, load average ≈ 9 on 2 cores, 2026-12-18)."""
 DRAIN_POLL_S = 0.005
-DRAIN_QUIET_POLLS = 6
+DRAIN_QUIET_S = 0.03
+DRAIN_QUIET_PER_LOAD_S = 0.01
 DRAIN_MAX_S = 1.0
 """On Linux the server stops once every client connection's send queue
-(:func:`unsent_bytes`) has been empty for :data:`DRAIN_QUIET_POLLS` polls
-:data:`DRAIN_POLL_S` apart (the SDK writes its queue into the socket as it can), and at
-the latest after :data:`DRAIN_MAX_S`."""
+(:func:`unsent_bytes`) has stayed empty for :data:`DRAIN_QUIET_S`, plus
+:data:`DRAIN_QUIET_PER_LOAD_S` per runnable process per CPU (the load average: the SDK's
+writer thread, which moves its own queue into the socket, may wait that much longer for
+a core), polled every :data:`DRAIN_POLL_S`; at the latest after :data:`DRAIN_MAX_S`."""
 BACKLOG_MESSAGES = 1 << 16
 """Messages buffered per Foxglove client (the SDK drops the oldest beyond it): a simulated
 second is ~2,000 messages sent at once."""
@@ -336,14 +338,24 @@ def unsent_bytes(port: int) -> int | None:
 def drain(port: int) -> None:
     """Wait until the clients of the server on ``port`` have been sent what is queued (see
     :data:`DRAIN_QUIET_POLLS`); :data:`LINGER_S` where the queues cannot be read."""
-    deadline = time.monotonic() + DRAIN_MAX_S
-    quiet = 0
-    while quiet < DRAIN_QUIET_POLLS and time.monotonic() < deadline:
+    start = time.monotonic()
+    try:
+        per_cpu = os.getloadavg()[0] / max(1, os.cpu_count() or 1)
+    except OSError:
+        per_cpu = 1.0
+    needed = DRAIN_QUIET_S + DRAIN_QUIET_PER_LOAD_S * per_cpu
+    empty_since: float | None = None
+    while (now := time.monotonic()) - start < DRAIN_MAX_S:
         queued = unsent_bytes(port)
         if queued is None:
             time.sleep(LINGER_S)
             return
-        quiet = quiet + 1 if queued == 0 else 0
+        if queued:
+            empty_since = None
+        elif empty_since is None:
+            empty_since = now
+        elif now - empty_since >= needed:
+            return
         time.sleep(DRAIN_POLL_S)
 
 
