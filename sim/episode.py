@@ -46,7 +46,7 @@ from sim.controller import tcp_velocity, turn_towards, upright_rotation
 from sim.effort import FORCE_PER_EFFORT_N, EffortModel, load_effort_model
 from sim.episode_log import EpisodeLog, FrameLogger, PrefixLog, log_inputs
 from sim.episode_state import EpisodeConfig, EpisodeResult, State, config_record
-from sim.hand_body import HandBody, bone_poses
+from sim.hand_body import HandBody, bone_poses, palm_poses
 from sim.person import PersonTrack, person_track
 from sim.portable_linalg import matmul
 from sim.scene import (
@@ -215,6 +215,7 @@ def _simulate(
         else:
             hands.append(None)
     bones = [bone_poses(track.hands_m[:, side])[:2] for side in range(2)]  # every frame at once
+    palms = [palm_poses(track.hands_m[:, side]) for side in range(2)]
     model = load_effort_model(cfg.effort_model_path)
     flog = FrameLogger(elog, scene, body, hands, model, true_mass_kg)
     q_cmd = scene.joint_angles()
@@ -245,7 +246,8 @@ def _simulate(
             )  # fmt: skip
         for side, hand in enumerate(hands):
             if hand is not None:
-                hand.pose(track.hands_m[pf, side], (bones[side][0][pf], bones[side][1][pf]))
+                hand.pose(track.hands_m[pf, side], (bones[side][0][pf], bones[side][1][pf]),
+                          (palms[side][0][pf], palms[side][1][pf], palms[side][2][pf]))
         flog.log_hands(frame, track.hands_m[pf])
         tcp, _ = scene.tcp_pose()
         target = tcp

@@ -100,6 +100,40 @@ def palm_pose(keypoints_m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArr
     return centre, _quat_from_matrix(rot), half
 
 
+def palm_poses(keypoints_m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`palm_pose` of every frame of a track (T, 21, 3) at once: centres (T, 3) m,
+    quaternions xyzw (T, 4), half extents (T, 3) m, each frame's rows the same to the last
+    bit as :func:`palm_pose` gives (the same element-wise operations and short sums in the
+    same order; the quaternion is taken per frame); NaN rows where a palm keypoint is
+    missing."""
+    kp = np.asarray(keypoints_m, dtype=np.float64)[:, list(PALM_KEYPOINTS)]
+    n = kp.shape[0]
+    centre, quat, half = np.full((n, 3), np.nan), np.full((n, 4), np.nan), np.full((n, 3), np.nan)
+    ok = np.all(np.isfinite(kp.reshape(n, -1)), axis=1)
+    if not ok.any():
+        return centre, quat, half
+    k = kp[ok]
+    wrist, index_k, little_k = k[:, 0], k[:, 2], k[:, 5]
+    add = np.add.reduce
+    x = index_k - little_k
+    x = x / np.maximum(np.sqrt(add(x * x, axis=1)), 1e-9)[:, None]
+    y = 0.5 * (index_k + little_k) - wrist
+    y = y - x * add(x * y, axis=1)[:, None]
+    y = y / np.maximum(np.sqrt(add(y * y, axis=1)), 1e-9)[:, None]
+    z = np.stack([x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1], x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2],
+                  x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]], axis=1)  # fmt: skip
+    rot = np.stack([x, y, z], axis=2)  # (m, 3, 3), columns x, y, z
+    mean = k.mean(axis=1)
+    local = add((k - mean[:, None, :])[:, :, :, None] * rot[:, None, :, :], axis=2)
+    lo, hi = local.min(axis=1), local.max(axis=1)
+    centre[ok] = mean + add(rot * (0.5 * (lo + hi))[:, None, :], axis=2)
+    h = np.maximum(0.5 * (hi - lo), 0.004)
+    h[:, 2] = 0.5 * PALM_THICKNESS_M
+    half[ok] = h
+    quat[ok] = np.array([_quat_from_matrix(r) for r in rot])
+    return centre, quat, half
+
+
 def _quat_from_matrix(m: FloatArray) -> FloatArray:
     """Quaternion xyzw of a rotation matrix (Shepperd's method)."""
     tr = float(np.trace(m))
@@ -215,17 +249,19 @@ class HandBody:
         return hand
 
     def pose(self, keypoints_m: FloatArray,
-             bones: tuple[FloatArray, FloatArray] | None = None) -> None:  # fmt: skip
+             bones: tuple[FloatArray, FloatArray] | None = None,
+             palm: tuple[FloatArray, FloatArray, FloatArray] | None = None) -> None:  # fmt: skip
         """Reset every part to the pose given by ``keypoints_m`` (21, 3) m; parts whose
         keypoints are NaN keep their previous pose. ``bones``: the midpoints and quaternions
-        :func:`bone_poses` gives for these keypoints, when computed already (for a whole
-        track at once)."""
+        :func:`bone_poses` gives for these keypoints, ``palm`` what :func:`palm_pose` gives,
+        when computed already (for a whole track at once: :func:`palm_poses`)."""
         kp = np.asarray(keypoints_m, dtype=np.float64)
         if self._last is not None and same_values(kp, self._last):
             return
         self._last = kp.copy()
         mid, quat = bones if bones is not None else bone_poses(kp)[:2]
-        palm = palm_pose(kp)
+        if palm is None:
+            palm = palm_pose(kp)
         self._update_reach(mid, palm)
         finite: list[bool] = np.all(np.isfinite(mid), axis=1).tolist()  # type: ignore[assignment]
         client = self.client

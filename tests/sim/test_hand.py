@@ -64,3 +64,23 @@ def test_hand_body_follows_new_keypoints_and_holds_nan_parts() -> None:
         assert max(gaps) < 0.01
     finally:
         p.disconnect(cid)
+
+
+def test_palm_poses_of_a_track_are_each_frames_palm_pose() -> None:
+    """The whole-track palm boxes (one pass, as the episode poses the hands) are, frame by
+    frame and to the last bit, those of :func:`sim.hand_body.palm_pose`; a frame with a
+    missing palm keypoint is NaN in both."""
+    from sim.hand_body import palm_pose, palm_poses
+    from sim.hand_pose import grip_pose
+
+    rng = np.random.default_rng(3)
+    base = grip_pose("right", (0.1, -0.2), 0.04, 0.9)
+    track = base[None] + rng.normal(0.0, 0.01, (40, 21, 3))
+    track[7, 5] = np.nan  # the index knuckle: a palm keypoint
+    track[8, 8] = np.nan  # a fingertip: not one
+    centre, quat, half = palm_poses(track)
+    for t in range(len(track)):
+        one = palm_pose(track[t])
+        for a, b in zip(one, (centre[t], quat[t], half[t]), strict=True):
+            assert a.tobytes() == b.tobytes(), t
+    assert np.isnan(centre[7]).all() and np.isfinite(centre[8]).all()
