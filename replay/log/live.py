@@ -337,7 +337,7 @@ def unsent_bytes(port: int) -> int | None:
 
 def drain(port: int) -> None:
     """Wait until the clients of the server on ``port`` have been sent what is queued (see
-    :data:`DRAIN_QUIET_POLLS`); :data:`LINGER_S` where the queues cannot be read."""
+    :data:`DRAIN_QUIET_S`); :data:`LINGER_S` where the queues cannot be read."""
     start = time.monotonic()
     try:
         per_cpu = os.getloadavg()[0] / max(1, os.cpu_count() or 1)
