@@ -12,6 +12,11 @@ alike; reported: median wall and CPU seconds (``time.process_time``: this proces
 its threads, the Rerun/Foxglove writer threads included; not the client's nor the
 server's) of each variant and the median
 of the per-pair ratios. Target: live ≤ 1.15 × plain (issue 13).
+
+``--pin``: the gRPC server and the client run on the last CPU and the run on the others
+(``os.sched_setaffinity``), so the viewer side's own work does not take the run's cores:
+what is left is what streaming costs the run itself (where the time goes; the target's
+figure is the unpinned one).
 """
 
 from __future__ import annotations
@@ -56,13 +61,19 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _grpc_server(saved: Path) -> tuple[subprocess.Popen[bytes], str]:
+def _pinned(cpus: set[int] | None) -> Any:
+    """A ``preexec_fn`` pinning the child to ``cpus`` (None: no pinning)."""
+    return None if cpus is None else (lambda: os.sched_setaffinity(0, cpus))
+
+
+def _grpc_server(saved: Path, cpus: set[int] | None) -> tuple[subprocess.Popen[bytes], str]:
     rerun = str(Path(sys.executable).parent / "rerun")
     port = _free_port()
     proc = subprocess.Popen([rerun, "--serve-grpc", "--port", str(port), "--bind", "127.0.0.1",
                              "--save", str(saved), "--server-memory-limit", "256MiB"],
                             env={**os.environ, "RERUN_ANALYTICS": "0"},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            preexec_fn=_pinned(cpus))  # fmt: skip
     deadline = time.monotonic() + 30
     while True:
         with socket.socket() as s:
@@ -115,7 +126,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pairs", type=int, default=7)
     ap.add_argument("--client", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--pin", action="store_true",
+                    help="the viewer side on the last CPU, the run on the others")
     args = ap.parse_args()
+    viewer_cpus: set[int] | None = None
+    if args.pin and args.client is None:
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) < 2:
+            raise SystemExit("--pin needs two CPUs or more")
+        viewer_cpus = {cpus[-1]}
+        os.sched_setaffinity(0, set(cpus[:-1]))
     if args.client is not None:  # the Foxglove client, in its own process (its CPU is not
         counts = [0]             # the run's)
         _client(args.client, threading.Event(), counts)
@@ -124,7 +144,7 @@ def main() -> None:
     from replay.log.live import LiveConfig
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_live_"))
-    server, url = _grpc_server(tmp / "received.rrd")
+    server, url = _grpc_server(tmp / "received.rrd", viewer_cpus)
     plain: list[tuple[float, float]] = []
     live: list[tuple[float, float]] = []
     received: list[int] = []
@@ -134,7 +154,8 @@ def main() -> None:
             plain.append(run_once(tmp / f"plain{k}", None))
             port = _free_port()
             client = subprocess.Popen([sys.executable, __file__, "--client", str(port)],
-                                      stdout=subprocess.PIPE, text=True)  # fmt: skip
+                                      stdout=subprocess.PIPE, text=True,
+                                      preexec_fn=_pinned(viewer_cpus))  # fmt: skip
             live.append(run_once(tmp / f"live{k}", LiveConfig(rerun_url=url, foxglove_port=port)))
             out, _ = client.communicate(timeout=60)
             received.append(int(out.strip() or 0))
