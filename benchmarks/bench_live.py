@@ -1,6 +1,6 @@
 """Benchmark: what live streaming costs a run (``--live --connect`` + ``--serve-foxglove``).
 
-Run:  nice -n 10 .venv/bin/python benchmarks/bench_live.py [--pairs 7]
+Run:  nice -n 10 .venv/bin/python benchmarks/bench_live.py [--pairs 7] [--workload run]
 
 One process runs the scripted "low" handover (the episode of bench_sim.py: ≈ 10 s of
 simulated time, 2,400 physics steps, full logging to .rrd + .mcap) alternately without
@@ -11,7 +11,10 @@ alternate plain, live, plain, live, ... so a change of the machine's load hits b
 alike; reported: median wall and CPU seconds (``time.process_time``: this process and
 its threads, the Rerun/Foxglove writer threads included; not the client's nor the
 server's) of each variant and the median
-of the per-pair ratios. Target: live ≤ 1.15 × plain (issue 13).
+of the per-pair ratios. Target: live ≤ 1.15 × plain (issue 13). ``--workload run``
+alternates ``handover run recordings/demo`` instead (the vision baseline's perception of the
+210-frame sample, then the simulation): the run users watch live, where the logging is a
+smaller share of the work than in the simulation alone.
 
 ``--pin``: the gRPC server and the client run on the last CPU and the run on the others
 (``os.sched_setaffinity``), so the viewer side's own work does not take the run's cores:
@@ -36,6 +39,22 @@ import threading
 import time
 from pathlib import Path
 from typing import Any
+
+
+def run_demo(out: Path, live: Any) -> tuple[float, float]:
+    """(wall s, CPU s) of ``handover run recordings/demo`` (the vision baseline's perception
+    of the 210-frame sample recording, then the simulation, one log) with ``live`` sinks or
+    none: the run a user watches live."""
+    from perception.perceive import PerceptionConfig
+    from pipeline.run import run_recording
+
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    run_recording(REPO / "recordings" / "demo", out, PerceptionConfig(), progress=False,
+                  live=live)  # fmt: skip
+    return time.perf_counter() - wall0, time.process_time() - cpu0
+
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def run_once(out: Path, live: Any) -> tuple[float, float]:
@@ -126,6 +145,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pairs", type=int, default=7)
     ap.add_argument("--client", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--workload", choices=("episode", "run"), default="episode",
+                    help="episode: the scripted simulation alone (logging-heavy, the worst "
+                         "case); run: handover run of recordings/demo (perception + simulation)")
     ap.add_argument("--pin", action="store_true",
                     help="the viewer side on the last CPU, the run on the others")
     args = ap.parse_args()
@@ -149,14 +171,15 @@ def main() -> None:
     live: list[tuple[float, float]] = []
     received: list[int] = []
     try:
-        run_once(tmp / "warm", None)  # CoACD cache, imports
+        work = run_demo if args.workload == "run" else run_once
+        work(tmp / "warm", None)  # CoACD cache, imports, models
         for k in range(args.pairs):
-            plain.append(run_once(tmp / f"plain{k}", None))
+            plain.append(work(tmp / f"plain{k}", None))
             port = _free_port()
             client = subprocess.Popen([sys.executable, __file__, "--client", str(port)],
                                       stdout=subprocess.PIPE, text=True,
                                       preexec_fn=_pinned(viewer_cpus))  # fmt: skip
-            live.append(run_once(tmp / f"live{k}", LiveConfig(rerun_url=url, foxglove_port=port)))
+            live.append(work(tmp / f"live{k}", LiveConfig(rerun_url=url, foxglove_port=port)))
             out, _ = client.communicate(timeout=60)
             received.append(int(out.strip() or 0))
             print(f"pair {k}: plain {plain[-1][0]:.2f} s, live {live[-1][0]:.2f} s wall "
