@@ -27,8 +27,10 @@ def perception_args(p: argparse.ArgumentParser) -> None:
     """The vision baseline's options (shared by perceive, run, demo, evaluate)."""
     p.add_argument("--masks", choices=("tracker", "gt"), default="tracker",
                    help="container masks: the tracker (default) or ground truth")  # fmt: skip
-    p.add_argument("--mask-refine", choices=("none", "guided", "grabcut"), default="none",
-                   help="refinement of LoDE's full-resolution masks at the container's edges")
+    p.add_argument("--mask-refine", choices=("none", "guided", "grabcut", "revolve"),
+                   default="none",
+                   help="refinement of LoDE's full-resolution masks at the container's edges "
+                        "(revolve: grabcut completed as a solid of revolution)")
     p.add_argument("--hands", choices=("auto", "openpose", "mediapipe", "synthetic", "none"),
                    default="auto",
                    help="2D hand keypoints: OpenPose JSON, the real detector (MediaPipe models), "

@@ -15,7 +15,17 @@ probabilities:
   probabilities: sure object where the network is confident, sure background
   far from the track, "probable" in between. A gate keeps the network's mask
   when GrabCut's area moves by more than a factor (colour models fail when the
-  object has the background's colour: transparent glasses).
+  object has the background's colour: transparent glasses). Given the hands' 2D
+  keypoints, their bones are seeded "probable background": the grip cue raises the
+  network's container odds on the fingers, and the colour models then tell skin
+  from the container's colour where they differ;
+- :func:`revolve_mask` — the container is a solid of revolution (LoDE assumes it
+  too): the GrabCut mask, its parts along one axis, completed row by row to a
+  silhouette symmetric about a fitted (possibly tilted) vertical axis, each row's
+  half-width taken from the side that is not against a hand (hidden, not absent),
+  smoothed over rows and interpolated across rows the mask misses. It fills what
+  the network misses on clear glass (a body that shows only the background, a
+  faint side) and the part of a cup behind the fingers (``revolve``).
 
 >>> import numpy as np
 >>> probs = np.zeros((3, 8, 8), np.float32); probs[0] = 1
@@ -33,8 +43,12 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-REFINEMENTS = ("none", "guided", "grabcut")
+REFINEMENTS = ("none", "guided", "grabcut", "revolve")
 """Names accepted by :func:`refine` (``none`` = :func:`fine_mask`)."""
+
+HAND_BONE_WIDTH = 0.2
+"""Width of the hand bones given to the refinements (÷ wrist-to-middle-knuckle length:
+about a finger's, narrower than :mod:`perception.occlusion`'s generous occluder)."""
 
 
 def _upsampled(prob: NDArray[np.float32], scale: int, shape: tuple[int, int]
@@ -120,12 +134,16 @@ def guided_mask(frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
 def grabcut_mask(frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
                  track_lowres: NDArray[np.bool_], scale: int, threshold: float = 0.4,
                  iterations: int = 3, max_side_px: int = 200, sure_fg: float = 0.85,
-                 area_gate: float = 1.6, seed: int = 0) -> NDArray[np.bool_]:
+                 area_gate: float = 1.6, seed: int = 0,
+                 background_hint: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
     """GrabCut in a window around the track initialised from the container probability
     (sure object > ``sure_fg`` inside the track, probable object > ``threshold``,
     probable background in the dilated track, sure background elsewhere in the window);
-    the window is worked at most ``max_side_px`` on its longer side. Falls back to
-    :func:`fine_mask` when GrabCut's area differs from it by more than ``area_gate``×.
+    the window is worked at most ``max_side_px`` on its longer side. ``background_hint``
+    (full-resolution (H, W), e.g. the hands' bones): pixels seeded *probable* background
+    whatever the network says (GrabCut's colour models still decide them). Falls back to
+    :func:`fine_mask` when GrabCut's area differs from it (without the hinted pixels) by
+    more than ``area_gate``×.
     Deterministic (OpenCV's RNG is seeded with ``seed``)."""
     shape = (int(frame_bgr.shape[0]), int(frame_bgr.shape[1]))
     base = fine_mask(probs, track_lowres, scale, shape, threshold)
@@ -148,6 +166,10 @@ def grabcut_mask(frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
     gc[reg & (p > threshold)] = cv2.GC_PR_FGD
     core = cv2.erode(((p > sure_fg) & track).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     gc[core] = cv2.GC_FGD
+    if background_hint is not None:
+        hint = cv2.resize(np.asarray(background_hint[y0:y1, x0:x1], np.uint8), size,
+                          interpolation=cv2.INTER_NEAREST) > 0
+        gc[hint & reg] = cv2.GC_PR_BGD
     if not (gc == cv2.GC_FGD).any() and not (gc == cv2.GC_PR_FGD).any():
         return base
     if (gc == cv2.GC_BGD).sum() < 20:  # window is all track: no background model
@@ -165,21 +187,172 @@ def grabcut_mask(frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
                       interpolation=cv2.INTER_NEAREST) > 0
     out = np.zeros(shape, bool)
     out[y0:y1, x0:x1] = full
-    ratio = (out.sum() + 1) / (base.sum() + 1)
+    ref = base if background_hint is None else base & ~np.asarray(background_hint, bool)
+    ratio = (out.sum() + 1) / (ref.sum() + 1)
     if ratio > area_gate or ratio < 1 / area_gate:
         return base
     return out
 
 
+def axis_parts(mask: NDArray[np.bool_], min_area_frac: float = 0.05) -> NDArray[np.bool_]:
+    """The mask's largest 8-connected part and the parts stacked along it: those of at
+    least ``min_area_frac`` of its area whose horizontal centre lies within its columns
+    (a glass's foot below a missed stem); other blobs are dropped."""
+    n, lab, st, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if n <= 2:
+        return mask.astype(bool)
+    areas = st[1:, cv2.CC_STAT_AREA]
+    k = 1 + int(np.argmax(areas))
+    x0, w = int(st[k, cv2.CC_STAT_LEFT]), int(st[k, cv2.CC_STAT_WIDTH])
+    keep = np.zeros(n, bool)
+    keep[k] = True
+    for j in range(1, n):
+        cx = st[j, cv2.CC_STAT_LEFT] + st[j, cv2.CC_STAT_WIDTH] / 2
+        keep[j] |= bool(st[j, cv2.CC_STAT_AREA] >= min_area_frac * areas.max()
+                        and x0 <= cx <= x0 + w)
+    return keep[lab]
+
+
+def _row_extents(m: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Leftmost and rightmost set column of each row (NaN for empty rows)."""
+    any_ = m.any(axis=1)
+    left = np.where(any_, np.argmax(m, axis=1), np.nan).astype(np.float64)
+    right = np.where(any_, m.shape[1] - 1 - np.argmax(m[:, ::-1], axis=1), np.nan)
+    return left, right.astype(np.float64)
+
+
+def trim_thin_ends(mask: NDArray[np.bool_], min_width_frac: float = 0.2) -> NDArray[np.bool_]:
+    """The mask without its top and bottom rows narrower than ``min_width_frac`` of the
+    median row width (a jug's stream or a strap on top of a cup; a bottle's neck, about
+    a third of its body, stays)."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size < 3:
+        return mask.astype(bool)
+    left, right = _row_extents(mask[rows])
+    width = right - left + 1
+    ok = np.flatnonzero(width >= min_width_frac * np.median(width))
+    out = mask.astype(bool, copy=True)
+    out[:rows[ok[0]]] = False
+    out[rows[ok[-1]] + 1:] = False
+    return out
+
+
+def revolve_mask(mask: NDArray[np.bool_], unknown: NDArray[np.bool_] | None = None,
+                 smooth_frac: float = 0.08, max_tilt: float = 0.3,
+                 edge_px: int = 2) -> NDArray[np.bool_]:
+    """Complete ``mask`` (H, W) to the silhouette of a solid of revolution.
+
+    On :func:`axis_parts` of the mask, each row's left and right ends are found; an end
+    is *reliable* unless ``unknown`` (e.g. the hands' pixels) lies within ``edge_px`` px
+    beyond it or it is on the image border. The axis x = a + b·y is fitted to the
+    midpoints of the rows with both ends reliable, robustly (least median of squares,
+    then least squares on the inliers: up to half the rows may have a side missed;
+    tilt abs(b) ≤ ``max_tilt``, more than the held containers reach); each row's
+    half-width is the larger of its reliable sides' distances to the
+    axis, interpolated across rows with none, and median-filtered over
+    ``smooth_frac`` of the rows. The output is every pixel within its row's half-width
+    of the axis, from the mask's top row to its bottom row. Pure; the input is returned
+    unchanged when it has fewer than 3 rows."""
+    m = axis_parts(mask)
+    rows = np.flatnonzero(m.any(axis=1))
+    if rows.size < 3:
+        return mask.astype(bool)
+    y0, y1 = int(rows[0]), int(rows[-1]) + 1
+    h, w = m.shape
+    band = m[y0:y1]
+    left, right = _row_extents(band)
+    unk = (np.zeros((y1 - y0, w), bool) if unknown is None
+           else np.asarray(unknown[y0:y1], bool))
+    if edge_px > 0:  # unknown pixels just beyond an end make it unreliable
+        k = np.ones((1, 2 * edge_px + 1), np.uint8)
+        near = cv2.dilate(unk.astype(np.uint8), k) > 0
+    else:
+        near = unk
+    has = np.isfinite(left)
+    li = np.where(has, left, 0).astype(int)
+    ri = np.where(has, right, 0).astype(int)
+    idx = np.arange(y1 - y0)
+    l_ok = has & (li > 0) & ~near[idx, np.maximum(li - 1, 0)]
+    r_ok = has & (ri < w - 1) & ~near[idx, np.minimum(ri + 1, w - 1)]
+    ys = np.arange(y0, y1, dtype=np.float64)
+    mid = (left + right) / 2
+    both = l_ok & r_ok
+    sel = both if both.sum() >= max(3, 0.2 * len(ys)) else has
+    c = np.polyval(_axis_fit(ys[sel], mid[sel], float(np.nanmedian(right - left)),
+                             max_tilt), ys)
+    half = np.fmax(np.where(l_ok, c - left, np.nan), np.where(r_ok, right - c, np.nan))
+    good = np.isfinite(half)
+    if good.sum() < 2:
+        return mask.astype(bool)
+    half = np.interp(idx, np.flatnonzero(good), half[good])
+    k = max(1, int(smooth_frac * len(ys))) | 1
+    if k > 1:
+        pad = np.pad(half, k // 2, mode="edge")
+        half = np.median(np.lib.stride_tricks.sliding_window_view(pad, k), axis=1)
+    out = np.zeros((h, w), bool)
+    out[y0:y1] = np.abs(np.arange(w)[None, :] - c[:, None]) <= half[:, None]
+    return out
+
+
+def _axis_fit(y: NDArray[np.float64], x: NDArray[np.float64], width_px: float,
+              max_tilt: float, n_sample: int = 40) -> NDArray[np.float64]:
+    """Line x = b·y + a (coefficients (b, a)) through row midpoints, robust to up to half of
+    them off (rows with a side missed): least median of squares over the lines through
+    pairs of ``n_sample`` evenly spaced rows (abs(b) ≤ ``max_tilt``), then least squares
+    on its inliers (within max(2, 0.1 × ``width_px``) px)."""
+    flat = np.array([0.0, float(np.median(x))])
+    if len(y) < 3 or np.ptp(y) == 0:
+        return flat
+    pick = np.unique(np.linspace(0, len(y) - 1, min(n_sample, len(y))).round().astype(int))
+    i, j = np.triu_indices(len(pick), 1)
+    yi, yj, xi, xj = y[pick[i]], y[pick[j]], x[pick[i]], x[pick[j]]
+    ok = yj != yi
+    b = np.where(ok, (xj - xi) / np.where(ok, yj - yi, 1.0), 0.0)
+    cand = np.column_stack([b, xi - b * yi])[ok & (np.abs(b) <= max_tilt)]
+    cand = np.vstack([cand, flat])
+    resid = np.abs(x[None, :] - (cand[:, :1] * y[None, :] + cand[:, 1:]))
+    best = cand[int(np.argmin(np.median(resid, axis=1)))]
+    inl = np.abs(x - np.polyval(best, y)) < max(2.0, 0.1 * width_px)
+    if inl.sum() >= 3 and np.ptp(y[inl]) > 0:
+        fit = np.polyfit(y[inl], x[inl], 1)
+        if abs(fit[0]) <= max_tilt:
+            return np.asarray(fit, np.float64)
+    return np.asarray(best, np.float64)
+
+
+def _hand_bones(hands_px: NDArray[np.float64] | None, shape: tuple[int, int]
+                ) -> NDArray[np.bool_] | None:
+    if hands_px is None:
+        return None
+    from perception.occlusion import hand_occlusion_mask
+
+    kp = np.asarray(hands_px, np.float64)
+    if kp.size == 0 or not np.isfinite(kp[..., :2]).any():
+        return None
+    return hand_occlusion_mask(kp, shape, width_of_palm=HAND_BONE_WIDTH, hull=False)
+
+
 def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
-           track_lowres: NDArray[np.bool_], scale: int, threshold: float = 0.4
-           ) -> NDArray[np.bool_]:
-    """The full-resolution container mask by ``method`` (one of :data:`REFINEMENTS`)."""
+           track_lowres: NDArray[np.bool_], scale: int, threshold: float = 0.4,
+           hands_px: NDArray[np.float64] | None = None) -> NDArray[np.bool_]:
+    """The full-resolution container mask by ``method`` (one of :data:`REFINEMENTS`).
+
+    ``hands_px``: the view's 2D hand keypoints (n, 21, 2 or 3) in full-resolution px
+    (NaN = missing), or None: ``grabcut`` seeds their bones probable background,
+    ``revolve`` (``grabcut``, :func:`trim_thin_ends`, :func:`revolve_mask`) treats them
+    as hiding the container and keeps the bones out of the completed mask where
+    GrabCut had them out."""
     if method == "none":
         return fine_mask(probs, track_lowres, scale,
                          (int(frame_bgr.shape[0]), int(frame_bgr.shape[1])), threshold)
     if method == "guided":
         return guided_mask(frame_bgr, probs, track_lowres, scale, threshold)
-    if method == "grabcut":
-        return grabcut_mask(frame_bgr, probs, track_lowres, scale, threshold)
+    if method in ("grabcut", "revolve"):
+        bones = _hand_bones(hands_px, (int(frame_bgr.shape[0]), int(frame_bgr.shape[1])))
+        cut = grabcut_mask(frame_bgr, probs, track_lowres, scale, threshold,
+                           background_hint=bones)
+        if method == "grabcut" or not cut.any():
+            return cut
+        done = revolve_mask(trim_thin_ends(cut), bones)
+        return done if bones is None else done & ~(bones & ~cut)
     raise ValueError(f"unknown refinement {method!r}; expected one of {REFINEMENTS}")

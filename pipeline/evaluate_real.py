@@ -133,7 +133,7 @@ def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ..
     frame: the network's probabilities combined with ``cues`` (:mod:`perception.cues`;
     a single image has no second view, so only ``hands`` applies), tracker
     initialisation — near ``hands_px`` (..., 21, 2) px when given — container part,
-    refinement); empty masks when no candidate starts a track."""
+    refinement, which also gets ``hands_px``); empty masks when no candidate starts a track."""
     from perception.pixels import CueCombiner
     from perception.refine import refine
     from perception.tracking import ContainerTracker
@@ -145,7 +145,7 @@ def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ..
     shape = (int(frame_bgr.shape[0]), int(frame_bgr.shape[1]))
     if track.lost:
         return {m: np.zeros(shape, bool) for m in methods}
-    return {m: refine(m, frame_bgr, seg.probs, track.mask, seg.scale, threshold)
+    return {m: refine(m, frame_bgr, seg.probs, track.mask, seg.scale, threshold, hands_px)
             for m in methods}
 
 
