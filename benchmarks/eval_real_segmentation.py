@@ -4,7 +4,8 @@ Scores the committed segmenter (or ``--weights``, e.g. the domain-randomised
 ``perception/models/segmentation_dr.pt``) on the real CCM frames and the
 real-container crops of ``../shared/corsmal/real/`` against the hand-drawn polygons
 of ``benchmarks/labels/real_segmentation.json``, for each refinement of the
-full-resolution mask (``--methods``, default all of :data:`perception.refine.REFINEMENTS`).
+full-resolution mask (``--methods``, default all of :data:`perception.refine.REFINEMENTS`;
+``auto`` asks the filling classifier whether the container is opaque).
 See :mod:`pipeline.evaluate_real` for what is measured and the single-view
 assumption behind the dimensions. Writes ``real_segmentation.csv``, one overlay PNG per
 image (prediction of ``--overlay-method`` tinted red; labels: container green, jug blue),
@@ -150,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--real", type=Path, default=DEFAULT_REAL)
     p.add_argument("--labels", type=Path, default=DEFAULT_LABELS)
     p.add_argument("--weights", type=Path, default=None)
-    p.add_argument("--methods", default="none,guided,grabcut")
+    p.add_argument("--methods", default="none,guided,grabcut,revolve,auto")
     p.add_argument("--overlay-method", default="grabcut")
     p.add_argument("--out", type=Path, default=Path("out/real_seg"))
     p.add_argument("--labels-only", action="store_true")
@@ -182,6 +183,11 @@ def main(argv: list[str] | None = None) -> int:
             torch.set_num_threads(args.threads)
             seg = (ContainerSegmenter.load(args.weights) if args.weights
                    else ContainerSegmenter.load_default())
+        classifier = None
+        if seg is not None and "auto" in args.methods.split(","):
+            from perception.filling.model import FillingClassifier
+
+            classifier = FillingClassifier.load_default()
         methods = tuple(m for m in args.methods.split(",") if m)
         from perception.pixels import parse_cues
 
@@ -223,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
                     found = tracker.step(frame)
                     hands = (np.stack([h.keypoints_px[:, :2] for h in found]) if found
                              else None)
-                r, preds = evaluate_image(img, frame, seg, methods, d, hands, cues)
+                r, preds = evaluate_image(img, frame, seg, methods, d, hands, cues, classifier)
                 rows.extend(r)
                 pred = preds.get(args.overlay_method)
                 print(f"{img.path} ({0 if hands is None else len(hands)} hands): " + "  ".join(

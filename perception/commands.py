@@ -27,10 +27,11 @@ def perception_args(p: argparse.ArgumentParser) -> None:
     """The vision baseline's options (shared by perceive, run, demo, evaluate)."""
     p.add_argument("--masks", choices=("tracker", "gt"), default="tracker",
                    help="container masks: the tracker (default) or ground truth")  # fmt: skip
-    p.add_argument("--mask-refine", choices=("none", "guided", "grabcut", "revolve"),
+    p.add_argument("--mask-refine", choices=("none", "guided", "grabcut", "revolve", "auto"),
                    default="none",
                    help="refinement of LoDE's full-resolution masks at the container's edges "
-                        "(revolve: grabcut completed as a solid of revolution)")
+                        "(revolve: grabcut completed as a solid of revolution; auto: revolve "
+                        "unless the filling classifier calls the container opaque)")
     p.add_argument("--hands", choices=("auto", "openpose", "mediapipe", "synthetic", "none"),
                    default="auto",
                    help="2D hand keypoints: OpenPose JSON, the real detector (MediaPipe models), "

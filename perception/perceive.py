@@ -83,7 +83,7 @@ class PerceptionConfig:
     fine_boxes: bool = True  # tracked boxes from the upsampled probability, not the 1/4 mask
     fine_container_only: bool = True  # ... of the container class (not container + jug)
     fine_threshold: float = 0.4  # of the full-resolution masks (chosen on a dev set, benchmarks)
-    mask_refine: str = "none"  # LoDE's masks: "none" | "guided" | "grabcut" | "revolve" (refine)
+    mask_refine: str = "none"  # LoDE's masks: one of perception.refine.REFINEMENTS
     centroid_gate_px: float = 25.0  # reprojection gate of the box-centre triangulation
     holding_distance_m: float = 0.15  # a hand this close to the centroid holds it
     filling: bool = True
@@ -358,7 +358,8 @@ def _frame_loop(
         if more and due and _lode_candidates(tr, c, shape):
             clear = hands_clear_of_box(kp2d[f], boxes)
             cen = triangulate(p1, p2, box_centre_px(boxes[0]), box_centre_px(boxes[1]))
-            (m1, m2), s = masker.fine_masks(masks, tr.scale, shape, (img1, img2), kp2d[f])
+            (m1, m2), s = masker.fine_masks(masks, tr.scale, shape, (img1, img2), kp2d[f],
+                                            tr.filling_views[:, FILLING_CLASSES.index("unknown")])
             if m1 is not None and m2 is not None:
                 occ = hand_occluders(kp2d[f], m1.shape, s) if c.lode_occlusion else None
                 res = lode_mod.estimate(
@@ -515,14 +516,15 @@ class _Masker:
     def fine_masks(
         self, masks: list[NDArray[np.bool_] | None], scale: int, shape: tuple[int, int],
         imgs: tuple[NDArray[np.uint8], NDArray[np.uint8]] | None = None,
-        hands_px: FloatArray | None = None,
+        hands_px: FloatArray | None = None, opaque_probs: FloatArray | None = None,
     ) -> tuple[list[NDArray[np.bool_] | None], int]:
         """Full-resolution masks for LoDE: the segmenter's object probability upsampled
         bilinearly and thresholded (``fine_threshold``) inside the dilated tracked mask;
         with the frames ``imgs`` and ``mask_refine`` set, refined at the container's
         edges instead (:func:`perception.refine.refine`, container probability; given
-        the frame's 2D hands ``hands_px`` (2 views, 2 hands, 21, 3) px, the refinement
-        sees each view's hands)."""
+        the frame's 2D hands ``hands_px`` (2 views, 2 hands, 21, 3) px and the filling
+        classifier's per-view probability of *unknown* ``opaque_probs`` (2,), the
+        refinement sees each view's hands and, for ``auto``, whether it is opaque)."""
         if self.mode == "gt" or scale == 1:
             return masks, scale
         import cv2
@@ -534,7 +536,8 @@ class _Masker:
             for v, m in enumerate(masks):
                 r = None if m is None else refine(
                     self.refine, imgs[v], self._segs[v].probs, m, scale, self.threshold,
-                    None if hands_px is None else np.asarray(hands_px)[v])
+                    None if hands_px is None else np.asarray(hands_px)[v],
+                    None if opaque_probs is None else float(opaque_probs[v]))
                 refined.append(r if r is not None and r.any() else None)
             return refined, 1
 

@@ -43,8 +43,16 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-REFINEMENTS = ("none", "guided", "grabcut", "revolve")
+REFINEMENTS = ("none", "guided", "grabcut", "revolve", "auto")
 """Names accepted by :func:`refine` (``none`` = :func:`fine_mask`)."""
+
+AUTO_OPAQUE = 0.3
+"""``auto``: ``grabcut`` when the filling classifier's probability of *unknown* (an opaque
+container: its content cannot be seen) is at least this, else ``revolve``."""
+
+REVOLVE_KEEP = 0.6
+"""``revolve`` starts from GrabCut's mask plus the pixels of container probability above
+this (GrabCut's colour models drop parts of clear glass the network is sure of)."""
 
 HAND_BONE_WIDTH = 0.2
 """Width of the hand bones given to the refinements (÷ wrist-to-middle-knuckle length:
@@ -334,14 +342,23 @@ def _hand_bones(hands_px: NDArray[np.float64] | None, shape: tuple[int, int]
 
 def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
            track_lowres: NDArray[np.bool_], scale: int, threshold: float = 0.4,
-           hands_px: NDArray[np.float64] | None = None) -> NDArray[np.bool_]:
+           hands_px: NDArray[np.float64] | None = None, opaque_prob: float | None = None
+           ) -> NDArray[np.bool_]:
     """The full-resolution container mask by ``method`` (one of :data:`REFINEMENTS`).
 
     ``hands_px``: the view's 2D hand keypoints (n, 21, 2 or 3) in full-resolution px
     (NaN = missing), or None: ``grabcut`` seeds their bones probable background,
-    ``revolve`` (``grabcut``, :func:`trim_thin_ends`, :func:`revolve_mask`) treats them
-    as hiding the container and keeps the bones out of the completed mask where
-    GrabCut had them out."""
+    ``revolve`` (``grabcut`` ∪ probability > :data:`REVOLVE_KEEP`, :func:`trim_thin_ends`,
+    :func:`revolve_mask`) treats them as hiding the container and keeps the bones out of
+    the completed mask where GrabCut had them out. ``auto``: ``grabcut`` for an opaque
+    container (``opaque_prob``, the filling classifier's probability of *unknown*, at
+    least :data:`AUTO_OPAQUE`: its colours are its own, and the completion would mirror
+    what sticks to it, a strap or the fingers), ``revolve`` otherwise (clear glass, whose
+    body the network misses) and when ``opaque_prob`` is None or NaN."""
+    if method == "auto":
+        opaque = opaque_prob is not None and bool(np.isfinite(opaque_prob)) \
+            and opaque_prob >= AUTO_OPAQUE
+        method = "grabcut" if opaque else "revolve"
     if method == "none":
         return fine_mask(probs, track_lowres, scale,
                          (int(frame_bgr.shape[0]), int(frame_bgr.shape[1])), threshold)
@@ -353,6 +370,7 @@ def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32]
                            background_hint=bones)
         if method == "grabcut" or not cut.any():
             return cut
-        done = revolve_mask(trim_thin_ends(cut), bones)
+        sure = fine_mask(probs, track_lowres, scale, cut.shape, REVOLVE_KEEP)
+        done = revolve_mask(trim_thin_ends(cut | sure), bones)
         return done if bones is None else done & ~(bones & ~cut)
     raise ValueError(f"unknown refinement {method!r}; expected one of {REFINEMENTS}")

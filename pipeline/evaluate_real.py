@@ -126,14 +126,31 @@ def dims_from_ratio(mask: NDArray[np.bool_], height_mm: float, width_mm: float
     return width_mm * hp / wp, height_mm * wp / hp
 
 
+def opaque_probability(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
+                       classifier: Any) -> float:
+    """The filling classifier's probability of *unknown* (opaque) on the square crop
+    around ``mask`` (as perception crops the tracked box); NaN for an empty mask."""
+    from perception.filling.model import square_crop
+    from replay.schema import FILLING_CLASSES
+
+    ys, xs = np.nonzero(mask)
+    if ys.size == 0:
+        return float("nan")
+    crop = square_crop(frame_bgr, (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1))
+    return float(classifier.predict([crop])[0][FILLING_CLASSES.index("unknown")])
+
+
 def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ...],
             threshold: float = 0.4, hands_px: NDArray[np.float64] | None = None,
-            cues: frozenset[str] = frozenset()) -> dict[str, NDArray[np.bool_]]:
+            cues: frozenset[str] = frozenset(), classifier: Any = None
+            ) -> dict[str, NDArray[np.bool_]]:
     """Container mask of one frame by each refinement method (the perception path of one
     frame: the network's probabilities combined with ``cues`` (:mod:`perception.cues`;
     a single image has no second view, so only ``hands`` applies), tracker
     initialisation — near ``hands_px`` (..., 21, 2) px when given — container part,
-    refinement, which also gets ``hands_px``); empty masks when no candidate starts a track."""
+    refinement, which also gets ``hands_px``, and for ``auto`` the filling ``classifier``'s
+    opaque probability on the network's mask); empty masks when no candidate starts a
+    track."""
     from perception.pixels import CueCombiner
     from perception.refine import refine
     from perception.tracking import ContainerTracker
@@ -145,27 +162,35 @@ def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ..
     shape = (int(frame_bgr.shape[0]), int(frame_bgr.shape[1]))
     if track.lost:
         return {m: np.zeros(shape, bool) for m in methods}
-    return {m: refine(m, frame_bgr, seg.probs, track.mask, seg.scale, threshold, hands_px)
-            for m in methods}
+    opaque = None
+    if "auto" in methods and classifier is not None:
+        opaque = opaque_probability(
+            frame_bgr, refine("none", frame_bgr, seg.probs, track.mask, seg.scale, threshold),
+            classifier)
+    return {m: refine(m, frame_bgr, seg.probs, track.mask, seg.scale, threshold, hands_px,
+                      opaque) for m in methods}
 
 
 def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: Any,
                    methods: tuple[str, ...], dims_mm: tuple[float, float] | None,
                    hands_px: NDArray[np.float64] | None = None,
-                   cues: frozenset[str] = frozenset()
+                   cues: frozenset[str] = frozenset(), classifier: Any = None
                    ) -> tuple[list[dict[str, Any]], dict[str, NDArray[np.bool_]]]:
     """Rows of scores (one per method) and the predicted masks (image size) of one image;
     ``hands_px``: 2D hand keypoints found in the image (used by the tracker and, with
-    ``cues`` containing ``hands``, by the grip cue)."""
+    ``cues`` containing ``hands``, by the grip cue); ``classifier``: the filling classifier
+    (for the ``auto`` refinement)."""
     if img.is_crop:
         canvas, (x0, y0) = crop_canvas(frame_bgr)
         h, w = frame_bgr.shape[:2]
         if hands_px is not None:
             hands_px = np.asarray(hands_px, np.float64) + (x0, y0)
         preds = {m: p[y0:y0 + h, x0:x0 + w] for m, p in
-                 predict(canvas, segmenter, methods, hands_px=hands_px, cues=cues).items()}
+                 predict(canvas, segmenter, methods, hands_px=hands_px, cues=cues,
+                         classifier=classifier).items()}
     else:
-        preds = predict(frame_bgr, segmenter, methods, hands_px=hands_px, cues=cues)
+        preds = predict(frame_bgr, segmenter, methods, hands_px=hands_px, cues=cues,
+                        classifier=classifier)
     cont, jug, other = img.mask("container"), img.mask("jug"), img.mask("other")
     rows = []
     for m, pred in preds.items():

@@ -137,3 +137,11 @@ def test_hand_bones_are_probable_background_for_grabcut() -> None:
     b = refine("revolve", img, probs, track, 4, hands_px=kp)
     assert _iou(a, visible) > _iou(plain, visible)
     assert np.array_equal(b, refine("revolve", img, probs, track, 4, hands_px=kp))
+
+
+def test_auto_refinement_follows_the_opaque_probability() -> None:
+    img, _, probs, track = _scene()
+    grab, rev = (refine(m, img, probs, track, 4) for m in ("grabcut", "revolve"))
+    assert np.array_equal(refine("auto", img, probs, track, 4, opaque_prob=0.9), grab)
+    for p in (0.1, None, float("nan")):  # see-through, or not known: completed
+        assert np.array_equal(refine("auto", img, probs, track, 4, opaque_prob=p), rev)

@@ -47,9 +47,10 @@ def test_silhouette_dimensions_from_a_known_side() -> None:
     assert canvas.shape[0] == 200 and canvas.shape[1] == 356 and (x0, y0) == (148, 35)
 
 
-def _ccm_ious(seg: object, hands: bool) -> tuple[list[float], list[float]]:
-    """Container IoU (GrabCut refinement) of the opaque and the transparent CCM frames; with
-    ``hands``, the real hand detector's keypoints go to the tracker and the grip cue.
+def _ccm_ious(seg: object, hands: bool, method: str = "grabcut", classifier: object = None
+              ) -> tuple[list[float], list[float]]:
+    """Container IoU (``method`` refinement) of the opaque and the transparent CCM frames;
+    with ``hands``, the real hand detector's keypoints go to the tracker and the grip cue.
     Asserts that the jug is never taken for the container."""
     models = None
     if hands:
@@ -69,8 +70,8 @@ def _ccm_ious(seg: object, hands: bool) -> tuple[list[float], list[float]]:
             tracker.step(frame)
             found = tracker.step(frame)
             kp = np.stack([h.keypoints_px[:, :2] for h in found]) if found else None
-        rows, _ = evaluate_image(img, frame, seg, ("grabcut",), None, kp,
-                                 frozenset({"hands"}) if hands else frozenset())
+        rows, _ = evaluate_image(img, frame, seg, (method,), None, kp,
+                                 frozenset({"hands"}) if hands else frozenset(), classifier)
         (row,) = rows
         assert not row["jug_taken"], img.path
         if img.container is None:
@@ -99,3 +100,23 @@ def test_real_ccm_frames_with_the_grip_cue_floor() -> None:
     opaque, transparent = _ccm_ious(ContainerSegmenter.load(WEIGHTS), hands=True)
     assert np.mean(opaque) >= HANDS_OPAQUE_FLOOR, opaque
     assert np.mean(transparent) >= HANDS_TRANSPARENT_FLOOR, transparent
+
+
+MIXED2 = ROOT / "perception" / "models" / "segmentation_mixed2.pt"
+AUTO_OPAQUE_FLOOR = 0.72  # measured 0.78 (benchmarks/README.md, "third round")
+AUTO_TRANSPARENT_FLOOR = 0.60  # measured 0.65: the issue's target
+
+
+@pytest.mark.skipif(not REAL.is_dir() or not models_present(),
+                    reason="../shared/corsmal/real or the hand model files absent")
+def test_real_ccm_frames_auto_refinement_floor() -> None:
+    """segmentation_mixed2.pt, real hands, ``auto`` refinement (GrabCut with the hands'
+    bones as probable background for what the filling classifier calls opaque, completed
+    as a solid of revolution otherwise): the transparent target of issue #11 is held."""
+    from perception.filling.model import FillingClassifier
+    from perception.segmentation import ContainerSegmenter
+
+    opaque, transparent = _ccm_ious(ContainerSegmenter.load(MIXED2), True, "auto",
+                                    FillingClassifier.load_default())
+    assert np.mean(opaque) >= AUTO_OPAQUE_FLOOR, opaque
+    assert np.mean(transparent) >= AUTO_TRANSPARENT_FLOOR, transparent
