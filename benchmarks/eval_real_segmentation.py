@@ -80,6 +80,9 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             "dim_within_10pct": within(dims),
             "dim_within_10pct_opaque": within(opq),
             "label_err_h_median_pct": med("label_err_h_pct", dims),
+            "refine_cpu_ms_median_720p": float(np.median(
+                [r["refine_cpu_ms"] for r in rs if r["image"].startswith("frames/ccm_s")]
+                or [np.nan])),
         }
     return out
 

@@ -260,7 +260,29 @@ def revolve_mask(mask: NDArray[np.bool_], unknown: NDArray[np.bool_] | None = No
     axis, interpolated across rows with none, and median-filtered over
     ``smooth_frac`` of the rows. The output is every pixel within its row's half-width
     of the axis, from the mask's top row to its bottom row. Pure; the input is returned
-    unchanged when it has fewer than 3 rows."""
+    unchanged when it has fewer than 3 rows. Works in the mask's bounding box widened by
+    its width on each side (the completion reaches no further)."""
+    mask = np.asarray(mask, bool)
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if rows.size < 3:
+        return mask.copy()
+    h, w = mask.shape
+    span = int(cols[-1] - cols[0] + 1)
+    bx0, bx1 = max(0, int(cols[0]) - span), min(w, int(cols[-1]) + 1 + span)
+    by0, by1 = int(rows[0]), int(rows[-1]) + 1
+    box = (slice(by0, by1), slice(bx0, bx1))
+    sub = _revolve_box(mask[box], None if unknown is None else np.asarray(unknown, bool)[box],
+                       smooth_frac, max_tilt, edge_px, at_left=bx0 == 0, at_right=bx1 == w)
+    out = np.zeros((h, w), bool)
+    out[box] = sub
+    return out
+
+
+def _revolve_box(mask: NDArray[np.bool_], unknown: NDArray[np.bool_] | None,
+                 smooth_frac: float, max_tilt: float, edge_px: int, at_left: bool,
+                 at_right: bool) -> NDArray[np.bool_]:
+    """:func:`revolve_mask` inside a box; ``at_left`` / ``at_right``: the box's side is the
+    image border (an end there is not reliable)."""
     m = axis_parts(mask)
     rows = np.flatnonzero(m.any(axis=1))
     if rows.size < 3:
@@ -280,8 +302,8 @@ def revolve_mask(mask: NDArray[np.bool_], unknown: NDArray[np.bool_] | None = No
     li = np.where(has, left, 0).astype(int)
     ri = np.where(has, right, 0).astype(int)
     idx = np.arange(y1 - y0)
-    l_ok = has & (li > 0) & ~near[idx, np.maximum(li - 1, 0)]
-    r_ok = has & (ri < w - 1) & ~near[idx, np.minimum(ri + 1, w - 1)]
+    l_ok = has & ((li > 0) | (not at_left)) & ~near[idx, np.maximum(li - 1, 0)]
+    r_ok = has & ((ri < w - 1) | (not at_right)) & ~near[idx, np.minimum(ri + 1, w - 1)]
     ys = np.arange(y0, y1, dtype=np.float64)
     mid = (left + right) / 2
     both = l_ok & r_ok

@@ -30,6 +30,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import time
 from pathlib import Path
 from typing import Any
 
@@ -142,15 +143,16 @@ def opaque_probability(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
 
 def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ...],
             threshold: float = 0.4, hands_px: NDArray[np.float64] | None = None,
-            cues: frozenset[str] = frozenset(), classifier: Any = None
-            ) -> dict[str, NDArray[np.bool_]]:
+            cues: frozenset[str] = frozenset(), classifier: Any = None,
+            cpu_ms: dict[str, float] | None = None) -> dict[str, NDArray[np.bool_]]:
     """Container mask of one frame by each refinement method (the perception path of one
     frame: the network's probabilities combined with ``cues`` (:mod:`perception.cues`;
     a single image has no second view, so only ``hands`` applies), tracker
     initialisation — near ``hands_px`` (..., 21, 2) px when given — container part,
     refinement, which also gets ``hands_px``, and for ``auto`` the filling ``classifier``'s
     opaque probability on the network's mask); empty masks when no candidate starts a
-    track."""
+    track. ``cpu_ms``, when given, receives each refinement's CPU time (ms; the opaque
+    probability of ``auto`` not included)."""
     from perception.pixels import CueCombiner
     from perception.refine import refine
     from perception.tracking import ContainerTracker
@@ -167,8 +169,14 @@ def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ..
         opaque = opaque_probability(
             frame_bgr, refine("none", frame_bgr, seg.probs, track.mask, seg.scale, threshold),
             classifier)
-    return {m: refine(m, frame_bgr, seg.probs, track.mask, seg.scale, threshold, hands_px,
-                      opaque) for m in methods}
+    out = {}
+    for m in methods:
+        t0 = time.process_time()
+        out[m] = refine(m, frame_bgr, seg.probs, track.mask, seg.scale, threshold, hands_px,
+                        opaque)
+        if cpu_ms is not None:
+            cpu_ms[m] = 1e3 * (time.process_time() - t0)
+    return out
 
 
 def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: Any,
@@ -180,6 +188,7 @@ def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: 
     ``hands_px``: 2D hand keypoints found in the image (used by the tracker and, with
     ``cues`` containing ``hands``, by the grip cue); ``classifier``: the filling classifier
     (for the ``auto`` refinement)."""
+    cpu: dict[str, float] = {}
     if img.is_crop:
         canvas, (x0, y0) = crop_canvas(frame_bgr)
         h, w = frame_bgr.shape[:2]
@@ -187,10 +196,10 @@ def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: 
             hands_px = np.asarray(hands_px, np.float64) + (x0, y0)
         preds = {m: p[y0:y0 + h, x0:x0 + w] for m, p in
                  predict(canvas, segmenter, methods, hands_px=hands_px, cues=cues,
-                         classifier=classifier).items()}
+                         classifier=classifier, cpu_ms=cpu).items()}
     else:
         preds = predict(frame_bgr, segmenter, methods, hands_px=hands_px, cues=cues,
-                        classifier=classifier)
+                        classifier=classifier, cpu_ms=cpu)
     cont, jug, other = img.mask("container"), img.mask("jug"), img.mask("other")
     rows = []
     for m, pred in preds.items():
@@ -204,6 +213,7 @@ def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: 
                 np.isfinite(np.asarray(hands_px)[..., 0]).any(axis=-1).sum()),
             "jug_px": on_j, "jug_taken": bool(on_j > on_c),
             "other_taken": bool(other.any() and (pred & other).sum() > on_c),
+            "refine_cpu_ms": cpu.get(m, float("nan")),
         }
         if dims_mm is not None:
             hh, ww = dims_mm
