@@ -54,6 +54,10 @@ REVOLVE_KEEP = 0.6
 """``revolve`` starts from GrabCut's mask plus the pixels of container probability above
 this (GrabCut's colour models drop parts of clear glass the network is sure of)."""
 
+REVOLVE_GATE = 2.0
+"""``revolve`` keeps GrabCut's mask when the completion would more than multiply the area by
+this (a track that runs up into the jug or the arm, not a container with a side missed)."""
+
 HAND_BONE_WIDTH = 0.2
 """Width of the hand bones given to the refinements (÷ wrist-to-middle-knuckle length:
 about a finger's, narrower than :mod:`perception.occlusion`'s generous occluder)."""
@@ -371,8 +375,9 @@ def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32]
     ``hands_px``: the view's 2D hand keypoints (n, 21, 2 or 3) in full-resolution px
     (NaN = missing), or None: ``grabcut`` seeds their bones probable background,
     ``revolve`` (``grabcut`` ∪ probability > :data:`REVOLVE_KEEP`, :func:`trim_thin_ends`,
-    :func:`revolve_mask`) treats them as hiding the container and keeps the bones out of
-    the completed mask where GrabCut had them out. ``auto``: ``grabcut`` for an opaque
+    :func:`revolve_mask`; the completion adds no pixel of jug probability > 0.5) treats
+    them as hiding the container and keeps the bones out of the completed mask where
+    GrabCut had them out. ``auto``: ``grabcut`` for an opaque
     container (``opaque_prob``, the filling classifier's probability of *unknown*, at
     least :data:`AUTO_OPAQUE`: its colours are its own, and the completion would mirror
     what sticks to it, a strap or the fingers), ``revolve`` otherwise (clear glass, whose
@@ -393,6 +398,12 @@ def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32]
         if method == "grabcut" or not cut.any():
             return cut
         sure = fine_mask(probs, track_lowres, scale, cut.shape, REVOLVE_KEEP)
-        done = revolve_mask(trim_thin_ends(cut | sure), bones)
+        src = trim_thin_ends(cut | sure)
+        done = revolve_mask(src, bones)
+        # the completion takes no pixel the network gives to the jug (pouring into a glass,
+        # the jug's spout is on top of it), nor the hands' bones GrabCut had left out
+        done &= src | (_upsampled(np.asarray(probs[2], np.float32), scale, cut.shape) <= 0.5)
+        if done.sum() > REVOLVE_GATE * src.sum():  # filled something else than a missed side
+            return cut
         return done if bones is None else done & ~(bones & ~cut)
     raise ValueError(f"unknown refinement {method!r}; expected one of {REFINEMENTS}")
