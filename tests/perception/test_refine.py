@@ -145,3 +145,27 @@ def test_auto_refinement_follows_the_opaque_probability() -> None:
     assert np.array_equal(refine("auto", img, probs, track, 4, opaque_prob=0.9), grab)
     for p in (0.1, None, float("nan")):  # see-through, or not known: completed
         assert np.array_equal(refine("auto", img, probs, track, 4, opaque_prob=p), rev)
+
+
+def test_revolve_fills_a_missed_side_but_never_the_jug() -> None:
+    """A clear cup whose right side the network misses over half its height: ``revolve``
+    completes it from the rows where both sides show, unless the network gives the
+    missed pixels to the jug."""
+    img, truth, probs, track = _scene()
+    img[truth] = (150, 150, 150)  # clear: the cup shows the wall
+    probs = probs.copy()
+    rows, cols = slice(15, 26), slice(28, 60)  # full resolution: y 60-104, x >= 112
+    probs[1][rows, cols] = 0.02
+    probs[0] = 1 - probs[1]
+    track = track.copy()
+    track[rows, cols] = False
+    grab = refine("grabcut", img, probs, track, 4)
+    rev = refine("revolve", img, probs, track, 4)
+    missed = truth.copy()
+    missed[:60], missed[104:], missed[:, :120] = False, False, False
+    assert (grab & missed).sum() < 0.5 * missed.sum() < (rev & missed).sum() * 0.5 / 0.9
+    assert _iou(rev, truth) > _iou(grab, truth) + 0.05
+    jug = probs.copy()
+    jug[2][rows, cols], jug[0][rows, cols] = 0.9, 0.08
+    added = refine("revolve", img, jug, track, 4) & ~refine("grabcut", img, jug, track, 4)
+    assert not (added & missed).any()
