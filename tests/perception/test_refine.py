@@ -163,7 +163,8 @@ def test_revolve_fills_a_missed_side_but_never_the_jug() -> None:
     rev = refine("revolve", img, probs, track, 4)
     missed = truth.copy()
     missed[:60], missed[104:], missed[:, :120] = False, False, False
-    assert (grab & missed).sum() < 0.5 * missed.sum() < (rev & missed).sum() * 0.5 / 0.9
+    assert (grab & missed).sum() < 0.5 * missed.sum()  # GrabCut follows the network
+    assert (rev & missed).sum() > 0.9 * missed.sum()  # the completion restores it
     assert _iou(rev, truth) > _iou(grab, truth) + 0.05
     jug = probs.copy()
     jug[2][rows, cols], jug[0][rows, cols] = 0.9, 0.08
