@@ -222,7 +222,7 @@ def axis_parts(mask: NDArray[np.bool_], min_area_frac: float = 0.05) -> NDArray[
         cx = st[j, cv2.CC_STAT_LEFT] + st[j, cv2.CC_STAT_WIDTH] / 2
         keep[j] |= bool(st[j, cv2.CC_STAT_AREA] >= min_area_frac * areas.max()
                         and x0 <= cx <= x0 + w)
-    return keep[lab]
+    return np.asarray(keep[lab], bool)
 
 
 def _row_extents(m: NDArray[np.bool_]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -298,8 +298,7 @@ def _revolve_box(mask: NDArray[np.bool_], unknown: NDArray[np.bool_] | None,
     unk = (np.zeros((y1 - y0, w), bool) if unknown is None
            else np.asarray(unknown[y0:y1], bool))
     if edge_px > 0:  # unknown pixels just beyond an end make it unreliable
-        k = np.ones((1, 2 * edge_px + 1), np.uint8)
-        near = cv2.dilate(unk.astype(np.uint8), k) > 0
+        near = cv2.dilate(unk.astype(np.uint8), np.ones((1, 2 * edge_px + 1), np.uint8)) > 0
     else:
         near = unk
     has = np.isfinite(left)
