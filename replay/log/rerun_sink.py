@@ -196,9 +196,11 @@ class RerunSink:
         buf[2].append(t_ns)
         buf[3].append(value)
 
-    def flush(self) -> None:
-        """Send every buffered row as columns and push them to the file (or the viewer: one
-        that stops answering is dropped with a warning, the run and its files go on)."""
+    def flush(self, wait: bool | None = None) -> None:
+        """Send every buffered row as columns and push them to the file; to a viewer they
+        go on in the background (``wait``: block until it has them, by default only for a
+        file). A viewer that stops answering is dropped with a warning, the run and its
+        files go on."""
         if self._lost:
             return
         for entity, frames, times, values in self._buffers.values():
@@ -207,6 +209,8 @@ class RerunSink:
         self._buffers.clear()
         if not self._live:
             self._rec.flush()
+            return
+        if not wait:
             return
         try:
             self._rec.flush()
@@ -219,7 +223,7 @@ class RerunSink:
     def close(self) -> None:
         """Flush and write the footer (the footer is written even if the flush fails)."""
         try:
-            self.flush()
+            self.flush(wait=True)
         finally:
             if not self._lost:
                 self._rec.disconnect()
