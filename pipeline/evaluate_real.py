@@ -30,6 +30,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import time
 from pathlib import Path
 from typing import Any
 
@@ -126,14 +127,32 @@ def dims_from_ratio(mask: NDArray[np.bool_], height_mm: float, width_mm: float
     return width_mm * hp / wp, height_mm * wp / hp
 
 
+def opaque_probability(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
+                       classifier: Any) -> float:
+    """The filling classifier's probability of *unknown* (opaque) on the square crop
+    around ``mask`` (as perception crops the tracked box); NaN for an empty mask."""
+    from perception.filling.model import square_crop
+    from replay.schema import FILLING_CLASSES
+
+    ys, xs = np.nonzero(mask)
+    if ys.size == 0:
+        return float("nan")
+    crop = square_crop(frame_bgr, (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1))
+    return float(classifier.predict([crop])[0][FILLING_CLASSES.index("unknown")])
+
+
 def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ...],
             threshold: float = 0.4, hands_px: NDArray[np.float64] | None = None,
-            cues: frozenset[str] = frozenset()) -> dict[str, NDArray[np.bool_]]:
+            cues: frozenset[str] = frozenset(), classifier: Any = None,
+            cpu_ms: dict[str, float] | None = None) -> dict[str, NDArray[np.bool_]]:
     """Container mask of one frame by each refinement method (the perception path of one
     frame: the network's probabilities combined with ``cues`` (:mod:`perception.cues`;
     a single image has no second view, so only ``hands`` applies), tracker
     initialisation — near ``hands_px`` (..., 21, 2) px when given — container part,
-    refinement); empty masks when no candidate starts a track."""
+    refinement, which also gets ``hands_px``, and for ``auto`` the filling ``classifier``'s
+    opaque probability on the network's mask); empty masks when no candidate starts a
+    track. ``cpu_ms``, when given, receives each refinement's CPU time (ms; the opaque
+    probability of ``auto`` not included)."""
     from perception.pixels import CueCombiner
     from perception.refine import refine
     from perception.tracking import ContainerTracker
@@ -145,27 +164,42 @@ def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ..
     shape = (int(frame_bgr.shape[0]), int(frame_bgr.shape[1]))
     if track.lost:
         return {m: np.zeros(shape, bool) for m in methods}
-    return {m: refine(m, frame_bgr, seg.probs, track.mask, seg.scale, threshold)
-            for m in methods}
+    opaque = None
+    if "auto" in methods and classifier is not None:
+        opaque = opaque_probability(
+            frame_bgr, refine("none", frame_bgr, seg.probs, track.mask, seg.scale, threshold),
+            classifier)
+    out = {}
+    for m in methods:
+        t0 = time.process_time()
+        out[m] = refine(m, frame_bgr, seg.probs, track.mask, seg.scale, threshold, hands_px,
+                        opaque)
+        if cpu_ms is not None:
+            cpu_ms[m] = 1e3 * (time.process_time() - t0)
+    return out
 
 
 def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: Any,
                    methods: tuple[str, ...], dims_mm: tuple[float, float] | None,
                    hands_px: NDArray[np.float64] | None = None,
-                   cues: frozenset[str] = frozenset()
+                   cues: frozenset[str] = frozenset(), classifier: Any = None
                    ) -> tuple[list[dict[str, Any]], dict[str, NDArray[np.bool_]]]:
     """Rows of scores (one per method) and the predicted masks (image size) of one image;
     ``hands_px``: 2D hand keypoints found in the image (used by the tracker and, with
-    ``cues`` containing ``hands``, by the grip cue)."""
+    ``cues`` containing ``hands``, by the grip cue); ``classifier``: the filling classifier
+    (for the ``auto`` refinement)."""
+    cpu: dict[str, float] = {}
     if img.is_crop:
         canvas, (x0, y0) = crop_canvas(frame_bgr)
         h, w = frame_bgr.shape[:2]
         if hands_px is not None:
             hands_px = np.asarray(hands_px, np.float64) + (x0, y0)
         preds = {m: p[y0:y0 + h, x0:x0 + w] for m, p in
-                 predict(canvas, segmenter, methods, hands_px=hands_px, cues=cues).items()}
+                 predict(canvas, segmenter, methods, hands_px=hands_px, cues=cues,
+                         classifier=classifier, cpu_ms=cpu).items()}
     else:
-        preds = predict(frame_bgr, segmenter, methods, hands_px=hands_px, cues=cues)
+        preds = predict(frame_bgr, segmenter, methods, hands_px=hands_px, cues=cues,
+                        classifier=classifier, cpu_ms=cpu)
     cont, jug, other = img.mask("container"), img.mask("jug"), img.mask("other")
     rows = []
     for m, pred in preds.items():
@@ -179,6 +213,7 @@ def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: 
                 np.isfinite(np.asarray(hands_px)[..., 0]).any(axis=-1).sum()),
             "jug_px": on_j, "jug_taken": bool(on_j > on_c),
             "other_taken": bool(other.any() and (pred & other).sum() > on_c),
+            "refine_cpu_ms": cpu.get(m, float("nan")),
         }
         if dims_mm is not None:
             hh, ww = dims_mm
