@@ -180,13 +180,15 @@ class HandTracker:
         return [hg.roi_from_landmarks(h.keypoints_px) for h in self.tracked]
 
     def step(self, bgr: NDArray[np.uint8],
-             tracked: list[tuple[FloatArray, float, float]] | None = None) -> list[Hand2D]:
+             tracked: list[tuple[FloatArray, float, float]] | None = None,
+             rois: list[hg.HandRoi] | None = None) -> list[Hand2D]:
         """The hands in this frame (BGR image), best presence first. ``tracked``: the
         landmark model's results on :meth:`track_rois` when already run (batched with
-        the other view by :class:`StereoHands`), else they are run here."""
+        the other view by :class:`StereoHands`, which passes those ``rois`` too), else
+        they are run here."""
         c = self.config
         found: list[Hand2D] = []
-        rois = self.track_rois()
+        rois = self.track_rois() if rois is None else rois
         if tracked is None:
             tracked = self.models.landmarks_batch([(bgr, r) for r in rois])
         if len(tracked) != len(rois):
@@ -325,8 +327,8 @@ class StereoHands:
                                                                       strict=True)
                                            for r in rs])  # fmt: skip
         n1 = len(rois[0])
-        h1 = self.trackers[0].step(img1, res[:n1])
-        h2 = self.trackers[1].step(img2, res[n1:])
+        h1 = self.trackers[0].step(img1, res[:n1], rois[0])
+        h2 = self.trackers[1].step(img2, res[n1:], rois[1])
         self.last = [h1, h2]
         return assign_sides(h1, h2, *self.projections)
 
