@@ -41,7 +41,7 @@ _NS_PER_STEP_NUM = schema.PHYSICS_RATE_HZ
 class ParentLog:
     """A parent log read back to carry rows from: its episode and, for an ``.mcap`` of this
     schema, each entity's encoded messages in row order (copied as they are, not encoded
-    again: :meth:`replay.log.RunLog.log_encoded`)."""
+    again: :meth:`replay.log.RunLog.log_encoded_rows`)."""
 
     episode: Episode
     messages: Mapping[str, Sequence[bytes]] = dataclasses.field(default_factory=dict)
@@ -97,17 +97,16 @@ def copy_rows(log: RunLog, ch: Channel, rows: range | list[int],
             log.log_static(entity, ch.values[-1])
         return
     frames, times, values = ch.frames, ch.times_ns, ch.values
-    encoded = messages is not None and len(messages) == len(ch)
+    if messages is not None and len(messages) == len(ch):  # all at once, as they are
+        frame_timeline = entity.timeline is Timeline.FRAME
+        log.log_encoded_rows(entity, [(int(frames[r]) if frame_timeline else _step(int(times[r])),
+                                       values[r], messages[r]) for r in rows])  # fmt: skip
+        return
     for r in rows:
         if entity.timeline is Timeline.FRAME:
-            at = {"frame": int(frames[r])}
+            log.log(entity, values[r], frame=int(frames[r]))
         else:
-            at = {"step": _step(int(times[r]))}
-        if encoded:
-            assert messages is not None
-            log.log_encoded(entity, values[r], messages[r], **at)
-        else:
-            log.log(entity, values[r], **at)
+            log.log(entity, values[r], step=_step(int(times[r])))
 
 
 def carry_rows(log: RunLog, parent: ParentLog, sim_rows: Mapping[str, int]) -> None:

@@ -261,55 +261,73 @@ class RunLog:
             self._last_step = int(step)
         else:
             raise SchemaError(f"{entity.path}: static, use log_static()")
-        self._write_row(entity, value, int(frame), t_ns, None)
+        self._write_row(entity, value, int(frame), t_ns)
 
-    def log_encoded(
-        self, entity: Entity, value: object, mcap_message: bytes, *, frame: int | None = None,
-        step: int | None = None,
-    ) -> None:  # fmt: skip
-        """:meth:`log` a row copied from another log of this schema (a what-if branch carries
-        its parent's rows): ``mcap_message`` is that log's MCAP message of the row, which the
-        ``.mcap`` is given as it is instead of encoding ``value`` again; the other sinks get
-        ``value``."""
+    def log_encoded_rows(self, entity: Entity,
+                         rows: Sequence[tuple[int, object, bytes]]) -> None:  # fmt: skip
+        """Log rows copied from another log of this schema (a what-if branch carries its
+        parent's rows): ``(frame or physics step, value, MCAP message)`` each (frame for
+        FRAME entities, step for SIM_TIME ones), all of one entity. The ``.mcap`` is given
+        each row's message as it is instead of encoding ``value`` again; the other sinks
+        get the values. The checks of :meth:`log`, the sinks' per-call work done once."""
+        if not rows:
+            return
         if self._entities.get(entity.path) is not entity or self._closed:
             self._check(entity)
-        if entity.timeline is Timeline.FRAME and frame is not None and step is None:
-            t_ns = schema.frame_to_ns(int(frame))
-        elif entity.timeline is Timeline.SIM_TIME and step is not None and frame is None:
-            t_ns = schema.step_to_ns(int(step))
-            frame = schema.ns_to_frame(t_ns)
-            self._last_step = int(step)
-        else:  # static, or the wrong time argument: log() says which
-            self.log(entity, value, frame=frame, step=step)
+        if entity.timeline is Timeline.FRAME:
+            times = [schema.frame_to_ns(int(k)) for k, _, _ in rows]
+            frames = [int(k) for k, _, _ in rows]
+        elif entity.timeline is Timeline.SIM_TIME:
+            times = [schema.step_to_ns(int(k)) for k, _, _ in rows]
+            frames = [schema.ns_to_frame(t) for t in times]
+            self._last_step = int(rows[-1][0])
+        else:
+            raise SchemaError(f"{entity.path}: static, use log_static()")
+        if not self._ready_to_write(entity, min(frames)):
             return
-        self._write_row(entity, value, int(frame), t_ns, mcap_message)
+        check = self._checkers[entity.path]
+        values = [check(v) for _, v, _ in rows]
+        with self._lock:
+            for sink in self._sinks:
+                encoded_rows = getattr(sink, "write_encoded_rows", None)
+                if encoded_rows is not None:
+                    encoded_rows(entity, times, [m for _, _, m in rows])
+                    continue
+                write = sink.write
+                for frame, t_ns, value in zip(frames, times, values, strict=True):
+                    write(entity, frame, t_ns, value)
+            self._flush_if_due(times[-1])
 
-    def _write_row(
-        self, entity: Entity, value: object, frame: int, t_ns: int, mcap_message: bytes | None
-    ) -> None:
-        """The checks and the sinks' writes of one timed row of :meth:`log` or
-        :meth:`log_encoded` (``mcap_message``: the encoded row, given to sinks that take it)."""
-        if frame < 0:
-            raise SchemaError(f"{entity.path}: negative time (frame {frame})")
+    def _ready_to_write(self, entity: Entity, first_frame: int) -> bool:
+        """The checks before a timed row of ``entity`` from ``first_frame`` on is written;
+        False when there is no sink to write to."""
+        if first_frame < 0:
+            raise SchemaError(f"{entity.path}: negative time (frame {first_frame})")
         if entity.kind is Kind.VIDEO and entity.path not in self._codec:
             raise SchemaError(f"{entity.path}: declare the codec first: log_static(entity, 'av1')")
         if not self._sinks:
-            return
-        value = self._checkers[entity.path](value)
+            return False
         if self._flusher_error is not None:
             self._raise_flusher_error()
+        return True
+
+    def _flush_if_due(self, t_ns: int) -> None:
+        """Flush the sim-time sinks when ``t_ns`` is a second of frames from the last flush
+        (called holding the lock)."""
+        if abs(t_ns - self._last_flush_ns) >= _FLUSH_NS:
+            for sink in self._sim_sinks:
+                sink.flush()
+            self._last_flush_ns = t_ns
+
+    def _write_row(self, entity: Entity, value: object, frame: int, t_ns: int) -> None:
+        """The checks and the sinks' writes of one timed row of :meth:`log`."""
+        if not self._ready_to_write(entity, frame):
+            return
+        value = self._checkers[entity.path](value)
         with self._lock:
             for sink in self._sinks:
-                write_encoded = (None if mcap_message is None
-                                 else getattr(sink, "write_encoded", None))  # fmt: skip
-                if write_encoded is not None:
-                    write_encoded(entity, frame, t_ns, mcap_message)
-                else:
-                    sink.write(entity, frame, t_ns, value)
-            if abs(t_ns - self._last_flush_ns) >= _FLUSH_NS:
-                for sink in self._sim_sinks:
-                    sink.flush()
-                self._last_flush_ns = t_ns
+                sink.write(entity, frame, t_ns, value)
+            self._flush_if_due(t_ns)
 
     def event(
         self,

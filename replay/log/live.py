@@ -89,7 +89,8 @@ def add_live_args(parser: argparse.ArgumentParser) -> None:
                         f"(default port {DEFAULT_FOXGLOVE_PORT}; no authentication)")
     g.add_argument("--wait-for-client", metavar="SECONDS", type=float, default=0.0,
                    help="with --serve-foxglove: wait up to SECONDS for a Foxglove client "
-                        "before the run starts (default 0: start at once)")
+                        "before the run starts, then for its subscription to each new "
+                        "channel, so it misses nothing (default 0: start at once)")
     g.add_argument("--host", default=DEFAULT_HOST,
                    help="address the Foxglove server listens on (default 127.0.0.1; anyone "
                         "who reaches a wider one sees the run: images, scene, no auth)")
@@ -218,6 +219,8 @@ DRAIN_MAX_S = 1.0
 :data:`DRAIN_QUIET_PER_LOAD_S` per runnable process per CPU (the load average: the SDK's
 writer thread, which moves its own queue into the socket, may wait that much longer for
 a core), polled every :data:`DRAIN_POLL_S`; at the latest after :data:`DRAIN_MAX_S`."""
+CHANNEL_WAIT_S = 1.0
+"""With ``--wait-for-client``, how long a new channel waits for the client's subscription."""
 BACKLOG_MESSAGES = 1 << 16
 """Messages buffered per Foxglove client (the SDK drops the oldest beyond it): a simulated
 second is ~2,000 messages sent at once."""
@@ -231,11 +234,13 @@ class _FoxgloveWriter:
         import foxglove
 
         self._wait_s = wait_for_client_s
+        self._waits_for_client = wait_for_client_s > 0
         self._any_subscription = threading.Event()
 
         self._foxglove = foxglove
         self._context = foxglove.Context()
         self._lock = threading.Lock()
+        self._subscription_seen = threading.Condition(self._lock)
         self._schemas: list[Any] = []
         self._channels: list[Any] = []
         self._static: dict[int, list[bytes]] = {}
@@ -263,12 +268,19 @@ class _FoxgloveWriter:
 
     def register_channel(self, topic: str, message_encoding: str, schema_id: int,
                          metadata: dict[str, str]) -> int:  # fmt: skip
-        """Advertise a channel to every client; returns its id."""
+        """Advertise a channel to every client; returns its id. With ``--wait-for-client``
+        and a client there, wait (at most :data:`CHANNEL_WAIT_S`) for it to subscribe to the
+        new channel too, so the client misses none of its messages."""
         channel = self._foxglove.Channel(topic, message_encoding=message_encoding,
                                          schema=self._schemas[schema_id - 1],
                                          metadata=dict(metadata),
                                          context=self._context)  # fmt: skip
         self._channels.append(channel)
+        if self._waits_for_client and self._any_subscription.is_set():
+            cid = int(channel.id())
+            with self._subscription_seen:
+                self._subscription_seen.wait_for(
+                    lambda: any(c == cid for _, c in self._subscriptions), CHANNEL_WAIT_S)
         return len(self._channels) - 1
 
     def add_message_fast(self, channel_id: int, t_ns: int, data: bytes, sequence: int) -> None:
@@ -313,6 +325,7 @@ class _FoxgloveWriter:
                 self._any_subscription.set()
                 self._subscribed.add(channel_id)
                 self._subscriptions.add((client_id, channel_id))
+                self._subscription_seen.notify_all()
             else:
                 self._subscriptions.discard((client_id, channel_id))
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import base64
 import functools
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -309,11 +310,19 @@ class McapSink:
         between physics steps ran ~2.5× slower than in a loop (cold caches)."""
         self._buffer(entity, t_ns, entity, value)
 
-    def write_encoded(self, entity: Entity, frame: int, t_ns: int, data: bytes) -> None:
-        """Buffer one message already encoded (``data``: a message of this entity's channel
-        read from another log of this schema, e.g. a row a branch carries over), written
-        as it is."""
-        self._buffer(entity, t_ns, None, data)
+    def write_encoded_rows(self, entity: Entity, times_ns: Sequence[int],
+                           messages: Sequence[bytes]) -> None:  # fmt: skip
+        """Buffer messages of one entity already encoded (``messages``, in row order, at
+        ``times_ns``: read from another log of this schema, e.g. the rows a branch carries
+        over), written as they are."""
+        channel = self._channels.get(entity.path)
+        if channel is None:
+            channel = self._channel(entity)
+        seq = self._sequence.get(channel, 0)
+        self._sequence[channel] = seq + len(messages)
+        self._pending[self._groups[channel]].extend(
+            (channel, int(t), seq + i, None, data)
+            for i, (t, data) in enumerate(zip(times_ns, messages, strict=True)))
 
     def _buffer(self, entity: Entity, t_ns: int, to_encode: Entity | None, value: object) -> None:
         """Queue one message of ``entity``'s channel at ``t_ns`` for the next flush

@@ -108,7 +108,7 @@ def _entities(channels: dict[int, McapChannel]) -> dict[int, Entity]:
 def read_mcap_messages(path: Path) -> tuple[Episode, dict[str, list[bytes]]]:
     """:func:`read_mcap` of a complete ``.mcap``, every entity (media too), and per entity
     its encoded messages in the order of the episode's rows (time, then logging order): the
-    bytes a log that carries rows over writes as they are (``RunLog.log_encoded``)."""
+    bytes a log that carries rows over writes as they are (``RunLog.log_encoded_rows``)."""
     summary = summary_start(path)
     if summary is None:  # truncated: read_mcap says so in one line
         return read_mcap(path, None, True, False), {}
