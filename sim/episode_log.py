@@ -190,7 +190,8 @@ class FrameLogger:
         """Log the safe region of a frame: interval and target every frame, the region's points
         when they change (the viewer keeps showing the latest)."""
         pts = region.points_m
-        if self._last_region is None or not np.array_equal(pts, self._last_region):
+        if self._last_region is None or not same_values(np.asarray(pts, np.float64),
+                                                        self._last_region):
             self._last_region = np.array(pts, dtype=np.float64)
             self.log.log(schema.SAFE_REGION_POINTS, pts, frame=frame)
         self.log.log(

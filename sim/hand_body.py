@@ -46,7 +46,12 @@ _BONE_B = np.array([b for _, b in HAND_SKELETON])
 def same_values(a: FloatArray, b: FloatArray) -> bool:
     """``np.array_equal(a, b, equal_nan=True)`` for float64 arrays of one shape, with a fast
     path for identical bytes (a held pose: the common case)."""
-    return a.tobytes() == b.tobytes() or bool(np.array_equal(a, b, equal_nan=True))
+    if a.tobytes() == b.tobytes():
+        return True
+    if a.shape != b.shape:
+        return False
+    differ = a != b  # NaN differs from everything, itself included
+    return not differ.any() or bool(np.isnan(a[differ]).all() and np.isnan(b[differ]).all())
 
 
 def bone_poses(keypoints_m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:

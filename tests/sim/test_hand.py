@@ -84,3 +84,19 @@ def test_palm_poses_of_a_track_are_each_frames_palm_pose() -> None:
         for a, b in zip(one, (centre[t], quat[t], half[t]), strict=True):
             assert a.tobytes() == b.tobytes(), t
     assert np.isnan(centre[7]).all() and np.isfinite(centre[8]).all()
+
+
+def test_same_values_is_array_equal_with_equal_nan() -> None:
+    """The re-pose check (``sim.hand_body.same_values``) answers as
+    ``np.array_equal(a, b, equal_nan=True)``: NaN where both have it, -0.0 as 0.0."""
+    from sim.hand_body import same_values
+
+    rng = np.random.default_rng(5)
+    base = rng.normal(size=(21, 3))
+    base[3] = np.nan
+    cases = [base.copy(), base + 1e-12, np.where(base == base, base, 0.0), -0.0 * base,
+             np.zeros((21, 3)), -np.zeros((21, 3)), base[:20]]  # fmt: skip
+    for a in cases:
+        for b in cases:
+            want = a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=True))
+            assert same_values(a, b) == want
