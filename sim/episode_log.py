@@ -353,11 +353,15 @@ def log_inputs(log: EpisodeLog, est: Estimates, config: dict[str, object],
     poses = np.concatenate([est.centroid_m, est.orientation_xyzw], axis=1)
     hands = [schema.entity(schema.SIM_INPUT_HAND_KEYPOINTS, side=s) for s in schema.SIDES]
     prefix = log.frame if isinstance(log, PrefixLog) and log.quiet else 0
+    live = log.run_log if isinstance(log, PrefixLog) else log
+
+    def out(frame: int) -> EpisodeLog:  # rows before K are counted, the others written
+        return log if frame < prefix else live
+
     for frame, changed in config_changes:
-        out = log if frame < prefix else (log.run_log if isinstance(log, PrefixLog) else log)
-        out.log(schema.SIM_INPUT_CONFIG_CHANGE, changed, frame=frame)
+        out(frame).log(schema.SIM_INPUT_CONFIG_CHANGE, changed, frame=frame)
     for frame in range(est.n_frames):
-        out = log if frame < prefix else (log.run_log if isinstance(log, PrefixLog) else log)
-        out.log(schema.SIM_INPUT_CONTAINER_POSE, poses[frame], frame=frame)
+        to = out(frame)
+        to.log(schema.SIM_INPUT_CONTAINER_POSE, poses[frame], frame=frame)
         for side, entity in enumerate(hands):
-            out.log(entity, est.hands_m[frame, side], frame=frame)
+            to.log(entity, est.hands_m[frame, side], frame=frame)
