@@ -160,16 +160,24 @@ class StageTimer:
 
     def __init__(self) -> None:
         from perception import lode as lode_mod
-        from perception import perceive, perceive_log
+        from perception import perceive_log
         from perception.filling.model import FillingClassifier
         from perception.mediapipe_hands import HandModels
 
+        try:
+            from perception.container_masks import ContainerMasker
+
+            masker: object = ContainerMasker
+        except ImportError:  # older code (--code DIR): the masker lived in perceive
+            from perception import perceive
+
+            masker = perceive._Masker
         self.targets = {
             "hands: palm model (incl. letterbox)": (HandModels, "palms"),
             "hands: landmark model (incl. crops; batched)": (
                 HandModels, "landmarks_batch" if hasattr(HandModels, "landmarks_batch")
                 else "landmarks"),  # (older code: one run per crop)
-            "container masks (segmenter, tracker, fine boxes)": (perceive._Masker, "step"),
+            "container masks (segmenter, tracker, fine boxes)": (masker, "step"),
             "filling CNN": (FillingClassifier, "predict"),
             "LoDE": (lode_mod, "estimate"),
             "logging per frame (video packets, masks, boxes)": (perceive_log._Logger, "frame"),

@@ -86,12 +86,19 @@ def _region(track_lowres: NDArray[np.bool_], scale: int, shape: tuple[int, int],
     return out
 
 
+def probability_mask(prob: NDArray[np.float32], track_lowres: NDArray[np.bool_], scale: int,
+                     shape: tuple[int, int], threshold: float = 0.4) -> NDArray[np.bool_]:
+    """Full-resolution (H, W) mask: a probability map ``prob`` (h, w) at 1/``scale``
+    upsampled bilinearly, above ``threshold``, inside the tracked mask dilated by one
+    low-res px."""
+    big = _upsampled(np.asarray(prob, np.float32), scale, shape)
+    return (big > threshold) & _region(track_lowres, scale, shape)
+
+
 def fine_mask(probs: NDArray[np.float32], track_lowres: NDArray[np.bool_], scale: int,
               shape: tuple[int, int], threshold: float = 0.4) -> NDArray[np.bool_]:
-    """Full-resolution (H, W) mask: container probability (``probs`` (3, h, w)) upsampled
-    bilinearly, above ``threshold``, inside the tracked mask dilated by one low-res px."""
-    big = _upsampled(np.asarray(probs[1], np.float32), scale, shape)
-    return (big > threshold) & _region(track_lowres, scale, shape)
+    """:func:`probability_mask` of the container probability (``probs`` (3, h, w))."""
+    return probability_mask(probs[1], track_lowres, scale, shape, threshold)
 
 
 def guided_filter(guide: NDArray[np.floating[Any]], src: NDArray[np.floating[Any]],

@@ -125,11 +125,11 @@ def test_hands_clear_of_box() -> None:
 
 def test_fine_box_is_the_box_of_the_full_frame_fine_mask() -> None:
     """``fine_box`` works on the mask's region only; it gives the box of the full-frame
-    upsampled mask (``_Masker.fine_masks``' computation), bit for bit, wherever the mask
+    upsampled mask (``ContainerMasker.fine_masks``' computation), bit for bit, wherever the mask
     is (inside, at the borders) and at odd frame sizes."""
     import cv2
 
-    from perception.perceive import fine_box
+    from perception.container_masks import fine_box
 
     rng = np.random.default_rng(4)
     kernel = np.ones((3, 3), np.uint8)
