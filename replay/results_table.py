@@ -175,13 +175,17 @@ def cache_path(results: Path, key: str) -> Path:
     return Path(results) / CACHE_DIR / f"{key}.json"
 
 
-def cache_key(run_log: Path, perception_log: Path | None, th: Any) -> dict[str, Any]:
+def cache_key(run_log: Path, perception_log: Path | None, th: Any,
+              perception_digest: str | None = None) -> dict[str, Any]:  # fmt: skip
     """What a run's findings depend on: the content digests of its two logs, the code
-    and the thresholds. A cached entry is used only when all of it is equal."""
+    and the thresholds (``perception_digest``: the perception log's, when known already).
+    A cached entry is used only when all of it is equal."""
+    if perception_log is not None and perception_digest is None:
+        perception_digest = file_digest(perception_log)
     return {"format": CACHE_FORMAT, "code": code_digest(), "thresholds": _thresholds_digest(th),
             "run_log": [run_log.name, file_digest(run_log)],
             "perception_log": (None if perception_log is None else
-                               [perception_log.name, file_digest(perception_log)])}  # fmt: skip
+                               [perception_log.name, perception_digest])}  # fmt: skip
 
 
 def _read_cache(path: Path, key: dict[str, Any]) -> list[tuple[str, int]] | None:
@@ -229,6 +233,12 @@ class _Recording:
         self._digest: str | None = None
         self._episode: Episode | None = None
         self._findings: dict[str, list[Finding]] = {}
+
+    def digest(self) -> str | None:
+        """SHA-256 of the perception log (hashed once for all the recording's runs)."""
+        if self.log is not None and self._digest is None:
+            self._digest = file_digest(self.log)
+        return self._digest
 
     def episode(self) -> Episode | None:
         if self.log is not None and self._episode is None:
@@ -289,7 +299,7 @@ def run_row(
     findings: list[tuple[str, int]] | None = None
     ckey: dict[str, Any] = {}
     if use_cache:
-        ckey = cache_key(log, rec.log, DEFAULT_THRESHOLDS)
+        ckey = cache_key(log, rec.log, DEFAULT_THRESHOLDS, rec.digest())
         findings = _read_cache(cache_path(results, key), ckey)
     if findings is None:
         from replay.diagnose import NOT_READ
