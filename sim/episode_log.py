@@ -157,10 +157,11 @@ class FrameLogger:
         self._last_region: FloatArray | None = None
 
     @property
-    def quiet(self) -> bool:
-        """True while a branch re-runs its prefix: measure only what the controller reads."""
+    def quiet_prefix(self) -> PrefixLog | None:
+        """The branch's :class:`PrefixLog` while it re-runs its prefix (measure only what the
+        controller reads, count the rest), else None."""
         log = self.log
-        return isinstance(log, PrefixLog) and log.quiet
+        return log if isinstance(log, PrefixLog) and log.quiet else None
 
     def phase(self, step: int, name: str) -> None:
         """Log a phase change (PHASE entity and a ``phase`` event)."""
@@ -180,11 +181,11 @@ class FrameLogger:
             self.log.log(_HAND_KP[side], hands_m[side], frame=frame)
             moved = True
         if moved:
-            log = self.log
-            if isinstance(log, PrefixLog) and log.quiet:
-                log.count(schema.SIM_PERSON, frame=frame)  # for the log alone
+            prefix = self.quiet_prefix
+            if prefix is not None:
+                prefix.count(schema.SIM_PERSON, frame=frame)  # for the log alone
             else:
-                log.log(schema.SIM_PERSON, body_boxes(hands_m), frame=frame)
+                self.log.log(schema.SIM_PERSON, body_boxes(hands_m), frame=frame)
 
     def region(self, frame: int, region: SafeRegion) -> None:
         """Log the safe region of a frame: interval and target every frame, the region's points
@@ -202,13 +203,13 @@ class FrameLogger:
 
     def _log_measured(self, entity: schema.Entity, measure: Callable[[], object],
                       step: int) -> None:  # fmt: skip
-        """Log ``measure()`` at ``step``; while :attr:`quiet` only count the row (the
+        """Log ``measure()`` at ``step``; while :attr:`quiet_prefix` only count the row (the
         measurement is for the log alone)."""
-        log = self.log
-        if isinstance(log, PrefixLog) and log.quiet:
-            log.count(entity, step=step)
+        prefix = self.quiet_prefix
+        if prefix is not None:
+            prefix.count(entity, step=step)
         else:
-            log.log(entity, measure(), step=step)
+            self.log.log(entity, measure(), step=step)
 
     def _forces(self) -> list[float]:
         """CONTACT_FORCES row; also keeps the per-link table/hand forces of the same query."""
@@ -233,13 +234,13 @@ class FrameLogger:
         return [by_body.get(sc.container, 0.0), hands[0], hands[1], table]
 
     def _log_forces(self, step: int) -> None:
-        log = self.log
-        if isinstance(log, PrefixLog) and log.quiet:  # the parent measured the same
-            row = np.asarray(log.parent_row(schema.CONTACT_FORCES), dtype=np.float64)
+        prefix = self.quiet_prefix
+        if prefix is not None:  # the parent measured the same
+            row = np.asarray(prefix.parent_row(schema.CONTACT_FORCES), dtype=np.float64)
             self.hand_force_now_n = float(row[1]) + float(row[2])
             self.table_force_now_n = float(row[3])
-            log.count(schema.CONTACT_FORCES, step=step)
-            log.count(schema.ROBOT_LINK_CONTACT_FORCES, step=step)
+            prefix.count(schema.CONTACT_FORCES, step=step)
+            prefix.count(schema.ROBOT_LINK_CONTACT_FORCES, step=step)
             return
         self.log.log(schema.CONTACT_FORCES, self._forces(), step=step)
         self.log.log(schema.ROBOT_LINK_CONTACT_FORCES, self.link_forces_now_n, step=step)
@@ -274,9 +275,9 @@ class FrameLogger:
                 schema.GRIPPER, lambda: [sc.gripper_width(), self.commanded_width_m, self.effort],
                 step,
             )  # fmt: skip
-        log = self.log
-        if isinstance(log, PrefixLog) and log.quiet:  # the parent measured the same
-            dist = [float(v) for v in np.asarray(log.parent_row(schema.HAND_DISTANCE))]
+        prefix = self.quiet_prefix
+        if prefix is not None:  # the parent measured the same
+            dist = [float(v) for v in np.asarray(prefix.parent_row(schema.HAND_DISTANCE))]
         else:
             dist = self.distances()
         self.hand_distance_now_m = dist[2]
