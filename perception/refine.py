@@ -18,7 +18,9 @@ probabilities:
   object has the background's colour: transparent glasses). Given the hands' 2D
   keypoints, their bones are seeded "probable background": the grip cue raises the
   network's container odds on the fingers, and the colour models then tell skin
-  from the container's colour where they differ;
+  from the container's colour where they differ; and the pixels on the hands whose
+  colour is the hand's own, not the container's (:func:`skin_pixels`), are seeded
+  *sure* background (an opaque container is never seen through a finger);
 - :func:`revolve_mask` — the container is a solid of revolution (LoDE assumes it
   too): the GrabCut mask, its parts along one axis, completed row by row to a
   silhouette symmetric about a fitted (possibly tilted) vertical axis, each row's
@@ -61,6 +63,14 @@ this (a track that runs up into the jug or the arm, not a container with a side 
 HAND_BONE_WIDTH = 0.2
 """Width of the hand bones given to the refinements (÷ wrist-to-middle-knuckle length:
 about a finger's, narrower than :mod:`perception.occlusion`'s generous occluder)."""
+
+SKIN_REGION_WIDTH = 0.3
+""":func:`skin_pixels` looks for the hand's colour on its bones drawn this wide (÷ palm
+length; :mod:`perception.occlusion`'s default, a finger and a margin)."""
+
+SKIN_SAMPLE_WIDTH = 0.15
+"""... and samples the hand's own colour on its bones drawn this wide (the finger's
+middle), where the network does not see the container."""
 
 
 def _upsampled(prob: NDArray[np.float32], scale: int, shape: tuple[int, int]
@@ -154,15 +164,18 @@ def grabcut_mask(frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
                  track_lowres: NDArray[np.bool_], scale: int, threshold: float = 0.4,
                  iterations: int = 3, max_side_px: int = 200, sure_fg: float = 0.85,
                  area_gate: float = 1.6, seed: int = 0,
-                 background_hint: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
+                 background_hint: NDArray[np.bool_] | None = None,
+                 sure_background: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
     """GrabCut in a window around the track initialised from the container probability
     (sure object > ``sure_fg`` inside the track, probable object > ``threshold``,
     probable background in the dilated track, sure background elsewhere in the window);
     the window is worked at most ``max_side_px`` on its longer side. ``background_hint``
     (full-resolution (H, W), e.g. the hands' bones): pixels seeded *probable* background
-    whatever the network says (GrabCut's colour models still decide them). Falls back to
-    :func:`fine_mask` when GrabCut's area differs from it (without the hinted pixels) by
-    more than ``area_gate``×.
+    whatever the network says (GrabCut's colour models still decide them);
+    ``sure_background`` (full-resolution (H, W), e.g. :func:`skin_pixels`): pixels seeded
+    *sure* background (hard constraints, and samples of the background's colour model).
+    Falls back to :func:`fine_mask` when GrabCut's area differs from it (without the
+    hinted and sure-background pixels) by more than ``area_gate``×.
     Deterministic (OpenCV's RNG is seeded with ``seed``)."""
     shape = (int(frame_bgr.shape[0]), int(frame_bgr.shape[1]))
     base = fine_mask(probs, track_lowres, scale, shape, threshold)
@@ -189,6 +202,10 @@ def grabcut_mask(frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
         hint = cv2.resize(np.asarray(background_hint[y0:y1, x0:x1], np.uint8), size,
                           interpolation=cv2.INTER_NEAREST) > 0
         gc[hint & reg] = cv2.GC_PR_BGD
+    if sure_background is not None:
+        sure_bg = cv2.resize(np.asarray(sure_background[y0:y1, x0:x1], np.uint8), size,
+                             interpolation=cv2.INTER_NEAREST) > 0
+        gc[sure_bg] = cv2.GC_BGD
     if not (gc == cv2.GC_FGD).any() and not (gc == cv2.GC_PR_FGD).any():
         return base
     if (gc == cv2.GC_BGD).sum() < 20:  # window is all track: no background model
@@ -207,6 +224,8 @@ def grabcut_mask(frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
     out = np.zeros(shape, bool)
     out[y0:y1, x0:x1] = full
     ref = base if background_hint is None else base & ~np.asarray(background_hint, bool)
+    if sure_background is not None:
+        ref = ref & ~np.asarray(sure_background, bool)
     ratio = (out.sum() + 1) / (ref.sum() + 1)
     if ratio > area_gate or ratio < 1 / area_gate:
         return base
@@ -372,6 +391,79 @@ def _hand_bones(hands_px: NDArray[np.float64] | None, shape: tuple[int, int]
     return hand_occlusion_mask(kp, shape, width_of_palm=HAND_BONE_WIDTH, hull=False)
 
 
+def _knn_distance(x: NDArray[np.float32], ref: NDArray[np.float32], k: int
+                  ) -> NDArray[np.float64]:
+    """Mean distance of each row of ``x`` (n, 3) to its ``k`` nearest rows of ``ref``."""
+    xf, rf = np.asarray(x, np.float32), np.asarray(ref, np.float32)
+    d = xf @ (-2 * rf.T)
+    d += (xf * xf).sum(axis=1)[:, None]
+    d += (rf * rf).sum(axis=1)[None, :]
+    k = min(k, len(ref))
+    d.partition(k - 1, axis=1)
+    near = np.maximum(d[:, :k], 0.0)
+    return np.asarray(np.sqrt(near).mean(axis=1), np.float64)
+
+
+def skin_pixels(frame_bgr: NDArray[np.uint8], container_prob: NDArray[np.float32],
+                hands_px: NDArray[np.float64] | None, low: float = 0.3, sure: float = 0.85,
+                region_width: float = SKIN_REGION_WIDTH,
+                sample_width: float = SKIN_SAMPLE_WIDTH, k: int = 5, n_samples: int = 400,
+                min_samples: int = 20, seed: int = 0) -> NDArray[np.bool_]:
+    """The pixels on the hands (H, W) that the network calls container but whose colour is
+    the hand's own: the fingers in front of a cup the grip cue painted as container.
+
+    ``container_prob``: the container probability at full resolution (H, W);
+    ``hands_px``: the view's 2D hand keypoints (n, 21, 2 or 3) px, NaN = missing. The
+    hand's colour is sampled (CIE Lab, at most ``n_samples`` pixels, drawn with
+    ``np.random.default_rng(seed)``) on its bones drawn ``sample_width`` palm lengths wide
+    where ``container_prob`` < ``low`` (the hand off the container: knuckles, the back of
+    the hand); the container's where ``container_prob`` > ``sure`` away from the hands. A
+    pixel on the bones drawn ``region_width`` wide with ``container_prob`` ≥ ``low`` is
+    returned when the mean Lab distance to its ``k`` nearest hand samples is below that to
+    its ``k`` nearest container samples: colour decides, not the keypoints, so a hidden
+    thumb the detector draws across the cup (its keypoints on the cup's red) is not taken.
+    Empty without hands or with fewer than ``min_samples`` samples of either colour.
+    Deterministic; pure."""
+    shape = (int(frame_bgr.shape[0]), int(frame_bgr.shape[1]))
+    out = np.zeros(shape, bool)
+    if hands_px is None:
+        return out
+    from perception.occlusion import hand_occlusion_mask
+
+    kp = np.asarray(hands_px, np.float64)
+    if kp.size == 0 or not np.isfinite(kp[..., :2]).any():
+        return out
+    prob = np.asarray(container_prob, np.float32)
+    region = hand_occlusion_mask(kp, shape, width_of_palm=region_width, hull=False)
+    on_hand = hand_occlusion_mask(kp, shape, width_of_palm=sample_width, hull=False)
+    near = cv2.dilate(region.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    rng = np.random.default_rng(seed)
+
+    def lab_of(idx: NDArray[np.intp]) -> NDArray[np.float32]:
+        if len(idx) == 0:
+            return np.zeros((0, 3), np.float32)
+        bgr = np.ascontiguousarray(frame_bgr.reshape(-1, 3)[idx].reshape(1, -1, 3))
+        return np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2LAB).reshape(-1, 3), np.float32)
+
+    def samples(m: NDArray[np.bool_]) -> NDArray[np.float32]:
+        idx = np.flatnonzero(m.ravel())
+        if len(idx) > n_samples:
+            idx = np.sort(rng.choice(idx, n_samples, replace=False))
+        return lab_of(idx)
+
+    hand = samples(on_hand & (prob < low))
+    cont = samples((prob > sure) & ~near)
+    cand = np.flatnonzero((region & (prob >= low)).ravel())
+    if len(hand) < min_samples or len(cont) < min_samples or len(cand) == 0:
+        return out
+    # the same colour gets the same answer: decide each distinct Lab triple once
+    colours, which = np.unique(lab_of(cand).astype(np.uint8), axis=0, return_inverse=True)
+    lab = np.asarray(colours, np.float32)
+    skin = _knn_distance(lab, hand, k) < _knn_distance(lab, cont, k)
+    out.ravel()[cand[skin[which.ravel()]]] = True
+    return out
+
+
 def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
            track_lowres: NDArray[np.bool_], scale: int, threshold: float = 0.4,
            hands_px: NDArray[np.float64] | None = None, opaque_prob: float | None = None
@@ -379,7 +471,8 @@ def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32]
     """The full-resolution container mask by ``method`` (one of :data:`REFINEMENTS`).
 
     ``hands_px``: the view's 2D hand keypoints (n, 21, 2 or 3) in full-resolution px
-    (NaN = missing), or None: ``grabcut`` seeds their bones probable background,
+    (NaN = missing), or None: ``grabcut`` seeds their bones probable background and their
+    :func:`skin_pixels` sure background,
     ``revolve`` (``grabcut`` ∪ probability > :data:`REVOLVE_KEEP`, :func:`trim_thin_ends`,
     :func:`revolve_mask`; the completion adds no pixel of jug probability > 0.5) treats
     them as hiding the container and keeps the bones out of the completed mask where
@@ -398,10 +491,19 @@ def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32]
     if method == "guided":
         return guided_mask(frame_bgr, probs, track_lowres, scale, threshold)
     if method in ("grabcut", "revolve"):
-        bones = _hand_bones(hands_px, (int(frame_bgr.shape[0]), int(frame_bgr.shape[1])))
+        shape = (int(frame_bgr.shape[0]), int(frame_bgr.shape[1]))
+        bones = _hand_bones(hands_px, shape)
+        if method == "grabcut":  # opaque: a skin-coloured pixel is a finger in front
+            skin = None if bones is None else skin_pixels(
+                frame_bgr, _upsampled(np.asarray(probs[1], np.float32), scale, shape),
+                hands_px)
+            return grabcut_mask(frame_bgr, probs, track_lowres, scale, threshold,
+                                background_hint=bones, sure_background=skin)
+        # revolve (clear glass): a finger *behind* the glass is seen through it and is the
+        # container's by the label protocol, so skin is not cut here
         cut = grabcut_mask(frame_bgr, probs, track_lowres, scale, threshold,
                            background_hint=bones)
-        if method == "grabcut" or not cut.any():
+        if not cut.any():
             return cut
         sure = fine_mask(probs, track_lowres, scale, cut.shape, REVOLVE_KEEP)
         src = trim_thin_ends(cut | sure)

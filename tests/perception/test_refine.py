@@ -6,7 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
+from perception.occlusion import hand_occlusion_mask
 from perception.refine import (
+    HAND_BONE_WIDTH,
     REFINEMENTS,
     axis_parts,
     fine_mask,
@@ -14,6 +16,7 @@ from perception.refine import (
     guided_filter,
     refine,
     revolve_mask,
+    skin_pixels,
     trim_thin_ends,
 )
 
@@ -137,6 +140,55 @@ def test_hand_bones_are_probable_background_for_grabcut() -> None:
     b = refine("revolve", img, probs, track, 4, hands_px=kp)
     assert _iou(a, visible) > _iou(plain, visible)
     assert np.array_equal(b, refine("revolve", img, probs, track, 4, hands_px=kp))
+
+
+def _held_cup() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                         np.ndarray]:
+    """The drawn cup held by a skin-coloured hand from the right: the back of the hand on
+    the wall, three fingers across the cup's right half that the network (with the grip
+    cue) calls container, and a thumb the detector draws across the cup's red (hidden
+    behind it); returns image, probabilities, track, keypoints (1, 21, 2), finger pixels
+    on the cup, true visible cup."""
+    img, truth, probs, track = _scene()
+    skin = (140, 170, 230)  # BGR
+    fingers = np.zeros(truth.shape, np.uint8)
+    for y in (60, 80, 100):
+        cv2.line(fingers, (118, y), (165, y), 1, 12)
+    img[fingers > 0] = skin
+    cv2.rectangle(img, (165, 55), (205, 105), skin, -1)  # the back of the hand, off the cup
+    small = cv2.resize(fingers.astype(np.float32), (60, 40), interpolation=cv2.INTER_AREA)
+    probs = probs.copy()
+    probs[1] = np.maximum(probs[1], np.minimum(1.0, 3 * small))
+    probs[0] = 1 - probs[1]
+    kp = np.full((1, 21, 2), np.nan)
+    kp[0, 0] = (200, 80)  # wrist; middle knuckle (165, 80): palm 35 px
+    for tip, y in zip((8, 12, 16), (60, 80, 100), strict=True):  # index, middle, ring
+        for k, x in enumerate(np.linspace(165, 118, 4)):
+            kp[0, tip - 3 + k] = (x, y)
+    for k, (x, y) in enumerate(((190, 100), (150, 110), (125, 105), (108, 95))):
+        kp[0, 1 + k] = (x, y)  # thumb: its last three joints on the cup's red
+    visible = truth & (fingers == 0)
+    return img, probs, track | (small > 0.05), kp, truth & (fingers > 0), visible
+
+
+def test_skin_pixels_are_the_fingers_in_front_not_the_hidden_thumb() -> None:
+    img, probs, track, kp, on_cup, visible = _held_cup()
+    prob = cv2.resize(probs[1], (240, 160), interpolation=cv2.INTER_LINEAR)
+    skin = skin_pixels(img, prob, kp)
+    assert (skin & on_cup).sum() > 0.8 * on_cup.sum()
+    assert not (skin & visible).any()  # the thumb's keypoints lie on red: colour decides
+    assert np.array_equal(skin, skin_pixels(img, prob, kp))
+    assert not skin_pixels(img, prob, None).any()
+    # the hand off the container is its colour sample: without it nothing is decided
+    no_back = img.copy()
+    no_back[55:106, 166:206] = img[0, 0]
+    assert not skin_pixels(no_back, np.where(prob < 0.3, 1.0, prob), kp).any()
+    # grabcut (the opaque path of ``auto``) seeds them sure background
+    bones = hand_occlusion_mask(kp, img.shape[:2], width_of_palm=HAND_BONE_WIDTH, hull=False)
+    hinted = grabcut_mask(img, probs, track, 4, background_hint=bones)  # the bones alone
+    a = refine("grabcut", img, probs, track, 4, hands_px=kp)
+    assert _iou(a, visible) > _iou(hinted, visible) + 0.2  # measured 0.91 against 0.51
+    assert not (a & skin).any()
 
 
 def test_auto_refinement_follows_the_opaque_probability() -> None:
