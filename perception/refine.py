@@ -165,13 +165,15 @@ def grabcut_mask(frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
                  iterations: int = 3, max_side_px: int = 200, sure_fg: float = 0.85,
                  area_gate: float = 1.6, seed: int = 0,
                  background_hint: NDArray[np.bool_] | None = None,
-                 sure_background: NDArray[np.bool_] | None = None) -> NDArray[np.bool_]:
+                 sure_background: NDArray[np.bool_] | None = None,
+                 grow_lowres: int = 2) -> NDArray[np.bool_]:
     """GrabCut in a window around the track initialised from the container probability
     (sure object > ``sure_fg`` inside the track, probable object > ``threshold``,
-    probable background in the dilated track, sure background elsewhere in the window);
-    the window is worked at most ``max_side_px`` on its longer side. ``background_hint``
-    (full-resolution (H, W), e.g. the hands' bones): pixels seeded *probable* background
-    whatever the network says (GrabCut's colour models still decide them);
+    probable background in the track dilated by ``grow_lowres`` low-res px, sure
+    background elsewhere in the window); the window is worked at most ``max_side_px`` on
+    its longer side. ``background_hint`` (full-resolution (H, W), e.g. the hands'
+    bones): pixels seeded *probable* background whatever the network says (GrabCut's
+    colour models still decide them);
     ``sure_background`` (full-resolution (H, W), e.g. :func:`skin_pixels`): pixels seeded
     *sure* background (hard constraints, and samples of the background's colour model).
     Falls back to :func:`fine_mask` when GrabCut's area differs from it (without the
@@ -179,7 +181,7 @@ def grabcut_mask(frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32],
     Deterministic (OpenCV's RNG is seeded with ``seed``)."""
     shape = (int(frame_bgr.shape[0]), int(frame_bgr.shape[1]))
     base = fine_mask(probs, track_lowres, scale, shape, threshold)
-    region = _region(track_lowres, scale, shape, grow=2)
+    region = _region(track_lowres, scale, shape, grow=grow_lowres)
     win = _window(region, 0.15, 3 * scale)
     if win is None or not base.any():
         return base
