@@ -1,0 +1,82 @@
+"""Single-view silhouette geometry of a solid of revolution (perception.single_view), on
+silhouettes rendered by perception.silhouette through a real pinhole camera."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from perception.silhouette import render_revolution_mask
+from perception.single_view import (
+    axis_tilt,
+    rim_arc_px,
+    silhouette_geometry,
+    solid_height_px,
+    upright,
+)
+from replay.calibration import from_extrinsics
+
+C1 = np.array([[0.0, 0.0435], [0.119, 0.049]])  # the red cup: 119 mm, 98 mm at the top
+BOTTLE = np.array([[0.0, 0.04], [0.20, 0.04], [0.25, 0.015], [0.30, 0.015]])
+
+
+def _view(profile: np.ndarray, elevation_deg: float, roll_deg: float = 0.0) -> np.ndarray:
+    """The profile's silhouette seen from 1 m at ``elevation_deg`` above the horizontal,
+    looking at its middle; ``roll_deg`` turns the camera about its optical axis."""
+    th, ro = math.radians(elevation_deg), math.radians(roll_deg)
+    r0 = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    rx = np.array([[1, 0, 0], [0, math.cos(th), -math.sin(th)], [0, math.sin(th), math.cos(th)]])
+    rz = np.array([[math.cos(ro), -math.sin(ro), 0], [math.sin(ro), math.cos(ro), 0], [0, 0, 1]])
+    rot = rz @ rx @ r0
+    mid = 0.5 * float(profile[-1, 0])
+    centre = np.array([0.0, -math.cos(th), mid + math.sin(th)])
+    k = np.array([[1500.0, 0, 640], [0, 1500, 360], [0, 0, 1]])
+    return render_revolution_mask(profile, np.zeros(3), from_extrinsics(k, rot, -rot @ centre))
+
+
+@pytest.mark.parametrize("elevation_deg", [0, 15, 30, 45])
+def test_the_rim_ellipse_gives_the_height_of_a_cup_seen_from_above(elevation_deg: float) -> None:
+    true_ratio = 0.119 / 0.098
+    g = silhouette_geometry(_view(C1, elevation_deg))
+    raw = g.height_px / g.width_px / true_ratio - 1
+    solid = g.solid_height_px / g.width_px / true_ratio - 1
+    assert abs(solid) < 0.05, (raw, solid)
+    if elevation_deg >= 30:  # the silhouette alone is > 15 % too tall there
+        assert raw > 0.15 and abs(solid) < abs(raw) / 3
+    assert g.sin_elevation == pytest.approx(math.sin(math.radians(elevation_deg)), abs=0.1)
+
+
+def test_a_bottle_has_no_rim_and_is_taken_as_a_side_view() -> None:
+    g = silhouette_geometry(_view(BOTTLE, 20))
+    assert g.sin_elevation == 0.0 and g.rim_arc_px == 0.0
+    assert g.solid_height_px == g.height_px
+
+
+def test_upright_undoes_the_tilt_of_a_held_cup() -> None:
+    m = _view(C1, 30, roll_deg=15)
+    assert abs(axis_tilt(m)) == pytest.approx(math.tan(math.radians(15)), abs=0.05)
+    turned, tilt = upright(m)
+    assert abs(axis_tilt(turned)) < 0.03 and tilt != 0.0
+    assert abs(int(turned.sum()) - int(m.sum())) < 0.03 * m.sum()
+    straight = silhouette_geometry(_view(C1, 30))
+    g = silhouette_geometry(m, turn_upright=True)
+    assert g.solid_height_px / g.width_px == pytest.approx(
+        straight.solid_height_px / straight.width_px, rel=0.04)
+    assert g.sin_elevation == pytest.approx(straight.sin_elevation, abs=0.08)
+    # not turned, the slanted rim's rows read as a much steeper view
+    assert silhouette_geometry(m).sin_elevation > straight.sin_elevation + 0.15
+
+
+def test_the_formulas_on_exact_numbers() -> None:
+    # orthographic: H 100, top 80, base 60 px at 30° -> H_sil = 100·cos + 70·sin
+    s = 0.5
+    h_sil = 100 * math.sqrt(1 - s * s) + 40 * s + 30 * s
+    assert solid_height_px(h_sil, 40 * s, 60.0, s) == pytest.approx(100.0)
+    assert solid_height_px(120.0, 0.0, 60.0, 0.0) == 120.0
+    # an ellipse's upper half, a = 50, b = 20: its chords' widths give b back
+    y = np.arange(0, 21, dtype=np.float64)
+    w = 100 * np.sqrt(np.clip(1 - ((20 - y) / 20) ** 2, 0, 1))
+    assert rim_arc_px(y, w) == pytest.approx(20.0, abs=1.0)
+    assert math.isnan(silhouette_geometry(np.zeros((5, 5), bool)).height_px)
