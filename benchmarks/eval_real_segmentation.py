@@ -61,12 +61,17 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             v = [abs(r[key]) for r in sel if np.isfinite(r[key])]
             return float(np.median(v)) if v else float("nan")
 
-        def within(sel: list[dict[str, Any]]) -> str:
-            ok = sum(abs(r["err_h_pct"]) <= 10 and abs(r["err_w_pct"]) <= 10 for r in sel
-                     if np.isfinite(r["err_h_pct"]))
+        def within(sel: list[dict[str, Any]], pre: str = "") -> str:
+            ok = sum(abs(r[f"{pre}err_h_pct"]) <= 10 and abs(r[f"{pre}err_w_pct"]) <= 10
+                     for r in sel if np.isfinite(r[f"{pre}err_h_pct"]))
             return f"{ok}/{len(sel)}"
 
+        def label_within(pre: str = "", dims: list[dict[str, Any]] = dims) -> str:
+            return f"{sum(r[f'{pre}allows'] for r in dims)}/{len(dims)}"
+
         opq = [r for r in dims if not r["transparent"]]
+        allowed = [r for r in dims if r["allows"]]
+        solid_allowed = [r for r in dims if r["solid_allows"]]
         out[m] = {
             "ccm_iou_opaque": mean_iou(False, False),
             "ccm_iou_transparent": mean_iou(False, True),
@@ -80,6 +85,17 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             "dim_within_10pct": within(dims),
             "dim_within_10pct_opaque": within(opq),
             "label_err_h_median_pct": med("label_err_h_pct", dims),
+            # where the single view allows it: the label's own silhouette within 10 %
+            "label_within_10pct": label_within(),
+            "dim_within_10pct_where_allowed": within(allowed),
+            "added_h_median_pct": med("added_h_pct", dims),
+            # the solid of revolution (upright, rim elevation): perception.single_view
+            "solid_within_10pct": within(dims, "solid_"),
+            "label_solid_within_10pct": label_within("solid_"),
+            "solid_within_10pct_where_allowed": within(solid_allowed, "solid_"),
+            "solid_err_h_median_pct": med("solid_err_h_pct", dims),
+            "label_solid_err_h_median_pct": med("label_solid_err_h_pct", dims),
+            "solid_added_h_median_pct": med("solid_added_h_pct", dims),
             "refine_cpu_ms_median_720p": float(np.median(
                 [r["refine_cpu_ms"] for r in rs if r["image"].startswith("frames/ccm_s")]
                 or [np.nan])),
@@ -122,8 +138,15 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
                   width, label=m)
         crops = [i for i in images if "err_h_pct" in by[i]]
         ax[1].bar(np.arange(len(crops)) + k * width,
-                  [by[i]["err_h_pct"] if np.isfinite(by[i]["err_h_pct"]) else 0 for i in crops],
-                  width, label=m)
+                  [by[i]["solid_err_h_pct"] if np.isfinite(by[i]["solid_err_h_pct"]) else 0
+                   for i in crops], width, label=m)
+    first = {r["image"]: r for r in rows if r["method"] == methods[0]}
+    dim_images = [i for i in images if "err_h_pct" in first[i]]
+    xs = np.arange(len(dim_images)) + 0.4 - width / 2
+    ax[1].plot(xs, [first[i]["label_err_h_pct"] for i in dim_images], "kx", ms=5,
+               label="label, silhouette ratio")
+    ax[1].plot(xs, [first[i]["label_solid_err_h_pct"] for i in dim_images], "ko", ms=4,
+               mfc="none", label="label, solid (rim elevation)")
     labels = [Path(i).stem.replace("object_", "obj").replace("ccm_", "") +
               ("*" if next(r for r in rows if r["image"] == i)["transparent"] else "")
               for i in images]
@@ -140,6 +163,9 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
                      [labels[images.index(i)] for i in crops], rotation=70, fontsize=7)
     ax[1].axhspan(-10, 10, color="g", alpha=0.1)
     ax[1].set_ylabel("height from known width, error %")
+    ax[1].set_title("bars: ours as a solid of revolution (upright, rim elevation); "
+                    "markers: the labels' own; green: ±10 %", fontsize=9)
+    ax[1].legend(fontsize=7, ncol=2)
     ax[1].set_ylim(-80, 80)
     fig.tight_layout()
     buf = io.BytesIO()

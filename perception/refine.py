@@ -472,17 +472,20 @@ def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32]
            ) -> NDArray[np.bool_]:
     """The full-resolution container mask by ``method`` (one of :data:`REFINEMENTS`).
 
+    ``grabcut``: :func:`grabcut_mask` without its thin end rows (:func:`trim_thin_ends`:
+    a jug's stream into the cup, a strap on top); ``revolve``: ``grabcut``'s mask (not
+    trimmed) ∪ probability > :data:`REVOLVE_KEEP`, :func:`trim_thin_ends`,
+    :func:`revolve_mask`; the completion adds no pixel of jug probability > 0.5.
     ``hands_px``: the view's 2D hand keypoints (n, 21, 2 or 3) in full-resolution px
-    (NaN = missing), or None: ``grabcut`` seeds their bones probable background and their
-    :func:`skin_pixels` sure background,
-    ``revolve`` (``grabcut`` ∪ probability > :data:`REVOLVE_KEEP`, :func:`trim_thin_ends`,
-    :func:`revolve_mask`; the completion adds no pixel of jug probability > 0.5) treats
-    them as hiding the container and keeps the bones out of the completed mask where
-    GrabCut had them out. ``auto``: ``grabcut`` for an opaque
-    container (``opaque_prob``, the filling classifier's probability of *unknown*, at
-    least :data:`AUTO_OPAQUE`: its colours are its own, and the completion would mirror
-    what sticks to it, a strap or the fingers), ``revolve`` otherwise (clear glass, whose
-    body the network misses) and when ``opaque_prob`` is None or NaN."""
+    (NaN = missing), or None: both seed their bones probable background in GrabCut;
+    ``grabcut`` also seeds their :func:`skin_pixels` sure background (an opaque container
+    is never seen through a finger); ``revolve`` treats them as hiding the container and
+    keeps the bones out of the completed mask where GrabCut had them out. ``auto``:
+    ``grabcut`` for an opaque container (``opaque_prob``, the filling classifier's
+    probability of *unknown*, at least :data:`AUTO_OPAQUE`: its colours are its own, and
+    the completion would mirror what sticks to it, a strap or the fingers), ``revolve``
+    otherwise (clear glass, whose body the network misses) and when ``opaque_prob`` is
+    None or NaN."""
     if method == "auto":
         opaque = opaque_prob is not None and bool(np.isfinite(opaque_prob)) \
             and opaque_prob >= AUTO_OPAQUE
@@ -499,8 +502,9 @@ def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32]
             skin = None if bones is None else skin_pixels(
                 frame_bgr, _upsampled(np.asarray(probs[1], np.float32), scale, shape),
                 hands_px)
-            return grabcut_mask(frame_bgr, probs, track_lowres, scale, threshold,
-                                background_hint=bones, sure_background=skin)
+            return trim_thin_ends(grabcut_mask(frame_bgr, probs, track_lowres, scale,
+                                               threshold, background_hint=bones,
+                                               sure_background=skin))
         # revolve (clear glass): a finger *behind* the glass is seen through it and is the
         # container's by the label protocol, so skin is not cut here
         cut = grabcut_mask(frame_bgr, probs, track_lowres, scale, threshold,

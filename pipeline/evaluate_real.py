@@ -12,12 +12,16 @@ full-resolution mask by one refinement of :mod:`perception.refine` — is scored
 - jug confusion: the predicted container covers more of the labelled jug than of
   the labelled container (the track is on the jug);
 - dimensions: a single photo has no calibration, so the metric size cannot be
-  measured; what can be is the *shape* of the silhouette. Assuming a camera at
-  about the container's height (silhouette height ≈ true height, widest row ≈
+  measured; what can be is the *shape* of the silhouette (:func:`dimension_scores`).
+  Assuming a camera at about the container's height (silhouette height ≈ true height, widest row ≈
   true max width), the height follows from the known width and the width from the
   known height: ``h_est = W_true · H_mask / W_mask`` (and the reverse). The same
   numbers from the *label* masks show what the assumption itself costs (the
-  top ellipse seen from above adds to the silhouette's height).
+  top ellipse seen from above adds to the silhouette's height); where they are within
+  10 % the single view *allows* the target. The second estimate (``solid_``) treats the
+  mask as a solid of revolution seen from above (:mod:`perception.single_view`): turned
+  upright, its rim's top arc gives the elevation, which converts the silhouette's
+  height into the solid's.
 
 Container crops are tight around the object, far bigger than the network's
 working size: each is placed in an edge-replicated 16:9 canvas (crop height = 65 %
@@ -127,6 +131,55 @@ def dims_from_ratio(mask: NDArray[np.bool_], height_mm: float, width_mm: float
     return width_mm * hp / wp, height_mm * wp / hp
 
 
+def dims_from_solid(mask: NDArray[np.bool_], height_mm: float, width_mm: float
+                    ) -> tuple[float, float, float]:
+    """As :func:`dims_from_ratio` with the silhouette turned upright and its height
+    corrected for the viewing elevation the rim's top arc shows
+    (:func:`perception.single_view.silhouette_geometry`): (height mm, width mm, sin of
+    the elevation; 0 when no rim is measured)."""
+    from perception.single_view import silhouette_geometry
+
+    g = silhouette_geometry(mask, turn_upright=True)
+    hp, wp = g.solid_height_px, g.width_px
+    if not (np.isfinite(hp) and hp > 0 and wp > 0):
+        return float("nan"), float("nan"), float("nan")
+    return width_mm * hp / wp, height_mm * wp / hp, g.sin_elevation
+
+
+WITHIN_PCT = 10.0
+"""The issue's dimension target: height and width within this many per cent."""
+
+
+def dimension_scores(pred: NDArray[np.bool_], label: NDArray[np.bool_],
+                     dims_mm: tuple[float, float]) -> dict[str, Any]:
+    """Height and width of the predicted and the label masks against the known
+    ``dims_mm`` (height, width), per cent: by the silhouette's ratio (``err_h_pct``,
+    ``label_err_h_pct``, ...) and by the solid of revolution (the same keys prefixed
+    ``solid_``: upright, rim elevation corrected, :func:`dims_from_solid`); whether the
+    single view allows the target (``allows`` / ``solid_allows``: the *label's* height and
+    width errors within :data:`WITHIN_PCT`) and what the predicted mask adds to the
+    label's error (``added_h_pct`` / ``solid_added_h_pct``: predicted height ÷ label
+    height − 1, per cent); ``solid_sin_elevation`` / ``label_solid_sin_elevation``."""
+    hh, ww = dims_mm
+    out: dict[str, Any] = {"true_h_mm": hh, "true_w_mm": ww}
+    for pre in ("", "solid_"):
+        if pre:
+            eh, ew, sin_pred = dims_from_solid(pred, hh, ww)
+            lh, lw, sin_label = dims_from_solid(label, hh, ww)
+            out.update({"solid_sin_elevation": sin_pred,
+                        "label_solid_sin_elevation": sin_label})
+        else:
+            (eh, ew), (lh, lw) = dims_from_ratio(pred, hh, ww), dims_from_ratio(label, hh, ww)
+        le_h, le_w = 100 * (lh - hh) / hh, 100 * (lw - ww) / ww
+        out.update({f"{pre}est_h_mm": eh, f"{pre}est_w_mm": ew,
+                    f"{pre}err_h_pct": 100 * (eh - hh) / hh,
+                    f"{pre}err_w_pct": 100 * (ew - ww) / ww,
+                    f"label_{pre}err_h_pct": le_h, f"label_{pre}err_w_pct": le_w,
+                    f"{pre}allows": bool(abs(le_h) <= WITHIN_PCT and abs(le_w) <= WITHIN_PCT),
+                    f"{pre}added_h_pct": 100 * (eh / lh - 1) if lh > 0 else float("nan")})
+    return out
+
+
 def opaque_probability(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
                        classifier: Any) -> float:
     """The filling classifier's probability of *unknown* (opaque) on the square crop
@@ -216,13 +269,7 @@ def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: 
             "refine_cpu_ms": cpu.get(m, float("nan")),
         }
         if dims_mm is not None:
-            hh, ww = dims_mm
-            eh, ew = dims_from_ratio(pred, hh, ww)
-            lh, lw = dims_from_ratio(cont, hh, ww)
-            row.update({"true_h_mm": hh, "true_w_mm": ww, "est_h_mm": eh, "est_w_mm": ew,
-                        "err_h_pct": 100 * (eh - hh) / hh, "err_w_pct": 100 * (ew - ww) / ww,
-                        "label_err_h_pct": 100 * (lh - hh) / hh,
-                        "label_err_w_pct": 100 * (lw - ww) / ww})
+            row.update(dimension_scores(pred, cont, dims_mm))
         rows.append(row)
     return rows, preds
 
