@@ -14,17 +14,24 @@ import numpy as np
 import pytest
 
 from perception.hand_models import models_present
-from pipeline.evaluate_real import crop_canvas, dims_from_ratio, evaluate_image, load_labels
+from pipeline.evaluate_real import (
+    crop_canvas,
+    dimension_scores,
+    dims_from_ratio,
+    evaluate_image,
+    load_labels,
+    read_dimensions,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 REAL = ROOT.parent / "shared" / "corsmal" / "real"
 LABELS = ROOT / "benchmarks" / "labels" / "real_segmentation.json"
 WEIGHTS = ROOT / "perception" / "models" / "segmentation_mixed.pt"
 """The segmenter trained on renders and domain-randomised renders (issue #11)."""
-OPAQUE_FLOOR = 0.65  # measured 0.76 (network alone) / 0.75 (with the grip cue)
-TRANSPARENT_FLOOR = 0.40  # measured 0.48 / 0.55
-HANDS_OPAQUE_FLOOR = 0.65
-HANDS_TRANSPARENT_FLOOR = 0.45
+OPAQUE_FLOOR = 0.70  # measured 0.76 (network alone) / 0.79 (with the grip cue), session 4
+TRANSPARENT_FLOOR = 0.40  # measured 0.48 / 0.56
+HANDS_OPAQUE_FLOOR = 0.72
+HANDS_TRANSPARENT_FLOOR = 0.50
 
 
 def test_labels_cover_every_real_image() -> None:
@@ -45,6 +52,27 @@ def test_silhouette_dimensions_from_a_known_side() -> None:
     assert h == pytest.approx(90.0) and w == pytest.approx(30.0)
     canvas, (x0, y0) = crop_canvas(np.zeros((130, 60, 3), np.uint8))
     assert canvas.shape[0] == 200 and canvas.shape[1] == 356 and (x0, y0) == (148, 35)
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/corsmal/real not present")
+def test_where_the_single_view_allows_the_dimension_target() -> None:
+    """On the hand-drawn label masks themselves: the silhouette's ratio is within 10 % of
+    the known height and width for about half the 25 images (the camera looks down on
+    the rims); as a solid of revolution (upright, the rim's top arc giving the elevation)
+    for nearly all of them (benchmarks/README.md, "Fourth round")."""
+    dims = read_dimensions(REAL / "containers" / "dimensions.csv")
+    ratio = solid = 0
+    for img in load_labels(LABELS):
+        d = (119.0, 98.0) if img.container == "C1" else (
+            dims.get(int(img.path.split("_")[1].split(".")[0])) if img.is_crop else None)
+        if d is None:
+            continue
+        cont = img.mask("container")
+        row = dimension_scores(cont, cont, d)
+        assert row["added_h_pct"] == pytest.approx(0.0)  # the label adds nothing to itself
+        ratio += row["allows"]
+        solid += row["solid_allows"]
+    assert ratio <= 14 and solid >= 20, (ratio, solid)  # measured 13 and 22 of 25
 
 
 def _ccm_ious(seg: object, hands: bool, method: str = "grabcut", classifier: object = None
@@ -103,7 +131,7 @@ def test_real_ccm_frames_with_the_grip_cue_floor() -> None:
 
 
 MIXED2 = ROOT / "perception" / "models" / "segmentation_mixed2.pt"
-AUTO_OPAQUE_FLOOR = 0.72  # measured 0.78 (benchmarks/README.md, "third round")
+AUTO_OPAQUE_FLOOR = 0.78  # measured 0.83 (benchmarks/README.md, "Fourth round")
 AUTO_TRANSPARENT_FLOOR = 0.60  # measured 0.65: the issue's target
 
 
