@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from sim.portable_linalg import matmul, norm, solve_spd
+from sim.portable_linalg import cholesky_rows, solve_cholesky_rows
 from sim.robot_model import TCP_OFFSET_M, UR5_DH, UR5_JOINT_LIMIT_RAD
 
 FloatArray = NDArray[np.float64]
@@ -48,19 +48,44 @@ def _const(d: float, a: float, alpha: float) -> FloatArray:
 _CONST = [_const(d, a, alpha) for d, a, alpha in UR5_DH]
 _TCP = np.eye(4)
 _TCP[2, 3] = TCP_OFFSET_M
+_CONST_ROWS = [c.tolist() for c in _CONST]
+_TCP_ROWS = _TCP.tolist()
+
+Rows = list[list[float]]
+"""A small matrix as rows of Python floats (the IK's working form)."""
+
+
+def _times(m: Rows, c: Rows) -> Rows:
+    """``m @ c`` of two 4×4 matrices in Python floats, each entry summed from 0.0 over
+    k = 0…3 in order: the rounding of :func:`sim.portable_linalg.matmul` (NumPy's short
+    reductions), bit for bit, at a third of its cost."""
+    (c00, c01, c02, c03), (c10, c11, c12, c13), (c20, c21, c22, c23), (c30, c31, c32, c33) = c
+    return [[0.0 + a0 * c00 + a1 * c10 + a2 * c20 + a3 * c30,
+             0.0 + a0 * c01 + a1 * c11 + a2 * c21 + a3 * c31,
+             0.0 + a0 * c02 + a1 * c12 + a2 * c22 + a3 * c32,
+             0.0 + a0 * c03 + a1 * c13 + a2 * c23 + a3 * c33]
+            for a0, a1, a2, a3 in m]  # fmt: skip
+
+
+def _frame_rows(q: list[float], base: Rows) -> list[Rows]:
+    """:func:`frames` as rows of Python floats."""
+    out = [base]
+    t = base
+    for qi, const in zip(q, _CONST_ROWS, strict=True):
+        c, s = math.cos(qi), math.sin(qi)
+        ns = -s  # t @ Rz(qi): only the first two columns change
+        t = _times([[0.0 + r[0] * c + r[1] * s, 0.0 + r[0] * ns + r[1] * c, r[2], r[3]]
+                    for r in t], const)  # fmt: skip
+        out.append(t)
+    out.append(_times(t, _TCP_ROWS))
+    return out
 
 
 def frames(q: FloatArray, base: FloatArray) -> list[FloatArray]:
     """World transforms of the DH frames 0 (base) … 6 (flange) and the TCP (8 matrices)."""
-    out = [base]
-    t = base
-    for qi, const in zip(q, _CONST, strict=True):
-        c, s = math.cos(float(qi)), math.sin(float(qi))
-        rz = matmul(t[:, :2], np.array([[c, -s], [s, c]]))  # t @ Rz(qi), first two columns
-        t = matmul(np.concatenate([rz, t[:, 2:]], axis=1), const)
-        out.append(t)
-    out.append(matmul(t, _TCP))
-    return out
+    rows = _frame_rows(np.asarray(q, dtype=np.float64).tolist(),
+                       np.asarray(base, dtype=np.float64).tolist())  # fmt: skip
+    return [np.array(f, dtype=np.float64) for f in rows]
 
 
 def fk(q: FloatArray, base: FloatArray) -> FloatArray:
@@ -70,35 +95,63 @@ def fk(q: FloatArray, base: FloatArray) -> FloatArray:
 
 def jacobian(q: FloatArray, base: FloatArray) -> FloatArray:
     """Geometric Jacobian (6, 6) of the TCP: rows linear (m/rad) then angular velocity."""
-    return _jacobian(frames(q, base))
+    fr = _frame_rows(np.asarray(q, dtype=np.float64).tolist(),
+                     np.asarray(base, dtype=np.float64).tolist())  # fmt: skip
+    return np.array(_jacobian_rows(fr), dtype=np.float64)
 
 
-def _jacobian(fr: list[FloatArray]) -> FloatArray:
-    """:func:`jacobian` from the :func:`frames` of the joint angles."""
-    p_tcp = fr[-1][:3, 3]
-    z = np.stack([f[:3, 2] for f in fr[:6]])
-    r = p_tcp - np.stack([f[:3, 3] for f in fr[:6]])
-    jac = np.empty((6, 6))
-    jac[0] = z[:, 1] * r[:, 2] - z[:, 2] * r[:, 1]
-    jac[1] = z[:, 2] * r[:, 0] - z[:, 0] * r[:, 2]
-    jac[2] = z[:, 0] * r[:, 1] - z[:, 1] * r[:, 0]
-    jac[3:] = z.T
-    return jac
+def _jacobian_rows(fr: list[Rows]) -> Rows:
+    """:func:`jacobian` (6 rows of 6) from the :func:`_frame_rows` of the joint angles."""
+    px, py, pz = fr[-1][0][3], fr[-1][1][3], fr[-1][2][3]
+    rows: Rows = [[], [], [], [], [], []]
+    for f in fr[:6]:
+        zx, zy, zz = f[0][2], f[1][2], f[2][2]
+        rx, ry, rz = px - f[0][3], py - f[1][3], pz - f[2][3]
+        for row, v in zip(rows, (zy * rz - zz * ry, zz * rx - zx * rz, zx * ry - zy * rx,
+                                 zx, zy, zz), strict=True):  # fmt: skip
+            row.append(v)
+    return rows
+
+
+def _sum(terms: list[float]) -> float:
+    """Σ from 0.0 in index order (NumPy's rounding of a short row, see portable_linalg)."""
+    acc = 0.0
+    for v in terms:
+        acc += v
+    return acc
+
+
+def _norm(v: list[float]) -> float:
+    return math.sqrt(_sum([x * x for x in v]))
 
 
 def _rot_error(r_target: FloatArray, r: FloatArray) -> FloatArray:
     """Axis-angle vector (3,) rotating ``r`` onto ``r_target`` (world frame)."""
-    e = matmul(r_target, r.T)
-    angle = math.acos(max(-1.0, min(1.0, (float(np.trace(e)) - 1.0) / 2.0)))
+    return np.array(_rot_error_rows(np.asarray(r_target, np.float64).tolist(),
+                                    np.asarray(r, np.float64).tolist()))  # fmt: skip
+
+
+def _rot_error_rows(r_target: Rows, r: Rows) -> list[float]:
+    """:func:`_rot_error` in Python floats (``r`` may be a 4×4 transform's rows)."""
+    e = [[_sum([r_target[i][k] * r[j][k] for k in range(3)]) for j in range(3)]
+         for i in range(3)]  # fmt: skip
+    angle = math.acos(max(-1.0, min(1.0, (_sum([e[0][0], e[1][1], e[2][2]]) - 1.0) / 2.0)))
     if angle < 1e-9:
-        return np.zeros(3)
-    axis = np.array([e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1]])
-    n = norm(axis)
+        return [0.0, 0.0, 0.0]
+    axis = [e[2][1] - e[1][2], e[0][2] - e[2][0], e[1][0] - e[0][1]]
+    n = _norm(axis)
     if n < 1e-9:  # 180°: any perpendicular axis
-        w, v = np.linalg.eigh(e + e.T)
-        axis = v[:, int(np.argmax(w))]
-        return axis * angle
-    return axis / n * angle
+        m = np.array(e)
+        w, v = np.linalg.eigh(m + m.T)
+        return [float(x) * angle for x in v[:, int(np.argmax(w))]]
+    return [a / n * angle for a in axis]
+
+
+def _times_vector(m: Rows, v: list[float], transpose: bool = False) -> list[float]:
+    """``m @ v`` (or ``mᵀ @ v``) in Python floats, summed as :func:`_sum`."""
+    if transpose:
+        return [_sum([m[k][i] * v[k] for k in range(len(v))]) for i in range(len(m[0]))]
+    return [_sum([a * b for a, b in zip(row, v, strict=True)]) for row in m]
 
 
 def ik(
@@ -108,27 +161,41 @@ def ik(
 ) -> tuple[FloatArray, float]:  # fmt: skip
     """Damped-least-squares IK from ``q0``: joint angles (6,) rad within ±2π putting the TCP at
     ``position_m`` with ``rotation`` (3×3), and the remaining position error (m). With ``rest``
-    the redundancy left by the damping is used to stay near that posture (elbow up)."""
-    q = np.asarray(q0, dtype=np.float64).copy()
-    target = np.asarray(position_m, dtype=np.float64)
+    the redundancy left by the damping is used to stay near that posture (elbow up).
+
+    Worked in Python floats with NumPy's order of every sum (the 6×6 arrays cost more in
+    NumPy calls than in arithmetic); the result is the array form's to the last bit."""
+    q = np.asarray(q0, dtype=np.float64).tolist()
+    target = np.asarray(position_m, dtype=np.float64).tolist()
+    rot = np.asarray(rotation, dtype=np.float64).tolist()
+    base_rows = np.asarray(base, dtype=np.float64).tolist()
+    rest_q = None if rest is None else np.asarray(rest, dtype=np.float64).tolist()
+    lim = UR5_JOINT_LIMIT_RAD
+    d2 = damping**2
     err_pos = math.inf
     for it in range(iterations):
-        fr = frames(q, base)  # the TCP pose and the Jacobian from one pass down the chain
+        fr = _frame_rows(q, base_rows)  # the TCP pose and the Jacobian from one pass down the chain
         t = fr[-1]
-        e = np.concatenate([target - t[:3, 3], 0.5 * _rot_error(rotation, t[:3, :3])])
-        err_pos = norm(e[:3])
-        if err_pos < tol_m and norm(e[3:]) < 10 * tol_m:
-            return q, err_pos  # the TCP error of these very angles
-        jac = _jacobian(fr)
-        # dq = Jᵀ (J Jᵀ + λ²I)⁻¹ e, solved without BLAS (see sim.portable_linalg)
-        gram = matmul(jac, jac.T) + damping**2 * np.eye(6)
-        dq = matmul(jac.T, solve_spd(gram, e))
-        if rest is not None and it == 0:  # pull towards the rest posture in the null space
-            v = rest_gain * (np.asarray(rest) - q)
-            dq += v - matmul(jac.T, solve_spd(gram, matmul(jac, v)))
-        n = float(np.max(np.abs(dq)))
+        e = [target[i] - t[i][3] for i in range(3)]
+        e += [0.5 * v for v in _rot_error_rows(rot, t)]
+        err_pos = _norm(e[:3])
+        if err_pos < tol_m and _norm(e[3:]) < 10 * tol_m:
+            return np.array(q), err_pos  # the TCP error of these very angles
+        jac = _jacobian_rows(fr)
+        # dq = Jᵀ (J Jᵀ + λ²I)⁻¹ e, by Cholesky (see sim.portable_linalg)
+        gram = [[_sum([a * b for a, b in zip(ji, jj, strict=True)]) + (d2 if i == j else 0.0)
+                 for j, jj in enumerate(jac)] for i, ji in enumerate(jac)]  # fmt: skip
+        lower = cholesky_rows(gram)
+        dq = _times_vector(jac, solve_cholesky_rows(lower, e), transpose=True)
+        if rest_q is not None and it == 0:  # pull towards the rest posture in the null space
+            v = [rest_gain * (r - x) for r, x in zip(rest_q, q, strict=True)]
+            w = _times_vector(jac, solve_cholesky_rows(lower, _times_vector(jac, v)),
+                              transpose=True)  # fmt: skip
+            dq = [d + (a - b) for d, a, b in zip(dq, v, w, strict=True)]
+        n = max(abs(d) for d in dq)
         if n > max_step_rad:
-            dq *= max_step_rad / n
-        q = np.clip(q + dq, -UR5_JOINT_LIMIT_RAD, UR5_JOINT_LIMIT_RAD)
-    t = fk(q, base)
-    return q, norm(target - t[:3, 3])
+            scale = max_step_rad / n
+            dq = [d * scale for d in dq]
+        q = [min(max(x + d, -lim), lim) for x, d in zip(q, dq, strict=True)]
+    t = _frame_rows(q, base_rows)[-1]
+    return np.array(q), _norm([target[i] - t[i][3] for i in range(3)])

@@ -64,9 +64,21 @@ def solve_spd(a: FloatArray, b: FloatArray) -> FloatArray:
     over its terms in index order, which is how NumPy sums the short (< 8) rows of the
     array form of this solver, so the result is the same to the last bit, and fast for the
     IK's 6×6 systems."""
-    a = np.asarray(a, dtype=np.float64)
-    n = a.shape[0]
-    rows = a.tolist()
+    rhs = np.array(b, dtype=np.float64)
+    n = rhs.shape[0] if rhs.ndim else 0
+    lower = cholesky_rows(np.asarray(a, dtype=np.float64).tolist())
+    y = rhs.reshape(n, -1).tolist()
+    for c in range(len(y[0]) if n else 0):
+        col = solve_cholesky_rows(lower, [row[c] for row in y])
+        for row, v in zip(y, col, strict=True):
+            row[c] = v
+    return np.array(y, dtype=np.float64).reshape(rhs.shape)
+
+
+def cholesky_rows(rows: list[list[float]]) -> list[list[float]]:
+    """Lower Cholesky factor (rows of Python floats) of a symmetric positive-definite matrix
+    given as rows; LinAlgError when it is not positive definite. Sums as :func:`solve_spd`."""
+    n = len(rows)
     lower = [[0.0] * n for _ in range(n)]
     for j in range(n):
         lj = lower[j]
@@ -84,21 +96,23 @@ def solve_spd(a: FloatArray, b: FloatArray) -> FloatArray:
             for k in range(j):
                 acc += li[k] * lj[k]
             li[j] = (rows[i][j] - acc) / ljj
-    rhs = np.array(b, dtype=np.float64)
-    y = rhs.reshape(n, -1).tolist()
-    m = len(y[0]) if n else 0
+    return lower
+
+
+def solve_cholesky_rows(lower: list[list[float]], b: list[float]) -> list[float]:
+    """``x`` with ``L Lᵀ x = b`` for the factor of :func:`cholesky_rows` and a vector ``b``
+    (Python floats in and out; sums as :func:`solve_spd`)."""
+    n = len(lower)
+    y = list(b)
     for i in range(n):  # forward: L y = b
-        li, yi = lower[i], y[i]
-        for c in range(m):
-            acc = 0.0
-            for k in range(i):
-                acc += li[k] * y[k][c]
-            yi[c] = (yi[c] - acc) / li[i]
+        li = lower[i]
+        acc = 0.0
+        for k in range(i):
+            acc += li[k] * y[k]
+        y[i] = (y[i] - acc) / li[i]
     for i in reversed(range(n)):  # backward: Lᵀ x = y
-        yi, lii = y[i], lower[i][i]
-        for c in range(m):
-            acc = 0.0
-            for k in range(i + 1, n):
-                acc += lower[k][i] * y[k][c]
-            yi[c] = (yi[c] - acc) / lii
-    return np.array(y, dtype=np.float64).reshape(rhs.shape)
+        acc = 0.0
+        for k in range(i + 1, n):
+            acc += lower[k][i] * y[k]
+        y[i] = (y[i] - acc) / lower[i][i]
+    return y
