@@ -36,6 +36,13 @@ HAND_WIDTH_M = 0.020  # w_h
 MARGIN_M = 0.5 * (GRIPPER_WIDTH_M + HAND_WIDTH_M)  # r = 2.1 cm
 
 
+def finite_rows(a: FloatArray) -> FloatArray:
+    """The rows of ``a`` (N, D) without a NaN or inf (``a`` itself when all are finite: the
+    per-frame case, and a whole-array test is ~10x cheaper than a per-row one)."""
+    finite = np.isfinite(a)
+    return a if finite.all() else a[finite.all(axis=1)]
+
+
 @dataclasses.dataclass(frozen=True)
 class SafeRegion:
     """Result of :func:`safe_grasp_region`.
@@ -89,7 +96,7 @@ def safe_grasp_region(
     q = np.asarray(shape_points_m, dtype=np.float64).reshape(-1, 3)
     nan3 = np.full(3, np.nan)
     none = SafeRegion(np.nan, np.nan, 0, nan3, np.zeros((0, 3)), np.full(2, np.nan), ())
-    q = q[np.all(np.isfinite(q), axis=1)]
+    q = finite_rows(q)
     if q.shape[0] == 0 or not np.all(np.isfinite(t)) or not np.isfinite(width_m):
         return none
     z_lo = t[2] + float(q[:, 2].min()) + gripper_width_m / 2
@@ -98,7 +105,7 @@ def safe_grasp_region(
         return none
     keypoints = [np.asarray(h, dtype=np.float64).reshape(-1, 3) for h in hands_m]
     h = np.concatenate(keypoints) if keypoints else np.zeros((0, 3))
-    h = h[np.all(np.isfinite(h), axis=1)]
+    h = finite_rows(h)
     in_way = (h[:, 1] > t[1] - width_m / 2) & (np.abs(h[:, 0] - t[0]) < width_m)
     zbar = h[in_way, 2]
     if zbar.size == 0:
