@@ -171,17 +171,18 @@ class HandBody:
 
     @property
     def bone_reach_m(self) -> FloatArray | None:
-        """Per bone, an upper bound of the distance from the palm box to any point of the bone
-        (for pruning closest-point queries); None without a palm. Computed when asked for
-        (a branch's prefix re-poses the hands without asking)."""
+        """Per bone, an upper bound of the distance from the palm box's centre to any point
+        of the bone, plus 1 cm (for pruning closest-point queries: the robot is at least the
+        palm's distance minus this from the bone, the centre being a point of the palm);
+        None without a palm. Computed when asked for (a branch's prefix re-poses the hands
+        without asking)."""
         if self._reach_from is not None:
-            mid, (centre, _, half) = self._reach_from
+            mid, (centre, _, _) = self._reach_from
             self._reach_from = None
             self._reach = None
             if np.all(np.isfinite(centre)):
                 half_len = 0.5 * self.bone_lengths_m + BONE_RADIUS_M + 0.01
-                reach = (np.linalg.norm(mid - centre, axis=1) + half_len
-                         + float(np.linalg.norm(half)))  # fmt: skip
+                reach = np.linalg.norm(mid - centre, axis=1) + half_len
                 self._reach = np.where(np.isfinite(reach), reach, np.inf)
         return self._reach
 

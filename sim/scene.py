@@ -183,19 +183,25 @@ class Scene:
     def hand_distance(self, hand: HandBody) -> float:
         """Closest robot–hand distance, clamped at 0 and at ``CLOSEST_QUERY_M``, m.
 
-        Exact: the palm is queried first; a bone is searched only when the triangle
-        inequality (palm distance − the bone's reach from the palm) allows it to be closer
-        than the best so far, and then only within that distance.
+        Exact: the palm is queried first, then the bones from the one reaching farthest from
+        the palm; once the triangle inequality (palm distance − a bone's reach from the
+        palm) says no bone left can be closer than the best so far, the search stops, and
+        each bone is searched only within that best distance.
         """
         best = CLOSEST_QUERY_M
         for c in p.getClosestPoints(self.robot, hand.palm_id, best, physicsClientId=self.client):
             best = min(best, c[8])
         d_palm = best
         reach = hand.bone_reach_m
-        for i, b in enumerate(hand.bone_ids):
+        if reach is None:
+            order: list[int] = list(range(len(hand.bone_ids)))
+        else:
+            order = np.argsort(-reach, kind="stable").tolist()
+        for i in order:
             if reach is not None and d_palm - reach[i] >= best:
-                continue
-            for c in p.getClosestPoints(self.robot, b, best, physicsClientId=self.client):
+                break  # the bones after it reach less far: none can be closer
+            for c in p.getClosestPoints(self.robot, hand.bone_ids[i], best,
+                                        physicsClientId=self.client):  # fmt: skip
                 best = min(best, c[8])
         return max(best, 0.0)
 
