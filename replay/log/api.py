@@ -69,9 +69,17 @@ class _Sink(Protocol):
 
 
 def _close_sinks(sinks: list[_Sink]) -> None:
-    """Close every sink, then re-raise the first error."""
+    """Close every sink, then re-raise the first error. Sinks that wait for live clients
+    at the end (``lingers``) are told first (``begin_close``) and closed last, so the
+    clients take in the run's last messages while the files are finished."""
     errors: list[BaseException] = []
-    for sink in sinks:
+    lingering = [k for k in sinks if getattr(k, "lingers", False)]
+    for sink in lingering:
+        try:
+            sink.begin_close()  # type: ignore[attr-defined]
+        except Exception as exc:  # noqa: BLE001 - re-raised below after closing all
+            errors.append(exc)
+    for sink in [k for k in sinks if k not in lingering] + lingering:
         try:
             sink.close()
         except Exception as exc:  # noqa: BLE001 - re-raised below after closing all

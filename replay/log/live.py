@@ -25,8 +25,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import fcntl
 import os
+import socket
 import sys
+import termios
 import threading
 import time
 from pathlib import Path
@@ -246,6 +249,8 @@ class _FoxgloveWriter:
         self._static: dict[int, list[bytes]] = {}
         self._subscribed: set[int] = set()  # SDK channel ids a client subscribed to since
         self._subscriptions: set[tuple[int, int]] = set()  # (client id, SDK channel id)
+        self._closing = False
+        self._drainer: threading.Thread | None = None
         try:
             self.server = foxglove.start_server(
                 name="handover-replay", host=host, port=port, context=self._context,
@@ -307,12 +312,27 @@ class _FoxgloveWriter:
                 for data in self._static.get(index, ()):
                     channel.log(data, log_time=0)
 
-    def finish(self) -> None:
-        """Let subscribed clients receive what is queued, close every channel, stop the server."""
+    lingers = True  # closing waits for the clients (RunLog closes this sink last)
+
+    def begin_close(self) -> None:
+        """No more messages: start waiting, in the background, for subscribed clients to
+        receive what is queued (:func:`drain`; the SDK drops a client's queue when the
+        server stops), so the files close meanwhile."""
+        if self._closing:
+            return
+        self._closing = True
         with self._lock:
             clients = bool(self._subscriptions)
-        if clients:  # the SDK drops a client's queue when the server stops
-            drain(self.port)
+        if clients:
+            self._drainer = threading.Thread(target=drain, args=(self.port,), daemon=True,
+                                             name="foxglove-drain")  # fmt: skip
+            self._drainer.start()
+
+    def finish(self) -> None:
+        """Let subscribed clients receive what is queued, close every channel, stop the server."""
+        self.begin_close()
+        if self._drainer is not None:
+            self._drainer.join()
         for channel in self._channels:
             channel.close()
         self.server.stop()
@@ -330,10 +350,78 @@ class _FoxgloveWriter:
                 self._subscriptions.discard((client_id, channel_id))
 
 
-def unsent_bytes(port: int) -> int | None:
-    """Bytes the kernel holds unacknowledged on the established TCP connections of local
-    ``port`` (``/proc/net/tcp`` and ``tcp6``: their ``tx_queue``); None where those files
-    cannot be read."""
+class SendQueues:
+    """The kernel's send queues of the established TCP connections on local ``port``: bytes
+    written to a connection that its peer has not acknowledged (taken in) yet.
+
+    The Foxglove server runs in this process, so its connections are this process's file
+    descriptors: each is asked with one ``ioctl`` (``TIOCOUTQ``, microseconds). Connections
+    of another process (or where ``/proc/self/fd`` cannot be listed) are read from
+    ``/proc/net/tcp`` and ``tcp6`` (their ``tx_queue``), which takes milliseconds of CPU a
+    read on some kernels. Use as a context manager (it holds duplicates of the descriptors).
+    """
+
+    def __init__(self, port: int) -> None:
+        self.port = int(port)
+        self._own: list[socket.socket] = _own_connections(self.port)
+
+    def unsent(self) -> int | None:
+        """Bytes queued and unacknowledged on the connections; None where that cannot be read."""
+        if self._own:
+            total = 0
+            for conn in self._own:
+                try:
+                    buf = fcntl.ioctl(conn.fileno(), termios.TIOCOUTQ, b"\0\0\0\0")
+                except OSError:
+                    continue  # closed by its peer meanwhile: nothing left to send it
+                total += int.from_bytes(buf, sys.byteorder, signed=True)
+            return total
+        return _proc_tx_queue(self.port)
+
+    def close(self) -> None:
+        """Close the duplicated descriptors (the server's own stay open)."""
+        for conn in self._own:
+            conn.close()
+        self._own = []
+
+    def __enter__(self) -> SendQueues:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _own_connections(port: int) -> list[socket.socket]:
+    """Duplicates of this process's connected TCP sockets whose local port is ``port``."""
+    out: list[socket.socket] = []
+    seen: set[str] = set()  # socket inodes (a duplicate made here may reuse a listed number)
+    try:
+        fds = os.listdir("/proc/self/fd")
+    except OSError:
+        return out
+    for name in fds:
+        try:
+            link = os.readlink(f"/proc/self/fd/{name}")
+            if not link.startswith("socket:") or link in seen:
+                continue
+            seen.add(link)
+            conn = socket.socket(fileno=os.dup(int(name)))
+        except (OSError, ValueError):
+            continue  # gone meanwhile, or not a socket Python knows
+        try:
+            if (conn.type == socket.SOCK_STREAM and conn.family in (socket.AF_INET, socket.AF_INET6)
+                    and conn.getsockname()[1] == port and conn.getpeername()):
+                out.append(conn)
+                continue
+        except OSError:
+            pass  # not connected (the listening socket)
+        conn.close()
+    return out
+
+
+def _proc_tx_queue(port: int) -> int | None:
+    """Σ ``tx_queue`` of the established connections of local ``port`` in ``/proc/net/tcp``
+    and ``tcp6``; None where those files cannot be read."""
     total, seen = 0, False
     for name in ("/proc/net/tcp", "/proc/net/tcp6"):
         try:
@@ -348,6 +436,13 @@ def unsent_bytes(port: int) -> int | None:
     return total if seen else None
 
 
+def unsent_bytes(port: int) -> int | None:
+    """Bytes the kernel holds unacknowledged on the established TCP connections of local
+    ``port`` (:class:`SendQueues`); None where they cannot be read."""
+    with SendQueues(port) as queues:
+        return queues.unsent()
+
+
 def drain(port: int) -> None:
     """Wait until the clients of the server on ``port`` have been sent what is queued (see
     :data:`DRAIN_QUIET_S`); :data:`LINGER_S` where the queues cannot be read."""
@@ -358,18 +453,19 @@ def drain(port: int) -> None:
         per_cpu = 1.0
     needed = DRAIN_QUIET_S + DRAIN_QUIET_PER_LOAD_S * per_cpu
     empty_since: float | None = None
-    while (now := time.monotonic()) - start < DRAIN_MAX_S:
-        queued = unsent_bytes(port)
-        if queued is None:
-            time.sleep(LINGER_S)
-            return
-        if queued:
-            empty_since = None
-        elif empty_since is None:
-            empty_since = now
-        elif now - empty_since >= needed:
-            return
-        time.sleep(DRAIN_POLL_S)
+    with SendQueues(port) as queues:
+        while (now := time.monotonic()) - start < DRAIN_MAX_S:
+            queued = queues.unsent()
+            if queued is None:
+                time.sleep(LINGER_S)
+                return
+            if queued:
+                empty_since = None
+            elif empty_since is None:
+                empty_since = now
+            elif now - empty_since >= needed:
+                return
+            time.sleep(DRAIN_POLL_S)
 
 
 class _Listener(_ServerListener):

@@ -347,6 +347,20 @@ class McapSink:
                 group.clear()
                 self._writer.end_chunk(COMPRESSION_OF_GROUP[index])
 
+    @property
+    def lingers(self) -> bool:
+        """True when closing waits for live clients to receive what is queued (a Foxglove
+        server behind the writer): the log closes such a sink last."""
+        return bool(getattr(self._writer, "lingers", False))
+
+    def begin_close(self) -> None:
+        """Write what is buffered, and let a live writer start handing its clients the rest
+        while the other sinks close (:meth:`close` then waits for it)."""
+        self.flush()
+        begin = getattr(self._writer, "begin_close", None)
+        if begin is not None:
+            begin()
+
     def close(self) -> None:
         """Write the summary and footer and close the file (closed even if writing fails)."""
         try:
@@ -492,6 +506,19 @@ class _Tee:
         """End the chunk in both."""
         self._first.end_chunk(compression)
         self._second.end_chunk(compression)
+
+    @property
+    def lingers(self) -> bool:
+        """True when either writer lingers (:attr:`McapSink.lingers`)."""
+        return bool(getattr(self._first, "lingers", False) or getattr(self._second, "lingers",
+                                                                       False))  # fmt: skip
+
+    def begin_close(self) -> None:
+        """:meth:`McapSink.begin_close` of both writers that have it."""
+        for writer in (self._first, self._second):
+            begin = getattr(writer, "begin_close", None)
+            if begin is not None:
+                begin()
 
     def finish(self) -> None:
         """Finish the first (the file's footer), then the second, even if the first fails."""

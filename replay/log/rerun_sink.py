@@ -17,6 +17,7 @@ VIDEO entities take their codec with ``log.log_static(video_entity, "av1")``
 from __future__ import annotations
 
 import sys
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -62,6 +63,8 @@ class RerunSink:
         self.path = path
         self._rec = rr.RecordingStream(RRD_APP_ID, recording_id=recording_id, send_properties=False)
         self._live = connect is not None
+        self._closer: threading.Thread | None = None  # a live sink's close, in the background
+        self._closer_error: BaseException | None = None
         self._lost = False  # a live viewer that went away: the run goes on without it
         if connect is None:
             self._rec.save(str(path), default_blueprint=default_blueprint())
@@ -220,13 +223,44 @@ class RerunSink:
             print(f"live: the Rerun viewer stopped answering ({first}); the run goes on "
                   "and its files are complete", file=sys.stderr, flush=True)  # fmt: skip
 
-    def close(self) -> None:
-        """Flush and write the footer (the footer is written even if the flush fails)."""
+    @property
+    def lingers(self) -> bool:
+        """True for a live sink: closing waits for the viewer to have every row, which
+        :meth:`begin_close` starts in the background (the log closes such a sink last)."""
+        return self._live
+
+    def begin_close(self) -> None:
+        """A live sink: send what is buffered and let the viewer take it in while the other
+        sinks close (:meth:`close` waits for it). A file sink: nothing."""
+        if not self._live or self._closer is not None:
+            return
+        self.flush(wait=False)
+        self._closer = threading.Thread(target=self._finish, name="rerun-live-close",
+                                        daemon=True)  # fmt: skip
+        self._closer.start()
+
+    def _finish(self) -> None:
+        try:
+            self._finish_now()
+        except BaseException as exc:  # noqa: BLE001 - raised again by close()
+            self._closer_error = exc
+
+    def _finish_now(self) -> None:
         try:
             self.flush(wait=True)
         finally:
             if not self._lost:
                 self._rec.disconnect()
+
+    def close(self) -> None:
+        """Flush and write the footer (the footer is written even if the flush fails); a
+        live sink disconnects once its viewer has every row."""
+        if self._closer is None:
+            self._finish_now()
+            return
+        self._closer.join()
+        if self._closer_error is not None:
+            raise self._closer_error
 
     def _send(self, entity: Entity, frames: list[int], times: list[int], values: list[Any]) -> None:
         n = len(frames)
