@@ -14,7 +14,9 @@ server's) of each variant and the median
 of the per-pair ratios. Target: live ≤ 1.15 × plain (issue 13). ``--workload run``
 alternates ``handover run recordings/demo`` instead (the vision baseline's perception of the
 210-frame sample, then the simulation): the run users watch live, where the logging is a
-smaller share of the work than in the simulation alone.
+smaller share of the work than in the simulation alone; ``--workload simulate`` alternates
+``handover simulate recordings/demo`` (that sample's 16 s handover simulated from its
+ground truth, no perception: the simulation of a recording alone).
 
 ``--pin``: the gRPC server and the client run on the last CPU and the run on the others
 (``os.sched_setaffinity``), so the viewer side's own work does not take the run's cores:
@@ -55,6 +57,29 @@ def run_demo(out: Path, live: Any) -> tuple[float, float]:
 
 
 REPO = Path(__file__).resolve().parents[1]
+
+
+def run_simulate(out: Path, live: Any) -> tuple[float, float]:
+    """(wall s, CPU s) of ``handover simulate recordings/demo`` in this process (the CLI's
+    own path: the sample recording's 16 s handover simulated from its ground-truth
+    estimates, no perception), streamed with ``live`` (``--connect`` + ``--serve-foxglove``)
+    or not: the simulation of a recording, as a user watches it."""
+    import contextlib
+    import io
+
+    from replay.cli import main as handover
+
+    argv = ["simulate", str(REPO / "recordings" / "demo"), "--out", str(out),
+            "--cache-dir", str(out.parent / "cache")]  # fmt: skip
+    if live is not None:
+        argv += ["--connect", live.rerun_url, "--serve-foxglove", str(live.foxglove_port)]
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    with contextlib.redirect_stdout(io.StringIO()):
+        code = handover(argv)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    if code:
+        raise SystemExit(f"handover simulate exited {code}")
+    return wall, cpu
 
 
 def run_once(out: Path, live: Any) -> tuple[float, float]:
@@ -145,9 +170,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--pairs", type=int, default=7)
     ap.add_argument("--client", type=int, default=None, help=argparse.SUPPRESS)
-    ap.add_argument("--workload", choices=("episode", "run"), default="episode",
+    ap.add_argument("--workload", choices=("episode", "simulate", "run"), default="episode",
                     help="episode: the scripted simulation alone (logging-heavy, the worst "
-                         "case); run: handover run of recordings/demo (perception + simulation)")
+                         "case); simulate: handover simulate recordings/demo (the sample's "
+                         "simulation alone); run: handover run of recordings/demo "
+                         "(perception + simulation)")
     ap.add_argument("--pin", action="store_true",
                     help="the viewer side on the last CPU, the run on the others")
     args = ap.parse_args()
@@ -171,7 +198,7 @@ def main() -> None:
     live: list[tuple[float, float]] = []
     received: list[int] = []
     try:
-        work = run_demo if args.workload == "run" else run_once
+        work = {"run": run_demo, "simulate": run_simulate, "episode": run_once}[args.workload]
         work(tmp / "warm", None)  # CoACD cache, imports, models
         for k in range(args.pairs):
             plain.append(work(tmp / f"plain{k}", None))
