@@ -458,9 +458,10 @@ def skin_pixels(frame_bgr: NDArray[np.uint8], container_prob: NDArray[np.float32
     cand = np.flatnonzero((region & (prob >= low)).ravel())
     if len(hand) < min_samples or len(cont) < min_samples or len(cand) == 0:
         return out
-    # the same colour gets the same answer: decide each distinct Lab triple once
-    colours, which = np.unique(lab_of(cand).astype(np.uint8), axis=0, return_inverse=True)
-    lab = np.asarray(colours, np.float32)
+    # the same colour gets the same answer: each distinct Lab triple (2-unit steps) once
+    q = (lab_of(cand).astype(np.int64) // 2)
+    keys, which = np.unique((q[:, 0] << 16) | (q[:, 1] << 8) | q[:, 2], return_inverse=True)
+    lab = np.stack([keys >> 16, (keys >> 8) & 255, keys & 255], axis=1).astype(np.float32) * 2
     skin = _knn_distance(lab, hand, k) < _knn_distance(lab, cont, k)
     out.ravel()[cand[skin[which.ravel()]]] = True
     return out
