@@ -7,7 +7,11 @@ of ``benchmarks/labels/real_segmentation.json``, for each refinement of the
 full-resolution mask (``--methods``, default all of :data:`perception.refine.REFINEMENTS`;
 ``auto`` asks the filling classifier whether the container is opaque).
 See :mod:`pipeline.evaluate_real` for what is measured and the single-view
-assumption behind the dimensions. Writes ``real_segmentation.csv``, one overlay PNG per
+assumption behind the dimensions: per image the label masks' own errors beside ours,
+whether the single view *allows* the 10 % target (the label within it), what our mask
+adds, by the silhouette's ratio and as a solid of revolution seen from above
+(:mod:`perception.single_view`); the summary counts ours within 10 % where allowed.
+Writes ``real_segmentation.csv``, one overlay PNG per
 image (prediction of ``--overlay-method`` tinted red; labels: container green, jug blue),
 ``real_segmentation.png`` (figure) and prints the summary::
 
