@@ -286,9 +286,11 @@ def _simulate(
                 _watch_ik(st, flog, residual)
         else:
             st.velocity_m_s = np.zeros(3)
-        qdot = (q_next - q_cmd) / dt_frame
+        qdot = ((q_next - q_cmd) / dt_frame).tolist()
+        # the frame's SPF joint targets at once (element for element the per-step formula)
+        ramp = (q_cmd + (q_next - q_cmd) * _RAMP / SPF).tolist()
         for k in range(SPF):
-            scene.command_arm(q_cmd + (q_next - q_cmd) * (k + 1) / SPF, qdot)
+            scene.command_arm(ramp[k], qdot)
             _physics_step(st, scene, cfg, est, body, model, cons, flog, tcp, q_min_bottom)
         q_cmd = q_next
         frame += 1
@@ -309,6 +311,8 @@ def _simulate(
     st.min_hand_distance_m = min(st.min_hand_distance_m, flog.min_hand_distance_m)
     return _finish(log, st, est, true_mass_kg, cfg)
 
+
+_RAMP = np.arange(1, SPF + 1, dtype=np.float64)[:, None]  # step k of a frame: (k + 1)
 
 PLACE_PRESS_M = 0.003
 """The descent aims the container's bottom this far below the delivery target: it ends when

@@ -125,13 +125,17 @@ class Scene:
         """World-from-robot-base 4×4 transform."""
         return kin.base_transform(self.config.robot_base_m)
 
-    def command_arm(self, q: FloatArray, qdot: FloatArray | None = None) -> None:
+    def command_arm(self, q: FloatArray | list[float],
+                    qdot: FloatArray | list[float] | None = None) -> None:  # fmt: skip
         """Position-control the arm joints towards ``q`` (rad) with velocity feed-forward
-        ``qdot`` (rad/s), torque-limited."""
-        vel = np.zeros(6) if qdot is None else np.asarray(qdot, np.float64)
+        ``qdot`` (rad/s), torque-limited (lists of floats are taken as they are: the
+        episode's per-step call)."""
+        target = q if isinstance(q, list) else np.asarray(q, np.float64).tolist()
+        vel = [0.0] * 6 if qdot is None else (
+            qdot if isinstance(qdot, list) else np.asarray(qdot, np.float64).tolist())
         p.setJointMotorControlArray(
             self.robot, self.arm_joints, p.POSITION_CONTROL,
-            targetPositions=np.asarray(q, np.float64).tolist(), targetVelocities=vel.tolist(),
+            targetPositions=target, targetVelocities=vel,
             forces=_ARM_FORCES_N, positionGains=_ARM_POSITION_GAINS,
             velocityGains=_ARM_VELOCITY_GAINS, physicsClientId=self.client,
         )  # fmt: skip
