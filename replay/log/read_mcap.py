@@ -345,7 +345,7 @@ def decode(entity: Entity, channel: McapChannel, data: bytes) -> Any:  # noqa: C
         return _pose(tf)
     if kind is Kind.POSES:
         tfs = FrameTransforms.FromString(data).transforms
-        return np.array([_pose(tf) for tf in tfs], dtype=np.float64).reshape(-1, 7)
+        return np.array([_pose_row(tf) for tf in tfs], dtype=np.float64).reshape(-1, 7)
     ann = ImageAnnotations.FromString(data).points[0]
     pts = np.array([(p.x, p.y) for p in ann.points], dtype=np.float64).reshape(-1, 2)
     if kind is Kind.BOX2D:
@@ -354,5 +354,10 @@ def decode(entity: Entity, channel: McapChannel, data: bytes) -> Any:  # noqa: C
 
 
 def _pose(tf: Any) -> np.ndarray:
+    return np.array(_pose_row(tf), dtype=np.float64)
+
+
+def _pose_row(tf: Any) -> tuple[float, ...]:
+    """A FrameTransform's translation and rotation quaternion (x, y, z, qx, qy, qz, qw)."""
     t, q = tf.translation, tf.rotation
-    return np.array([t.x, t.y, t.z, q.x, q.y, q.z, q.w], dtype=np.float64)
+    return (t.x, t.y, t.z, q.x, q.y, q.z, q.w)
