@@ -69,14 +69,17 @@ class _Sink(Protocol):
 
 
 def _close_sinks(sinks: list[_Sink]) -> None:
-    """Close every sink, then re-raise the first error. Sinks that wait for live clients
-    at the end (``lingers``) are told first (``begin_close``) and closed last, so the
-    clients take in the run's last messages while the files are finished."""
+    """Close every sink, then re-raise the first error. Every sink is told first
+    (``begin_close``: write what is buffered); those that wait for live clients at the end
+    (``lingers``) are closed last, so the clients take in the run's last messages while
+    the files are finished."""
     errors: list[BaseException] = []
     lingering = [k for k in sinks if getattr(k, "lingers", False)]
-    for sink in lingering:
+    for sink in sinks:  # in order: a file sink sends its mirrors their last rows first
+        begin = getattr(sink, "begin_close", None)
         try:
-            sink.begin_close()  # type: ignore[attr-defined]
+            if begin is not None:
+                begin()
         except Exception as exc:  # noqa: BLE001 - re-raised below after closing all
             errors.append(exc)
     for sink in [k for k in sinks if k not in lingering] + lingering:
@@ -200,6 +203,11 @@ class RunLog:
                 self._sinks.append(McapSink(self.paths["mcap"], header, mirror=mirror))
                 mirror = None  # the sink finishes it
             self._sinks.extend(live_sinks)  # after the files' sinks; every sink gets the same rows
+            leaders = [k for k in self._sinks
+                       if hasattr(k, "mirror") and not getattr(k, "lingers", False)]
+            for k in live_sinks:
+                if leaders and hasattr(k, "mirror"):  # a viewer: the .rrd's columns, built once
+                    leaders[0].mirror(k)  # type: ignore[attr-defined]
         except Exception:
             _close_sinks(self._sinks + [k for k in live_sinks if k not in self._sinks])
             if mirror is not None:

@@ -66,6 +66,8 @@ class RerunSink:
         self._closer: threading.Thread | None = None  # a live sink's close, in the background
         self._closer_error: BaseException | None = None
         self._lost = False  # a live viewer that went away: the run goes on without it
+        self._mirrors: list[RerunSink] = []  # live sinks whose streams get this one's rows
+        self._leader: RerunSink | None = None  # the sink that sends this one's rows
         if connect is None:
             self._rec.save(str(path), default_blueprint=default_blueprint())
         else:
@@ -96,25 +98,43 @@ class RerunSink:
         if entity.path in self._declared:
             return
         self._declared.add(entity.path)
-        self._rec.log(entity.path, _handover(entity=entity_to_json(entity)), static=True)
+        self._log_static(entity.path, _handover(entity=entity_to_json(entity)))
         if entity.kind is Kind.VECTOR and entity.fields:
-            self._rec.log(entity.path, rr.SeriesLines(names=list(entity.fields)), static=True)
+            self._log_static(entity.path, rr.SeriesLines(names=list(entity.fields)))
         elif entity.kind is Kind.KEYPOINTS3D:  # 21 names per hand clutter the view: on hover
-            self._rec.log(entity.path, rr.Points3D.from_fields(show_labels=False), static=True)
+            self._log_static(entity.path, rr.Points3D.from_fields(show_labels=False))
         elif entity.kind is Kind.POINTS2D:
-            self._rec.log(entity.path, rr.Points2D.from_fields(show_labels=False), static=True)
+            self._log_static(entity.path, rr.Points2D.from_fields(show_labels=False))
         elif entity.kind is Kind.BOXES3D:  # colour and fill once; rows send only the boxes
-            self._rec.log(entity.path, rr.Boxes3D.from_fields(
-                colors=[rgba8(color_of(entity.path))], fill_mode=_fill_mode(entity.path)),
-                static=True)  # fmt: skip
+            self._log_static(entity.path, rr.Boxes3D.from_fields(
+                colors=[rgba8(color_of(entity.path))], fill_mode=_fill_mode(entity.path)))
+
+    def _streams(self) -> list[rr.RecordingStream]:
+        """This sink's stream and those of its mirrors still answering."""
+        return [self._rec, *(m._rec for m in self._mirrors if not m._lost)]
+
+    def _log_static(self, path: str, *parts: Any) -> None:
+        for rec in self._streams():
+            rec.log(path, *parts, static=True)
+
+    def mirror(self, live: RerunSink) -> None:
+        """Send every static value and row to the live sink ``live``'s viewer too, each
+        batch of columns built once for both; ``live`` then only waits for its viewer and
+        closes (a viewer that goes away is dropped as before: this file goes on)."""
+        if not live._live or self._live or live._declared or live._buffers or live._leader:
+            raise ValueError("mirror: a file sink mirrors a fresh live sink")
+        self._mirrors.append(live)
+        live._leader = self
 
     def write_static(self, entity: Entity, value: object) -> None:
         """Log a static value (or a VIDEO entity's codec string)."""
+        if self._leader is not None:
+            return  # the leader logs it to this sink's stream
         self._declare(entity)
         path, kind = entity.path, entity.kind
         if kind is Kind.VIDEO:
             codec = rr.VideoCodec.AV1 if value == "av1" else rr.VideoCodec.H264
-            self._rec.log(path, rr.VideoStream(codec=codec), static=True)
+            self._log_static(path, rr.VideoStream(codec=codec))
             return
         parts: list[Any] = []
         if kind is Kind.CALIBRATION:
@@ -153,7 +173,7 @@ class RerunSink:
         else:
             arr = np.asarray(value)
             parts = [*self._array_archetype(entity, arr), _handover(values=arr.reshape(-1))]
-        self._rec.log(path, *parts, static=True)
+        self._log_static(path, *parts)
 
     def _link_colors(self, geometry: object) -> None:
         """The arm's boxes solid, in the colours Foxglove draws them with (logged once,
@@ -164,8 +184,8 @@ class RerunSink:
             return
         colors = [rgba8(GRIPPER_COLOR if ("gripper" in n or "finger" in n) else ARM_COLOR)
                   for n in names]  # fmt: skip
-        self._rec.log(schema.ROBOT_LINKS.path, rr.Boxes3D.from_fields(
-            colors=colors, fill_mode=rr.components.FillMode.Solid), static=True)  # fmt: skip
+        self._log_static(schema.ROBOT_LINKS.path, rr.Boxes3D.from_fields(
+            colors=colors, fill_mode=rr.components.FillMode.Solid))
 
     def _array_archetype(self, entity: Entity, arr: np.ndarray) -> list[Any]:
         kind = entity.kind
@@ -188,7 +208,7 @@ class RerunSink:
     # -- time series --------------------------------------------------------
     def write(self, entity: Entity, frame: int, t_ns: int, value: object) -> None:
         """Buffer one row; it is sent at the next :meth:`flush`."""
-        if self._lost:
+        if self._lost or self._leader is not None:
             return
         if entity.path not in self._declared:
             self._declare(entity)
@@ -206,10 +226,7 @@ class RerunSink:
         files go on."""
         if self._lost:
             return
-        for entity, frames, times, values in self._buffers.values():
-            if frames:
-                self._send(entity, frames, times, values)
-        self._buffers.clear()
+        self._send_buffers()
         if not self._live:
             self._rec.flush()
             return
@@ -229,10 +246,21 @@ class RerunSink:
         :meth:`begin_close` starts in the background (the log closes such a sink last)."""
         return self._live
 
+    def _send_buffers(self) -> None:
+        """Send the buffered rows as columns (to the mirrors' streams too)."""
+        for entity, frames, times, values in self._buffers.values():
+            if frames:
+                self._send(entity, frames, times, values)
+        self._buffers.clear()
+
     def begin_close(self) -> None:
         """A live sink: send what is buffered and let the viewer take it in while the other
-        sinks close (:meth:`close` waits for it). A file sink: nothing."""
-        if not self._live or self._closer is not None:
+        sinks close (:meth:`close` waits for it). A file sink with mirrors: send what is
+        buffered (the mirrors close after it has their last rows)."""
+        if not self._live:
+            self._send_buffers()
+            return
+        if self._closer is not None:
             return
         self.flush(wait=False)
         self._closer = threading.Thread(target=self._finish, name="rerun-live-close",
@@ -270,7 +298,8 @@ class RerunSink:
         ]
         boxes = self._link_boxes if entity.path == schema.ROBOT_LINKS.path else None
         columns = list(_columns(entity, values, n, boxes))
-        self._rec.send_columns(entity.path, indexes=indexes, columns=columns)
+        for rec in self._streams():
+            rec.send_columns(entity.path, indexes=indexes, columns=columns)
 
 
 def _fill_mode(path: str) -> rr.components.FillMode:
