@@ -10,6 +10,8 @@ every sink the same checked copy), and never touches the files:
 * :func:`live_rerun_sink` is a :class:`~replay.log.rerun_sink.RerunSink` on a
   second ``RecordingStream`` (same recording id, same default blueprint) that
   spawns a viewer or connects to a running one over gRPC instead of saving;
+  beside an ``.rrd`` the file's sink mirrors it (each batch of columns built once,
+  sent on both streams; a viewer that goes away leaves the file's stream alone);
 * :func:`foxglove_sink` is a :class:`~replay.log.mcap_sink.McapSink` whose
   writer publishes every message on a Foxglove WebSocket server (the Foxglove
   SDK) instead of appending it to a file, so Foxglove gets the topics,
