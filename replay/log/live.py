@@ -26,12 +26,12 @@ unless ``host`` says otherwise.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import fcntl
 import os
 import socket
 import sys
-import termios
 import threading
 import time
 from pathlib import Path
@@ -253,6 +253,7 @@ class _FoxgloveWriter:
         self._subscriptions: set[tuple[int, int]] = set()  # (client id, SDK channel id)
         self._closing = False
         self._drainer: threading.Thread | None = None
+        self._clients: set[int] = set()  # client ids whose connection is set TCP_NODELAY
         try:
             self.server = foxglove.start_server(
                 name="handover-replay", host=host, port=port, context=self._context,
@@ -342,6 +343,9 @@ class _FoxgloveWriter:
     def subscribed(self, client_id: int, channel_id: int, on: bool) -> None:
         """Called from the server's thread: a client (un)subscribed to SDK channel
         ``channel_id``."""
+        if on and client_id not in self._clients:  # a new client: its messages unheld
+            self._clients.add(client_id)
+            SendQueues(self.port, push=True).close()
         with self._lock:
             if on:
                 self._any_subscription.set()
@@ -352,28 +356,44 @@ class _FoxgloveWriter:
                 self._subscriptions.discard((client_id, channel_id))
 
 
+SIOCOUTQNSD = 0x894B
+"""Linux ioctl: bytes of a TCP socket's send queue not sent to the peer yet (linux/sockios.h)."""
+
+
 class SendQueues:
     """The kernel's send queues of the established TCP connections on local ``port``: bytes
-    written to a connection that its peer has not acknowledged (taken in) yet.
+    written to a connection and not yet sent to its peer.
 
     The Foxglove server runs in this process, so its connections are this process's file
-    descriptors: each is asked with one ``ioctl`` (``TIOCOUTQ``, microseconds). Connections
-    of another process (or where ``/proc/self/fd`` cannot be listed) are read from
-    ``/proc/net/tcp`` and ``tcp6`` (their ``tx_queue``), which takes milliseconds of CPU a
-    read on some kernels. Use as a context manager (it holds duplicates of the descriptors).
+    descriptors: each is asked with one ``ioctl`` (``SIOCOUTQNSD``, microseconds). Sent is
+    what counts, not acknowledged: on localhost a sent byte is in the client's receive
+    buffer already, while its acknowledgement may wait for TCP's delayed-ACK timer (40 ms
+    on Linux, for every run's last burst); a closed server's kernel still delivers what it
+    has sent. Connections of another process (or where ``/proc/self/fd`` cannot be
+    listed) are read from ``/proc/net/tcp`` and ``tcp6``: their ``tx_queue``, which also
+    counts the unacknowledged bytes and takes milliseconds of CPU a read on some kernels.
+    Use as a context manager (it holds duplicates of the descriptors).
     """
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, push: bool = False) -> None:
+        """``push``: turn Nagle's algorithm off on this process's connections (TCP_NODELAY),
+        which sends what it holds back at once: the SDK leaves it on, so a run's last
+        small segment waited for the client's delayed ACK (40 ms) before it was sent."""
         self.port = int(port)
         self._own: list[socket.socket] = _own_connections(self.port)
+        if push:
+            for conn in self._own:
+                with contextlib.suppress(OSError):  # closed by its peer meanwhile
+                    conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
     def unsent(self) -> int | None:
-        """Bytes queued and unacknowledged on the connections; None where that cannot be read."""
+        """Bytes queued and not sent on the connections (another process's: not acknowledged);
+        None where that cannot be read."""
         if self._own:
             total = 0
             for conn in self._own:
                 try:
-                    buf = fcntl.ioctl(conn.fileno(), termios.TIOCOUTQ, b"\0\0\0\0")
+                    buf = fcntl.ioctl(conn.fileno(), SIOCOUTQNSD, b"\0\0\0\0")
                 except OSError:
                     continue  # closed by its peer meanwhile: nothing left to send it
                 total += int.from_bytes(buf, sys.byteorder, signed=True)
@@ -439,7 +459,7 @@ def _proc_tx_queue(port: int) -> int | None:
 
 
 def unsent_bytes(port: int) -> int | None:
-    """Bytes the kernel holds unacknowledged on the established TCP connections of local
+    """Bytes the kernel holds, not yet sent, on the established TCP connections of local
     ``port`` (:class:`SendQueues`); None where they cannot be read."""
     with SendQueues(port) as queues:
         return queues.unsent()
@@ -455,7 +475,7 @@ def drain(port: int) -> None:
         per_cpu = 1.0
     needed = DRAIN_QUIET_S + DRAIN_QUIET_PER_LOAD_S * per_cpu
     empty_since: float | None = None
-    with SendQueues(port) as queues:
+    with SendQueues(port, push=True) as queues:
         while (now := time.monotonic()) - start < DRAIN_MAX_S:
             queued = queues.unsent()
             if queued is None:

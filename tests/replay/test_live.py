@@ -272,8 +272,8 @@ def test_keypoint_labels_are_off_by_default(tmp_path: Path) -> None:
 def test_unsent_bytes_sees_a_client_that_has_not_read_yet() -> None:
     """The Foxglove server's drain (``replay.log.live.drain``) watches the kernel's send
     queue of its port: data a client has not taken in counts until it reads it. The
-    server's sockets are this process's: read with an ioctl each; another process's are
-    read from /proc/net/tcp (the same figure)."""
+    server's sockets are this process's: read with an ioctl each (not sent yet); another
+    process's are read from /proc/net/tcp (not acknowledged yet: at least as much)."""
     from replay.log.live import _proc_tx_queue, drain, unsent_bytes
 
     with socket.socket() as server:
@@ -293,7 +293,7 @@ def test_unsent_bytes_sees_a_client_that_has_not_read_yet() -> None:
                 except BlockingIOError:
                     pass  # the client's window and the server's buffer are full
                 assert (unsent_bytes(port) or 0) > 0
-                assert unsent_bytes(port) == _proc_tx_queue(port)
+                assert (_proc_tx_queue(port) or 0) >= (unsent_bytes(port) or 0)  # + unacked
                 got = 0
                 client.settimeout(5)
                 while got < sent:
