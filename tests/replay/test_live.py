@@ -204,6 +204,9 @@ def test_foxglove_client_receives_the_run_while_it_is_written(
     # cannot be asked; the robot's motion must get through.
     robot = set(received["/robot/joints"]) | set(received["/world/sim/robot/links"])
     assert len(robot) > 50, "the robot's motion did not reach the client"
+    # the end of the run is not lost: the server stops once its clients have been sent all
+    last = max(t for t, _ in file["/robot/joints"])
+    assert last in {t for t, _ in received["/robot/joints"]}, "the run's last joints were lost"
     assert (tmp_path / "live" / "run.mcap").read_bytes() == (baseline / "run.mcap").read_bytes()
     _assert_same_content(tmp_path / "live" / "run.rrd", baseline / "run.rrd")
 
