@@ -215,15 +215,18 @@ LINGER_S = 0.15
 read (not Linux): wait this long before stopping the server (the SDK drops what is still
 queued for a client when it stops). A localhost client got its last message 8–31 ms after
 the end (5 runs of bench_live's episode, load average ≈ 9 on 2 cores, 2026-12-18)."""
-DRAIN_POLL_S = 0.005
-DRAIN_QUIET_S = 0.03
+DRAIN_POLL_S = 0.002
+DRAIN_QUIET_S = 0.015
 DRAIN_QUIET_PER_LOAD_S = 0.01
 DRAIN_MAX_S = 1.0
 """On Linux the server stops once every client connection's send queue
-(:func:`unsent_bytes`) has stayed empty for :data:`DRAIN_QUIET_S`, plus
+(:func:`unsent_bytes`: not yet sent) has stayed empty for :data:`DRAIN_QUIET_S`, plus
 :data:`DRAIN_QUIET_PER_LOAD_S` per runnable process per CPU (the load average: the SDK's
 writer thread, which moves its own queue into the socket, may wait that much longer for
-a core), polled every :data:`DRAIN_POLL_S`; at the latest after :data:`DRAIN_MAX_S`."""
+a core), polled every :data:`DRAIN_POLL_S`; at the latest after :data:`DRAIN_MAX_S`. With
+Nagle off the queue empties as fast as the client reads, so the quiet time is only for the
+SDK's thread (scheduled within a millisecond on an idle core): the client got the run's last
+message with 15 ms, also with three busy processes on the 2 cores (tests/replay/test_live.py)."""
 CHANNEL_WAIT_S = 1.0
 """With ``--wait-for-client``, how long a new channel waits for the client's subscription."""
 BACKLOG_MESSAGES = 1 << 16
