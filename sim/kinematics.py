@@ -121,8 +121,16 @@ def _sum(terms: list[float]) -> float:
     return acc
 
 
+def _dot(a: list[float] | tuple[float, ...], b: list[float] | tuple[float, ...]) -> float:
+    """Σ a_k b_k from 0.0 in index order (:func:`_sum` of the products)."""
+    acc = 0.0
+    for x, y in zip(a, b):  # noqa: B905 - equal lengths by construction, the hot loop
+        acc += x * y
+    return acc
+
+
 def _norm(v: list[float]) -> float:
-    return math.sqrt(_sum([x * x for x in v]))
+    return math.sqrt(_dot(v, v))
 
 
 def _rot_error(r_target: FloatArray, r: FloatArray) -> FloatArray:
@@ -133,8 +141,8 @@ def _rot_error(r_target: FloatArray, r: FloatArray) -> FloatArray:
 
 def _rot_error_rows(r_target: Rows, r: Rows) -> list[float]:
     """:func:`_rot_error` in Python floats (``r`` may be a 4×4 transform's rows)."""
-    e = [[_sum([r_target[i][k] * r[j][k] for k in range(3)]) for j in range(3)]
-         for i in range(3)]  # fmt: skip
+    rows = [r[j][:3] for j in range(3)]
+    e = [[_dot(ti, rj) for rj in rows] for ti in r_target]
     angle = math.acos(max(-1.0, min(1.0, (_sum([e[0][0], e[1][1], e[2][2]]) - 1.0) / 2.0)))
     if angle < 1e-9:
         return [0.0, 0.0, 0.0]
@@ -147,11 +155,10 @@ def _rot_error_rows(r_target: Rows, r: Rows) -> list[float]:
     return [a / n * angle for a in axis]
 
 
-def _times_vector(m: Rows, v: list[float], transpose: bool = False) -> list[float]:
-    """``m @ v`` (or ``mᵀ @ v``) in Python floats, summed as :func:`_sum`."""
-    if transpose:
-        return [_sum([m[k][i] * v[k] for k in range(len(v))]) for i in range(len(m[0]))]
-    return [_sum([a * b for a, b in zip(row, v, strict=True)]) for row in m]
+def _times_vector(m: Rows | list[tuple[float, ...]], v: list[float]) -> list[float]:
+    """``m @ v`` in Python floats, summed as :func:`_sum` (``mᵀ @ v``: pass ``zip(*m)``'s
+    rows; the products ``m[k][i] v[k]`` are the same, IEEE products commute)."""
+    return [_dot(row, v) for row in m]
 
 
 def ik(
@@ -182,15 +189,19 @@ def ik(
         if err_pos < tol_m and _norm(e[3:]) < 10 * tol_m:
             return np.array(q), err_pos  # the TCP error of these very angles
         jac = _jacobian_rows(fr)
-        # dq = Jᵀ (J Jᵀ + λ²I)⁻¹ e, by Cholesky (see sim.portable_linalg)
-        gram = [[_sum([a * b for a, b in zip(ji, jj, strict=True)]) + (d2 if i == j else 0.0)
-                 for j, jj in enumerate(jac)] for i, ji in enumerate(jac)]  # fmt: skip
+        jac_t = list(zip(*jac, strict=True))
+        # dq = Jᵀ (J Jᵀ + λ²I)⁻¹ e, by Cholesky (see sim.portable_linalg); J Jᵀ is
+        # symmetric to the last bit (the same products, summed in the same order)
+        gram = [[0.0] * 6 for _ in range(6)]
+        for i, ji in enumerate(jac):
+            gram[i][i] = _dot(ji, ji) + d2
+            for j in range(i + 1, 6):
+                gram[i][j] = gram[j][i] = _dot(ji, jac[j]) + 0.0
         lower = cholesky_rows(gram)
-        dq = _times_vector(jac, solve_cholesky_rows(lower, e), transpose=True)
+        dq = _times_vector(jac_t, solve_cholesky_rows(lower, e))
         if rest_q is not None and it == 0:  # pull towards the rest posture in the null space
             v = [rest_gain * (r - x) for r, x in zip(rest_q, q, strict=True)]
-            w = _times_vector(jac, solve_cholesky_rows(lower, _times_vector(jac, v)),
-                              transpose=True)  # fmt: skip
+            w = _times_vector(jac_t, solve_cholesky_rows(lower, _times_vector(jac, v)))
             dq = [d + (a - b) for d, a, b in zip(dq, v, w, strict=True)]
         n = max(abs(d) for d in dq)
         if n > max_step_rad:
