@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import fcntl
 import os
 import socket
 import sys
@@ -393,6 +392,8 @@ class SendQueues:
         """Bytes queued and not sent on the connections (another process's: not acknowledged);
         None where that cannot be read."""
         if self._own:
+            import fcntl  # Unix only; there is no /proc/self/fd elsewhere, so no _own either
+
             total = 0
             for conn in self._own:
                 try:
