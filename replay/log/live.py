@@ -220,9 +220,9 @@ DRAIN_QUIET_PER_LOAD_S = 0.01
 DRAIN_MAX_S = 1.0
 """On Linux the server stops once every client connection's send queue
 (:func:`unsent_bytes`: not yet sent) has stayed empty for :data:`DRAIN_QUIET_S`, plus
-:data:`DRAIN_QUIET_PER_LOAD_S` per runnable process per CPU (the load average: the SDK's
-writer thread, which moves its own queue into the socket, may wait that much longer for
-a core), polled every :data:`DRAIN_POLL_S`; at the latest after :data:`DRAIN_MAX_S`. With
+:data:`DRAIN_QUIET_PER_LOAD_S` per runnable process per CPU (:func:`runnable_per_cpu`:
+the SDK's writer thread, which moves its own queue into the socket, may wait that much
+longer for a core), polled every :data:`DRAIN_POLL_S`; at the latest after :data:`DRAIN_MAX_S`. With
 Nagle off the queue empties as fast as the client reads, so the quiet time is only for the
 SDK's thread (scheduled within a millisecond on an idle core): the client got the run's last
 message with 15 ms, also with three busy processes on the 2 cores (tests/replay/test_live.py)."""
@@ -469,15 +469,27 @@ def unsent_bytes(port: int) -> int | None:
         return queues.unsent()
 
 
+def runnable_per_cpu() -> float:
+    """Processes wanting a CPU, per CPU: the larger of the 1-minute load average and the
+    number runnable right now (``/proc/loadavg``'s fourth field, without this process; the
+    average lags a load that has just begun by up to a minute); 1.0 where neither is known."""
+    cpus = max(1, os.cpu_count() or 1)
+    try:
+        fields = Path("/proc/loadavg").read_text().split()
+        return max(float(fields[0]), int(fields[3].split("/")[0]) - 1) / cpus
+    except (OSError, IndexError, ValueError):
+        pass
+    try:
+        return os.getloadavg()[0] / cpus
+    except OSError:
+        return 1.0
+
+
 def drain(port: int) -> None:
     """Wait until the clients of the server on ``port`` have been sent what is queued (see
     :data:`DRAIN_QUIET_S`); :data:`LINGER_S` where the queues cannot be read."""
     start = time.monotonic()
-    try:
-        per_cpu = os.getloadavg()[0] / max(1, os.cpu_count() or 1)
-    except OSError:
-        per_cpu = 1.0
-    needed = DRAIN_QUIET_S + DRAIN_QUIET_PER_LOAD_S * per_cpu
+    needed = DRAIN_QUIET_S + DRAIN_QUIET_PER_LOAD_S * runnable_per_cpu()
     empty_since: float | None = None
     with SendQueues(port, push=True) as queues:
         while (now := time.monotonic()) - start < DRAIN_MAX_S:
