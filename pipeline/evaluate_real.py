@@ -232,6 +232,22 @@ def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ..
     return out
 
 
+def predict_crop(crop_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ...],
+                 hands_px: NDArray[np.float64] | None = None,
+                 cues: frozenset[str] = frozenset(), classifier: Any = None,
+                 cpu_ms: dict[str, float] | None = None) -> dict[str, NDArray[np.bool_]]:
+    """:func:`predict` on a tight crop around one container: the crop is placed in its
+    edge-replicated canvas (:func:`crop_canvas`), the masks are cut back to the crop's
+    size; ``hands_px`` are in the crop's px."""
+    canvas, (x0, y0) = crop_canvas(crop_bgr)
+    h, w = crop_bgr.shape[:2]
+    if hands_px is not None:
+        hands_px = np.asarray(hands_px, np.float64) + (x0, y0)
+    return {m: p[y0:y0 + h, x0:x0 + w] for m, p in
+            predict(canvas, segmenter, methods, hands_px=hands_px, cues=cues,
+                    classifier=classifier, cpu_ms=cpu_ms).items()}
+
+
 def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: Any,
                    methods: tuple[str, ...], dims_mm: tuple[float, float] | None,
                    hands_px: NDArray[np.float64] | None = None,
@@ -243,13 +259,7 @@ def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: 
     (for the ``auto`` refinement)."""
     cpu: dict[str, float] = {}
     if img.is_crop:
-        canvas, (x0, y0) = crop_canvas(frame_bgr)
-        h, w = frame_bgr.shape[:2]
-        if hands_px is not None:
-            hands_px = np.asarray(hands_px, np.float64) + (x0, y0)
-        preds = {m: p[y0:y0 + h, x0:x0 + w] for m, p in
-                 predict(canvas, segmenter, methods, hands_px=hands_px, cues=cues,
-                         classifier=classifier, cpu_ms=cpu).items()}
+        preds = predict_crop(frame_bgr, segmenter, methods, hands_px, cues, classifier, cpu)
     else:
         preds = predict(frame_bgr, segmenter, methods, hands_px=hands_px, cues=cues,
                         classifier=classifier, cpu_ms=cpu)

@@ -1,0 +1,169 @@
+"""Container dimensions in mm on the real product photos with a coin (held out, issue #11).
+
+``../shared/corsmal/real/products/*.jpg``: close-up side views of CCM containers on a
+white background, a British £1 coin standing beside each (:mod:`perception.coin`:
+23.43 mm point to point, 22.90 mm by area). None of our training or tuning ever saw
+these photos. Per photo and refinement (``--methods``, as the crops of
+``benchmarks/eval_real_segmentation.py``: the same path, :func:`pipeline.evaluate_real.
+predict_crop`), the segmenter's mask is measured (:mod:`pipeline.evaluate_products`:
+height, widest row of the top 20 % and of the bottom 15 %), converted by the coin's mm per
+px and compared with the official CCM annotation's sizes (:data:`PRODUCTS`), plus the
+ratio-only figure (height from the known top width) that needs no coin. Nothing is tuned
+here. Writes ``products.csv``, one overlay PNG per photo (mask red, coin blue) and a
+montage ``products_overlays.png``; prints a line per photo and the summary::
+
+    nice -n 10 .venv/bin/python benchmarks/eval_real_products.py --out out/products
+    nice -n 10 .venv/bin/python benchmarks/eval_real_products.py \\
+        --weights perception/models/segmentation_mixed2.pt --out out/products_mixed2
+
+The photos are CC BY-NC 4.0 (CORSMAL): they are read, never copied into the repo.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_REAL = ROOT.parent / "shared" / "corsmal" / "real"
+DEFAULT_ANNOTATION = ROOT.parent / "shared" / "corsmal" / "annotations" / \
+    "ccm_train_annotation.csv"
+
+PRODUCTS: dict[str, tuple[str | None, str]] = {
+    # file stem: (CCM container id in the official annotation, or None; why)
+    "red_cup": ("C1", "red plastic party cup, the README's C1; by eye (coin scale) "
+                "~94 wide x 120 mm high, C1 98 x 119 (h/w 1.28 vs 1.21)"),
+    "small_white_cup": ("C2", "small white plastic cup, the README's C2; DOUBTFUL: by eye "
+                        "top ~65 mm, bottom ~45, height ~80: the widths fit C2 (69 / 42) "
+                        "but its h/w is ~1.2, C2's 1.04 (height 72)"),
+    "small_transparent_cup": ("C3", "small clear ribbed plastic cup, the README's C3; by "
+                              "eye ~64 x 82 mm, C3 69 x 85, h/w 1.29 vs 1.23"),
+    "green_glass": ("C4", "green tumbler glass, the README's C4; by eye ~87 x 90 mm, "
+                    "C4 88 x 91"),
+    "wine_glass": ("C5", "stemmed wine glass, the README's C5; by eye bowl ~82 mm, "
+                   "height ~138, foot ~65, C5 81 / 136 / 67"),
+    "champagne_flute_glass": ("C6", "plastic champagne flute, the README's C6; by eye rim "
+                              "~49 mm, foot ~60, height ~179, C6 49 / 59 / 175"),
+    "medium_white_cup": (None, "a larger paper cup than C2 (by eye ~81 x 100 mm): not one "
+                         "of C1-C6; a test-set container, no size in the train file"),
+    "beer_cup": (None, "the paper's 'C7' beer cup; CCM's container 7 in the annotation is a "
+                 "food box (193 x 193 x 241): a test-set container, no known size"),
+    "margarita_glass": (None, "the paper's cocktail glass: a test-set container, no known "
+                        "size"),
+}
+"""The photos' containers (the real README names C1-C6; CCM's ids 7-9 are food boxes,
+the test containers 10-15 have no public size). Checked by eye on each photo and by its
+size at the coin's scale (read off a 10 px grid, before running the segmenter)."""
+
+
+def overlay(frame: Any, mask: Any, coin: Any) -> Any:
+    """The photo with the container mask tinted red and the coin's pixels blue."""
+    out = frame.copy()
+    if mask is not None and mask.any():
+        out[mask] = (0.5 * out[mask] + 0.5 * np.array([40, 40, 255])).astype(np.uint8)
+    if coin is not None:
+        out[coin.mask] = (0.5 * out[coin.mask] + 0.5 * np.array([255, 80, 0])).astype(np.uint8)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the evaluation (see the module docstring)."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--real", type=Path, default=DEFAULT_REAL)
+    p.add_argument("--annotation", type=Path, default=DEFAULT_ANNOTATION)
+    p.add_argument("--weights", type=Path, default=None)
+    p.add_argument("--methods", default="none,grabcut,revolve,auto")
+    p.add_argument("--overlay-method", default="auto")
+    p.add_argument("--out", type=Path, default=Path("out/products"))
+    p.add_argument("--threads", type=int, default=1)
+    args = p.parse_args(argv)
+
+    import cv2
+    import torch
+
+    from perception.coin import find_coin
+    from perception.filling.model import FillingClassifier
+    from perception.segmentation import ContainerSegmenter
+    from pipeline.evaluate_products import container_sizes_mm, product_scores
+    from pipeline.evaluate_real import predict_crop
+    from replay.dataset import atomic_write_bytes
+    from replay.errors import InputError
+
+    methods = tuple(m for m in args.methods.split(",") if m)
+    try:
+        folder = args.real / "products"
+        if not folder.is_dir():
+            raise InputError(f"{folder}: product photos not found (expected "
+                             "../shared/corsmal/real/products; give --real DIR)")
+        sizes = container_sizes_mm(args.annotation)
+        torch.set_num_threads(args.threads)
+        seg = (ContainerSegmenter.load(args.weights) if args.weights
+               else ContainerSegmenter.load_default())
+        classifier = FillingClassifier.load_default() if "auto" in methods else None
+        args.out.mkdir(parents=True, exist_ok=True)
+        rows: list[dict[str, Any]] = []
+        tiles = []
+        for path in sorted(folder.glob("*.jpg")):
+            frame = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if frame is None:
+                raise InputError(f"{path}: unreadable image")
+            cid, _why = PRODUCTS.get(path.stem, (None, "not in PRODUCTS"))
+            known = sizes.get(cid) if cid else None
+            coin = find_coin(frame)
+            preds = predict_crop(frame, seg, methods, classifier=classifier)
+            for m, mask in preds.items():
+                mm_per_px = coin.mm_per_px() if coin else float("nan")
+                r: dict[str, Any] = {"image": path.name, "container": cid or "",
+                                     "method": m, "found": bool(mask.any()),
+                                     "coin_px": coin.diameter_px if coin else float("nan"),
+                                     "coin_hough_px": (coin.hough_diameter_px if coin
+                                                       else float("nan"))}
+                r.update(product_scores(mask, mm_per_px, known))
+                if coin is not None and mask.any():
+                    r["coin_in_mask_frac"] = float((mask & coin.mask).sum() / coin.mask.sum())
+                    # + : the coin's lowest row below the container's (nearer a camera above)
+                    r["coin_below_px"] = float(np.nonzero(coin.mask)[0].max()
+                                               - np.nonzero(mask)[0].max())
+                rows.append(r)
+                e = (f" h {r['err_h_pct']:+.0f}% w {r['err_w_pct']:+.0f}%"
+                     f" ratio h {r['ratio_err_h_pct']:+.0f}%" if known else " no known size")
+                print(f"{path.name} {m}: coin {r['coin_px']:.1f} px, "
+                      f"{r['height_mm']:.0f} x {r['top_width_mm']:.0f} mm{e}", flush=True)
+            ov = overlay(frame, preds.get(args.overlay_method), coin)
+            tiles.append(ov)
+            ok, buf = cv2.imencode(".png", ov)
+            atomic_write_bytes(args.out / f"{path.stem}.png", buf.tobytes())
+        if not rows:
+            raise InputError(f"{folder}: no .jpg photos")
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    ok, buf = cv2.imencode(".png", np.hstack(tiles))
+    atomic_write_bytes(args.out / "products_overlays.png", buf.tobytes())
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    sbuf = io.StringIO()
+    w = csv.DictWriter(sbuf, keys)
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in r.items()})
+    atomic_write_bytes(args.out / "products.csv", sbuf.getvalue().encode())
+    for m in methods:
+        rs = [r for r in rows if r["method"] == m and "within" in r]
+        print(f"{m:8s} within 10 % (coin): {sum(r['within'] for r in rs)}/{len(rs)}  "
+              f"ratio-only: {sum(r['ratio_within'] for r in rs)}/{len(rs)}  median |h| "
+              f"{np.median([abs(r['err_h_pct']) for r in rs]):.1f} %  |w| "
+              f"{np.median([abs(r['err_w_pct']) for r in rs]):.1f} %")
+    print(f"wrote {args.out / 'products.csv'} and overlays "
+          f"(load average {os.getloadavg()[0]:.1f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
