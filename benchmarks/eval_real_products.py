@@ -36,31 +36,40 @@ DEFAULT_REAL = ROOT.parent / "shared" / "corsmal" / "real"
 DEFAULT_ANNOTATION = ROOT.parent / "shared" / "corsmal" / "annotations" / \
     "ccm_train_annotation.csv"
 
-PRODUCTS: dict[str, tuple[str | None, str]] = {
-    # file stem: (CCM container id in the official annotation, or None; why)
-    "red_cup": ("C1", "red plastic party cup, the README's C1; by eye (coin scale) "
-                "~94 wide x 120 mm high, C1 98 x 119 (h/w 1.28 vs 1.21)"),
-    "small_white_cup": ("C2", "small white plastic cup, the README's C2; DOUBTFUL: by eye "
-                        "top ~65 mm, bottom ~45, height ~80: the widths fit C2 (69 / 42) "
-                        "but its h/w is ~1.2, C2's 1.04 (height 72)"),
-    "small_transparent_cup": ("C3", "small clear ribbed plastic cup, the README's C3; by "
-                              "eye ~64 x 82 mm, C3 69 x 85, h/w 1.29 vs 1.23"),
-    "green_glass": ("C4", "green tumbler glass, the README's C4; by eye ~87 x 90 mm, "
-                    "C4 88 x 91"),
-    "wine_glass": ("C5", "stemmed wine glass, the README's C5; by eye bowl ~82 mm, "
-                   "height ~138, foot ~65, C5 81 / 136 / 67"),
-    "champagne_flute_glass": ("C6", "plastic champagne flute, the README's C6; by eye rim "
-                              "~49 mm, foot ~60, height ~179, C6 49 / 59 / 175"),
-    "medium_white_cup": (None, "a larger paper cup than C2 (by eye ~81 x 100 mm): not one "
-                         "of C1-C6; a test-set container, no size in the train file"),
-    "beer_cup": (None, "the paper's 'C7' beer cup; CCM's container 7 in the annotation is a "
-                 "food box (193 x 193 x 241): a test-set container, no known size"),
-    "margarita_glass": (None, "the paper's cocktail glass: a test-set container, no known "
-                        "size"),
+PRODUCTS: dict[str, tuple[str | None, tuple[float, float, float] | None, str]] = {
+    # file stem: (CCM container id in the official annotation or None,
+    #             the container's extent read off the photo by eye, px: height, width at
+    #             the top, at the bottom (±2 px), why)
+    "red_cup": ("C1", (184, 144, 95), "red plastic party cup, the README's C1; its "
+                "h / top width 1.28 vs C1's 1.21, bottom / top 0.66 vs 0.62"),
+    "small_white_cup": ("C2", (164, 133, 89), "small white plastic cup, the README's C2; "
+                        "DOUBTFUL: its h / top width is 1.23, C2's 1.04 (69 wide, 72 high): "
+                        "the widths fit C2 at the coin's scale, the height does not"),
+    "small_transparent_cup": ("C3", (173, 138, 105), "small clear ribbed plastic cup, the "
+                              "README's C3; h / top width 1.25 vs C3's 1.23"),
+    "green_glass": ("C4", (149, 144, 90), "green tumbler glass, the README's C4; h / top "
+                    "width 1.03 vs C4's 1.03"),
+    "wine_glass": ("C5", (214, 128, 101), "stemmed wine glass, the README's C5; h / top "
+                   "width 1.67 vs C5's 1.68, foot / top 0.79 vs 0.83"),
+    "champagne_flute_glass": ("C6", (221, 60, 74), "plastic champagne flute, the README's "
+                              "C6; foot wider than the rim as C6's (59 vs 49); h / top "
+                              "3.68 vs 3.57"),
+    "medium_white_cup": (None, None, "a paper cup larger than C2 (~81 x 100 mm at the "
+                         "coin's scale): not one of C1-C6; a test-set container, no size "
+                         "in the train file"),
+    "beer_cup": (None, None, "the paper's 'C7' beer cup; CCM's container 7 in the "
+                 "annotation is a food box (193 x 193 x 241): a test-set container, no "
+                 "known size"),
+    "margarita_glass": (None, None, "the paper's cocktail glass: a test-set container, no "
+                        "known size"),
 }
 """The photos' containers (the real README names C1-C6; CCM's ids 7-9 are food boxes,
-the test containers 10-15 have no public size). Checked by eye on each photo and by its
-size at the coin's scale (read off a 10 px grid, before running the segmenter)."""
+the test containers 10-15 have no public size). Each checked by eye on its photo, and by
+its shape: the extents above, read off a 5 px grid at 2x zoom before the segmenter was
+run on the photos (the rim's corners, the lowest row, the widest rows of the top 20 %
+and the bottom 15 % of rows), give the height / top width ratio to compare with the
+annotation's. Those extents also go through the coin's scale as the ``eye`` rows: what
+the single view allows when the mask is right."""
 
 
 def overlay(frame: Any, mask: Any, coin: Any) -> Any:
@@ -91,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     from perception.coin import find_coin
     from perception.filling.model import FillingClassifier
     from perception.segmentation import ContainerSegmenter
-    from pipeline.evaluate_products import container_sizes_mm, product_scores
+    from pipeline.evaluate_products import container_sizes_mm, extent_scores, product_scores
     from pipeline.evaluate_real import predict_crop
     from replay.dataset import atomic_write_bytes
     from replay.errors import InputError
@@ -114,10 +123,16 @@ def main(argv: list[str] | None = None) -> int:
             frame = cv2.imread(str(path), cv2.IMREAD_COLOR)
             if frame is None:
                 raise InputError(f"{path}: unreadable image")
-            cid, _why = PRODUCTS.get(path.stem, (None, "not in PRODUCTS"))
+            cid, eye_px, _why = PRODUCTS.get(path.stem, (None, None, "not in PRODUCTS"))
             known = sizes.get(cid) if cid else None
             coin = find_coin(frame)
             preds = predict_crop(frame, seg, methods, classifier=classifier)
+            if eye_px is not None and coin is not None:
+                r = {"image": path.name, "container": cid or "", "method": "eye",
+                     "found": True, "coin_px": coin.diameter_px,
+                     "coin_hough_px": coin.hough_diameter_px}
+                r.update(extent_scores(eye_px, coin.mm_per_px(), known))
+                rows.append(r)
             for m, mask in preds.items():
                 mm_per_px = coin.mm_per_px() if coin else float("nan")
                 r: dict[str, Any] = {"image": path.name, "container": cid or "",
@@ -154,12 +169,13 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         w.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in r.items()})
     atomic_write_bytes(args.out / "products.csv", sbuf.getvalue().encode())
-    for m in methods:
+    for m in ("eye", *methods):
         rs = [r for r in rows if r["method"] == m and "within" in r]
         print(f"{m:8s} within 10 % (coin): {sum(r['within'] for r in rs)}/{len(rs)}  "
-              f"ratio-only: {sum(r['ratio_within'] for r in rs)}/{len(rs)}  median |h| "
-              f"{np.median([abs(r['err_h_pct']) for r in rs]):.1f} %  |w| "
-              f"{np.median([abs(r['err_w_pct']) for r in rs]):.1f} %")
+              f"ratio-only: {sum(r['ratio_within'] for r in rs)}/{len(rs)}  not found "
+              f"{sum(not r['found'] for r in rs)}  median |h| "
+              f"{np.nanmedian([abs(r['err_h_pct']) for r in rs]):.1f} %  |w| "
+              f"{np.nanmedian([abs(r['err_w_pct']) for r in rs]):.1f} %")
     print(f"wrote {args.out / 'products.csv'} and overlays "
           f"(load average {os.getloadavg()[0]:.1f})")
     return 0

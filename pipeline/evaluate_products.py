@@ -74,7 +74,14 @@ def product_scores(mask: NDArray[np.bool_], mm_per_px: float,
     within :data:`WITHIN_PCT`), and the ratio-only figures that need no coin
     (``ratio_h_mm`` = known top width × height px ÷ top width px, ``ratio_w_mm`` the
     reverse, their errors ``ratio_err_h_pct`` / ``ratio_err_w_pct``). Pure."""
-    hp, wtp, wbp = silhouette_extent_px(mask)
+    return extent_scores(silhouette_extent_px(mask), mm_per_px, known_mm)
+
+
+def extent_scores(extent_px: tuple[float, float, float], mm_per_px: float,
+                  known_mm: tuple[float, float, float] | None) -> dict[str, Any]:
+    """:func:`product_scores` of an extent (height, top width, bottom width; px) given
+    directly, e.g. read off the photo by eye. Pure."""
+    hp, wtp, wbp = (float(v) for v in extent_px)
     out: dict[str, Any] = {"height_px": hp, "top_width_px": wtp, "bottom_width_px": wbp,
                            "mm_per_px": mm_per_px, "height_mm": hp * mm_per_px,
                            "top_width_mm": wtp * mm_per_px,
