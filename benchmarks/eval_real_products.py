@@ -9,8 +9,9 @@ predict_crop`), the segmenter's mask is measured (:mod:`pipeline.evaluate_produc
 height, widest row of the top 20 % and of the bottom 15 %), converted by the coin's mm per
 px and compared with the official CCM annotation's sizes (:data:`PRODUCTS`), plus the
 ratio-only figure (height from the known top width) that needs no coin. Nothing is tuned
-here. Writes ``products.csv``, one overlay PNG per photo (mask red, coin blue) and a
-montage ``products_overlays.png``; prints a line per photo and the summary::
+here. Writes ``products.csv``, ``products.png`` (errors per photo), one overlay PNG per
+photo (mask red, coin blue) and a montage ``products_overlays.png``; prints a line per
+photo and the summary::
 
     nice -n 10 .venv/bin/python benchmarks/eval_real_products.py --out out/products
     nice -n 10 .venv/bin/python benchmarks/eval_real_products.py \\
@@ -80,6 +81,41 @@ def overlay(frame: Any, mask: Any, coin: Any) -> Any:
     if coin is not None:
         out[coin.mask] = (0.5 * out[coin.mask] + 0.5 * np.array([255, 80, 0])).astype(np.uint8)
     return out
+
+
+def figure_png(rows: list[dict[str, Any]]) -> bytes:
+    """Bars per photo with a known size: height and top-width errors (%) by the coin for
+    the by-eye extents and each refinement; green band ±10 %."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    known = [r for r in rows if "err_h_pct" in r]
+    images = list(dict.fromkeys(r["image"] for r in known))
+    methods = list(dict.fromkeys(r["method"] for r in known))
+    fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    width = 0.8 / len(methods)
+    for k, m in enumerate(methods):
+        by = {r["image"]: r for r in known if r["method"] == m}
+        x = np.arange(len(images)) + k * width
+        for a, key in zip(ax, ("err_h_pct", "err_w_pct"), strict=True):
+            a.bar(x, [np.nan_to_num(by[i][key], nan=-100.0) if i in by else 0
+                      for i in images], width, label=m)
+    for a, what in zip(ax, ("height", "width at the top"), strict=True):
+        a.axhspan(-10, 10, color="g", alpha=0.15)
+        a.set_ylim(-100, 40)
+        a.set_ylabel(f"{what} error %")
+    ax[0].set_title("product photos, mm by the £1 coin (held out; not found = -100)")
+    ax[0].legend(fontsize=7, ncol=len(methods))
+    ax[1].set_xticks(np.arange(len(images)) + 0.4 - width / 2,
+                     [f"{Path(i).stem} ({next(r['container'] for r in known if r['image'] == i)})"
+                      for i in images], rotation=20, fontsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    return buf.getvalue()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -169,6 +205,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in rows:
         w.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in r.items()})
     atomic_write_bytes(args.out / "products.csv", sbuf.getvalue().encode())
+    atomic_write_bytes(args.out / "products.png", figure_png(rows))
     for m in ("eye", *methods):
         rs = [r for r in rows if r["method"] == m and "within" in r]
         print(f"{m:8s} within 10 % (coin): {sum(r['within'] for r in rs)}/{len(rs)}  "
@@ -176,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{sum(not r['found'] for r in rs)}  median |h| "
               f"{np.nanmedian([abs(r['err_h_pct']) for r in rs]):.1f} %  |w| "
               f"{np.nanmedian([abs(r['err_w_pct']) for r in rs]):.1f} %")
-    print(f"wrote {args.out / 'products.csv'} and overlays "
+    print(f"wrote {args.out / 'products.csv'}, .png and overlays "
           f"(load average {os.getloadavg()[0]:.1f})")
     return 0
 
