@@ -178,12 +178,16 @@ def main(argv: list[str] | None = None) -> int:
                                                        else float("nan"))}
                 r.update(product_scores(mask, mm_per_px, known))
                 if coin is not None and mask.any():
-                    r["coin_in_mask_frac"] = float((mask & coin.mask).sum() / coin.mask.sum())
+                    on = float((mask & coin.mask).sum())
+                    r["coin_in_mask_frac"] = on / float(coin.mask.sum())
+                    r["mask_on_coin_frac"] = on / float(mask.sum())
+                    r["coin_taken"] = bool(on > 0.5 * float(mask.sum()))
                     # + : the coin's lowest row below the container's (nearer a camera above)
                     r["coin_below_px"] = float(np.nonzero(coin.mask)[0].max()
                                                - np.nonzero(mask)[0].max())
                 rows.append(r)
-                e = (f" h {r['err_h_pct']:+.0f}% w {r['err_w_pct']:+.0f}%"
+                e = (" COIN" if r.get("coin_taken") else "") + (
+                     f" h {r['err_h_pct']:+.0f}% w {r['err_w_pct']:+.0f}%"
                      f" ratio h {r['ratio_err_h_pct']:+.0f}%" if known else " no known size")
                 print(f"{path.name} {m}: coin {r['coin_px']:.1f} px, "
                       f"{r['height_mm']:.0f} x {r['top_width_mm']:.0f} mm{e}", flush=True)
@@ -209,7 +213,8 @@ def main(argv: list[str] | None = None) -> int:
     for m in ("eye", *methods):
         rs = [r for r in rows if r["method"] == m and "within" in r]
         print(f"{m:8s} within 10 % (coin): {sum(r['within'] for r in rs)}/{len(rs)}  "
-              f"ratio-only: {sum(r['ratio_within'] for r in rs)}/{len(rs)}  not found "
+              f"ratio-only: {sum(r['ratio_within'] for r in rs)}/{len(rs)}  coin taken "
+              f"{sum(bool(r.get('coin_taken')) for r in rows if r['method'] == m)}  not found "
               f"{sum(not r['found'] for r in rs)}  median |h| "
               f"{np.nanmedian([abs(r['err_h_pct']) for r in rs]):.1f} %  |w| "
               f"{np.nanmedian([abs(r['err_w_pct']) for r in rs]):.1f} %")
