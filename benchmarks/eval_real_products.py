@@ -66,8 +66,8 @@ PRODUCTS: dict[str, tuple[str | None, tuple[float, float, float] | None, str]] =
 }
 """The photos' containers (the real README names C1-C6; CCM's ids 7-9 are food boxes,
 the test containers 10-15 have no public size). Each checked by eye on its photo, and by
-its shape: the extents above, read off a 5 px grid at 2x zoom before the segmenter was
-run on the photos (the rim's corners, the lowest row, the widest rows of the top 20 %
+its shape: the extents above, read off a 5 px grid at 2x zoom without looking at the
+segmenter's masks (the rim's corners, the lowest row, the widest rows of the top 20 %
 and the bottom 15 % of rows), give the height / top width ratio to compare with the
 annotation's. Those extents also go through the coin's scale as the ``eye`` rows: what
 the single view allows when the mask is right."""
