@@ -314,3 +314,146 @@ def dr_frames(n_scenes: int, seed: int, frames_per_scene: int = 4, scale: int = 
             xs.append(cv2.GaussianBlur(img, (3, 3), float(rng.uniform(0.2, 0.7))))
             ys.append(lab)
     return np.stack(xs), np.stack(ys)
+
+
+# ----------------------------------------------------------------------------- studio photos
+@dataclass(frozen=True)
+class StudioConfig:
+    """Probabilities and ranges of :func:`studio_patch`: a close-up product photo on a
+    plain light background (each step drawn independently)."""
+
+    fill: tuple[float, float] = (0.35, 0.85)  # container height / patch height after zoom
+    max_zoom: float = 5.0
+    p_see_through: float = 0.7  # a clear container shows the new (light) field through
+    see_through: tuple[float, float] = (0.4, 0.85)
+    p_white_container: float = 0.25  # white cup on white
+    p_shadow: float = 0.6
+    p_coin: float = 0.6  # a coin-like disc beside the container (labelled background)
+    noise_sigma: tuple[float, float] = (0.5, 6.0)
+    p_blur: float = 0.4
+    p_jpeg: float = 0.5
+
+
+def studio_background(rng: np.random.Generator, h: int, w: int) -> NDArray[np.float32]:
+    """A plain light studio field (h, w, 3) float in [0, 1]: a random near-white or light
+    grey colour, slightly tinted, with a soft vertical gradient (sweep lighting) and a faint
+    horizontal fall-off. Pure (given the generator)."""
+    level = rng.uniform(0.72, 1.0)
+    colour = np.clip(level + rng.normal(0, 0.025, 3), 0, 1).astype(np.float32)
+    yy = np.linspace(0, 1, h, dtype=np.float32)[:, None]
+    xx = np.linspace(-1, 1, w, dtype=np.float32)[None, :]
+    grad = 1 + rng.uniform(-0.12, 0.08) * (yy - 0.5) * 2
+    fall = 1 - rng.uniform(0, 0.08) * xx ** 2
+    shade = (grad * fall)[..., None]
+    return np.asarray(np.clip(colour[None, None, :] * shade, 0, 1), np.float32)
+
+
+def contact_shadow(bg: NDArray[np.float32], objects: NDArray[np.bool_],
+                   rng: np.random.Generator) -> NDArray[np.float32]:
+    """``bg`` darkened by a soft elliptical contact shadow under the lowest row of the
+    ``objects`` mask (a copy; unchanged when the mask is empty)."""
+    ys, xs = np.nonzero(objects)
+    if xs.size == 0:
+        return bg
+    h, w = objects.shape
+    cx = float(xs[ys >= ys.max() - 2].mean()) + rng.normal(0, 0.05) * (xs.max() - xs.min() + 1)
+    half_w = 0.5 * (xs.max() - xs.min() + 1) * rng.uniform(0.8, 1.4)
+    half_h = max(1.0, half_w * rng.uniform(0.08, 0.25))
+    m = np.zeros((h, w), np.float32)
+    cv2.ellipse(m, (int(round(cx)), int(ys.max())), (int(max(1, half_w)), int(half_h)), 0, 0,
+                360, 1.0, -1)
+    m = cv2.GaussianBlur(m, (0, 0), max(0.8, half_h))
+    dark = np.float32(rng.uniform(0.1, 0.35))
+    return np.asarray(bg * (1 - dark * m)[..., None], np.float32)
+
+
+def draw_coin(img: NDArray[np.float32], keep: NDArray[np.bool_], rng: np.random.Generator,
+              radius_px: float) -> NDArray[np.bool_]:
+    """Draw a coin-like shaded disc of ``radius_px`` (brass, silver or bimetallic: a brass
+    ring round a silver centre) into ``img`` (in place) at a random place clear of the
+    ``keep`` pixels; returns the coin's pixels (empty when none fits in 20 tries)."""
+    h, w = keep.shape
+    r = max(2, int(round(radius_px)))
+    clear = cv2.dilate(keep.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    brass = np.array([0.25, 0.6, 0.75], np.float32) + rng.normal(0, 0.04, 3)  # BGR
+    silver = np.full(3, rng.uniform(0.55, 0.8), np.float32) + rng.normal(0, 0.02, 3)
+    kind = int(rng.integers(3))
+    for _ in range(20):
+        cx, cy = int(rng.integers(w)), int(rng.integers(h))
+        disc = np.zeros((h, w), np.uint8)
+        cv2.circle(disc, (cx, cy), r, 1, -1)
+        sel = disc > 0
+        if not sel.any() or (sel & clear).any():
+            continue
+        inner = np.zeros((h, w), np.uint8)
+        cv2.circle(inner, (cx, cy), max(1, int(r * rng.uniform(0.6, 0.75))), 1, -1)
+        colour = np.where((inner > 0)[..., None], silver if kind != 1 else brass,
+                          brass if kind != 2 else silver)
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        light = 1 + 0.25 * ((cy - yy) + (cx - xx)) / (2 * r)  # lit from the upper left
+        relief = 0.85 + 0.15 * value_noise(rng, h, w, max(1.5, r / 3))
+        coin = np.clip(colour * (light * relief)[..., None], 0, 1)
+        img[sel] = coin[sel]
+        return np.asarray(sel, np.bool_)
+    return np.zeros((h, w), np.bool_)
+
+
+def zoom_on_container(img_bgr: UInt8Image, labels: NDArray[np.uint8], size: tuple[int, int],
+                      rng: np.random.Generator, fill: tuple[float, float], max_zoom: float
+                      ) -> tuple[UInt8Image, NDArray[np.uint8]]:
+    """A (h, w) = ``size`` crop of a whole frame, scaled about the container so that its
+    height is a random ``fill`` fraction of the crop's (zoom ≥ 1, ≤ ``max_zoom``),
+    centred on it with some jitter; outside the frame: black, labelled background."""
+    h, w = size
+    ys, xs = np.nonzero(labels == 1)
+    if xs.size == 0:
+        y0 = (labels.shape[0] - h) // 2
+        x0 = (labels.shape[1] - w) // 2
+        return img_bgr[y0:y0 + h, x0:x0 + w].copy(), labels[y0:y0 + h, x0:x0 + w].copy()
+    bh = float(ys.max() - ys.min() + 1)
+    z = float(np.clip(rng.uniform(*fill) * h / bh, 1.0, max_zoom))
+    cy = 0.5 * (ys.min() + ys.max()) + rng.uniform(-0.15, 0.15) * h / z
+    cx = 0.5 * (xs.min() + xs.max()) + rng.uniform(-0.25, 0.25) * w / z
+    m = np.array([[z, 0, w / 2 - z * cx], [0, z, h / 2 - z * cy]], np.float32)
+    out = cv2.warpAffine(img_bgr, m, (w, h), flags=cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=(0, 0, 0))
+    lab = cv2.warpAffine(labels, m, (w, h), flags=cv2.INTER_NEAREST,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return np.asarray(out, np.uint8), np.asarray(lab, np.uint8)
+
+
+def studio_patch(img_bgr: UInt8Image, labels: NDArray[np.uint8], rng: np.random.Generator,
+                 cfg: StudioConfig = StudioConfig()) -> tuple[UInt8Image, NDArray[np.uint8]]:
+    """A product-photo-like copy of a patch: the background (every pixel that is neither
+    container nor jug, the person's too) replaced by :func:`studio_background` with an
+    optional contact shadow and coin disc (both background, label 0); a clear container
+    sometimes shows the light field through its body, an opaque one is sometimes white;
+    then mild noise, blur and JPEG. Labels: 0/1/2 (:data:`PERSON` becomes 0). Zoom is
+    :func:`zoom_on_container`'s job (before this)."""
+    h, w = labels.shape
+    img = np.asarray(img_bgr, np.float32) / 255.0
+    lab = np.where(labels == PERSON, 0, labels).astype(np.uint8)
+    cont, keep = lab == 1, lab > 0
+    bg = studio_background(rng, h, w)
+    if rng.random() < cfg.p_shadow:
+        bg = contact_shadow(bg, keep, rng)
+    if cont.any() and rng.random() < cfg.p_white_container:
+        _recolour(img, cont, np.clip(rng.uniform(0.85, 1.0) + rng.normal(0, 0.02, 3), 0, 1)
+                  .astype(np.float32))
+    img = np.where(keep[..., None], img, bg)
+    if cont.any() and rng.random() < cfg.p_see_through:
+        a = np.float32(rng.uniform(*cfg.see_through))
+        body = cv2.erode(cont.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        img[body] = a * bg[body] + (1 - a) * img[body]
+    if cont.any() and rng.random() < cfg.p_coin:
+        ys = np.nonzero(cont)[0]
+        draw_coin(img, keep, rng, (ys.max() - ys.min() + 1) * rng.uniform(0.12, 0.3))
+    img = np.clip(img * rng.uniform(0.9, 1.08), 0, 1)
+    if rng.random() < cfg.p_blur:
+        img = cast(NDArray[np.floating[Any]],  # cv2's stub: MatLike; the dtype is kept
+                   cv2.GaussianBlur(img, (0, 0), float(rng.uniform(0.3, 1.0))))
+    out = np.clip(img * 255 + rng.normal(0, rng.uniform(*cfg.noise_sigma), img.shape), 0, 255)
+    u8 = out.astype(np.uint8)
+    if rng.random() < cfg.p_jpeg:
+        u8 = _jpeg(u8, int(rng.integers(50, 95)))
+    return np.ascontiguousarray(u8), lab

@@ -10,8 +10,10 @@ set is ``--val-synth-scenes`` generator scenes of another seed in the CCM side v
 ``--augment`` of the training patches is domain-randomised
 (:func:`pipeline.training.segmentation_data.augment`: jug and container looks, procedural
 backgrounds and distractors, zoom, white balance, exposure, blur, noise, codec
-artefacts). Frames and labels are used at about 320 px wide (labels: a block is
-container/jug when a quarter of it is). Writes atomically the weights (default
+artefacts); a fraction ``--studio`` is made product-photo-like
+(:func:`pipeline.training.segmentation_data.studio_patch`). Frames and labels are
+used at about 320 px wide (labels: a block is container/jug when a quarter of it is).
+Writes atomically the weights (default
 ``perception/models/segmentation.pt``), ``<weights>.metrics.json`` (per-step
 loss, held-out IoU of container and jug) and ``<weights>.curves.png``.
 
@@ -54,6 +56,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--augment", type=float, default=0.8,
                    help="fraction of training patches domain-randomised "
                         "(pipeline.training.segmentation_data.augment); 0 = renders as they are")
+    p.add_argument("--studio", type=float, default=0.0,
+                   help="fraction of training patches made product-photo-like: zoomed on the "
+                        "container, background replaced by a plain light field with a contact "
+                        "shadow and a coin-like disc "
+                        "(pipeline.training.segmentation_data.studio_patch); 0 = none")
     p.add_argument("--frames-per-scene", type=int, default=4)
     p.add_argument("--val-synth-scenes", type=int, default=25)
     p.add_argument("--cache", type=Path, default=None,
@@ -195,7 +202,14 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     from tqdm import tqdm
 
     from perception.segmentation import SCALE, ContainerSegmenter, SegNet
-    from pipeline.training.segmentation_data import PERSON, augment, dr_frames
+    from pipeline.training.segmentation_data import (
+        PERSON,
+        StudioConfig,
+        augment,
+        dr_frames,
+        studio_patch,
+        zoom_on_container,
+    )
     from pipeline.training.synth_source import synth_frames
 
     torch.manual_seed(args.seed)
@@ -247,6 +261,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     ph, pw = args.patch
     ph, pw = min(ph, x.shape[1]), min(pw, x.shape[2])
     container_px = [np.argwhere(lab == 1) for lab in y]
+    studio_cfg = StudioConfig()
 
     def batch() -> tuple[Any, Any]:
         idx = rng.integers(len(x), size=args.batch)
@@ -254,6 +269,13 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         yb = np.empty((args.batch, ph, pw), np.int64)
         for k, i in enumerate(idx):
             pts = container_px[i]
+            if args.studio and len(pts) >= 60 and rng.random() < args.studio:
+                xi, yi = studio_patch(*zoom_on_container(x[i], y[i], (ph, pw), rng,
+                                                         studio_cfg.fill, studio_cfg.max_zoom),
+                                      rng, studio_cfg)
+                xb[k] = xi
+                yb[k] = yi
+                continue
             if len(pts) and rng.random() < 0.7:
                 cy, cx = pts[rng.integers(len(pts))]
                 y0 = int(np.clip(cy - ph // 2 + rng.integers(-ph // 4, ph // 4 + 1), 0,
