@@ -61,6 +61,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "container, background replaced by a plain light field with a contact "
                         "shadow and a coin-like disc "
                         "(pipeline.training.segmentation_data.studio_patch); 0 = none")
+    p.add_argument("--studio-no-zoom", action="store_true",
+                   help="studio patches keep the usual crop (no zoom on the container)")
     p.add_argument("--frames-per-scene", type=int, default=4)
     p.add_argument("--val-synth-scenes", type=int, default=25)
     p.add_argument("--cache", type=Path, default=None,
@@ -269,7 +271,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         yb = np.empty((args.batch, ph, pw), np.int64)
         for k, i in enumerate(idx):
             pts = container_px[i]
-            if args.studio and len(pts) >= 60 and rng.random() < args.studio:
+            studio = bool(args.studio and len(pts) >= 60 and rng.random() < args.studio)
+            if studio and not args.studio_no_zoom:
                 xi, yi = studio_patch(*zoom_on_container(x[i], y[i], (ph, pw), rng,
                                                          studio_cfg.fill, studio_cfg.max_zoom),
                                       rng, studio_cfg)
@@ -286,7 +289,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
                 y0 = int(rng.integers(x.shape[1] - ph + 1))
                 x0 = int(rng.integers(x.shape[2] - pw + 1))
             xi, yi = x[i, y0:y0 + ph, x0:x0 + pw], y[i, y0:y0 + ph, x0:x0 + pw]
-            if rng.random() < args.augment:
+            if studio:  # --studio-no-zoom: the plain background on the usual crop
+                xi, yi = studio_patch(xi, yi, rng, studio_cfg)
+            elif rng.random() < args.augment:
                 xi, yi = augment(xi, yi, rng)
             xb[k] = xi
             yb[k] = np.where(yi == PERSON, 0, yi)
