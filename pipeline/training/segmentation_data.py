@@ -362,9 +362,9 @@ def contact_shadow(bg: NDArray[np.float32], objects: NDArray[np.bool_],
     m = np.zeros((h, w), np.float32)
     cv2.ellipse(m, (int(round(cx)), int(ys.max())), (int(max(1, half_w)), int(half_h)), 0, 0,
                 360, 1.0, -1)
-    m = cv2.GaussianBlur(m, (0, 0), max(0.8, half_h))
+    soft = np.asarray(cv2.GaussianBlur(m, (0, 0), max(0.8, half_h)), np.float32)
     dark = np.float32(rng.uniform(0.1, 0.35))
-    return np.asarray(bg * (1 - dark * m)[..., None], np.float32)
+    return np.asarray(bg * (1 - dark * soft)[..., None], np.float32)
 
 
 def draw_coin(img: NDArray[np.float32], keep: NDArray[np.bool_], rng: np.random.Generator,
