@@ -63,6 +63,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(pipeline.training.segmentation_data.studio_patch); 0 = none")
     p.add_argument("--studio-no-zoom", action="store_true",
                    help="studio patches keep the usual crop (no zoom on the container)")
+    p.add_argument("--studio-fill", type=float, nargs=2, default=(0.35, 0.85),
+                   metavar=("LO", "HI"),
+                   help="studio zoom: the container's height as a fraction of the patch's")
     p.add_argument("--frames-per-scene", type=int, default=4)
     p.add_argument("--val-synth-scenes", type=int, default=25)
     p.add_argument("--cache", type=Path, default=None,
@@ -263,7 +266,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     ph, pw = args.patch
     ph, pw = min(ph, x.shape[1]), min(pw, x.shape[2])
     container_px = [np.argwhere(lab == 1) for lab in y]
-    studio_cfg = StudioConfig()
+    studio_cfg = StudioConfig(fill=(float(args.studio_fill[0]), float(args.studio_fill[1])))
 
     def batch() -> tuple[Any, Any]:
         idx = rng.integers(len(x), size=args.batch)
