@@ -91,6 +91,8 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from replay.report.figures import png_bytes
+
     known = [r for r in rows if "err_h_pct" in r]
     images = list(dict.fromkeys(r["image"] for r in known))
     methods = list(dict.fromkeys(r["method"] for r in known))
@@ -111,11 +113,7 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
     ax[1].set_xticks(np.arange(len(images)) + 0.4 - width / 2,
                      [f"{Path(i).stem} ({next(r['container'] for r in known if r['image'] == i)})"
                       for i in images], rotation=20, fontsize=8)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig, dpi=90)
 
 
 def main(argv: list[str] | None = None) -> int:

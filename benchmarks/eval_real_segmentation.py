@@ -131,6 +131,8 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from replay.report.figures import png_bytes
+
     methods = sorted({r["method"] for r in rows})
     images = list(dict.fromkeys(r["image"] for r in rows))
     fig, ax = plt.subplots(2, 1, figsize=(13, 7.5))
@@ -171,11 +173,7 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
                     "markers: the labels' own; green: ±10 %", fontsize=9)
     ax[1].legend(fontsize=7, ncol=2)
     ax[1].set_ylim(-80, 80)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig, dpi=90)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,6 +27,20 @@ OUTCOME_MARKS: dict[str, str] = {
 }  # fmt: skip
 
 
+def png_bytes(fig: Any, dpi: int = 100) -> bytes:
+    """A matplotlib figure as PNG bytes at ``dpi`` (laid out tight, then closed)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    if fig.canvas is None or not isinstance(fig.canvas, FigureCanvasAgg):
+        FigureCanvasAgg(fig)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    plt.close(fig)
+    return buf.getvalue()
+
+
 def _save(fig: Any, path: Path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
