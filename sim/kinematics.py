@@ -133,14 +133,9 @@ def _norm(v: list[float]) -> float:
     return math.sqrt(_dot(v, v))
 
 
-def _rot_error(r_target: FloatArray, r: FloatArray) -> FloatArray:
-    """Axis-angle vector (3,) rotating ``r`` onto ``r_target`` (world frame)."""
-    return np.array(_rot_error_rows(np.asarray(r_target, np.float64).tolist(),
-                                    np.asarray(r, np.float64).tolist()))  # fmt: skip
-
-
 def _rot_error_rows(r_target: Rows, r: Rows) -> list[float]:
-    """:func:`_rot_error` in Python floats (``r`` may be a 4×4 transform's rows)."""
+    """Axis-angle vector (3 floats) rotating ``r`` onto ``r_target`` (world frame), in
+    Python floats (``r`` may be a 4×4 transform's rows)."""
     rows = [r[j][:3] for j in range(3)]
     e = [[_dot(ti, rj) for rj in rows] for ti in r_target]
     angle = math.acos(max(-1.0, min(1.0, (_sum([e[0][0], e[1][1], e[2][2]]) - 1.0) / 2.0)))
