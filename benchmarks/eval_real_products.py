@@ -23,8 +23,6 @@ The photos are CC BY-NC 4.0 (CORSMAL): they are read, never copied into the repo
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import os
 import sys
 from pathlib import Path
@@ -135,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     from perception.filling.model import FillingClassifier
     from perception.segmentation import ContainerSegmenter
     from pipeline.evaluate_products import container_sizes_mm, extent_scores, product_scores
-    from pipeline.evaluate_real import predict_crop
+    from pipeline.evaluate_real import predict_crop, rows_csv
     from replay.dataset import atomic_write_bytes
     from replay.errors import InputError
 
@@ -200,13 +198,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     ok, buf = cv2.imencode(".png", np.hstack(tiles))
     atomic_write_bytes(args.out / "products_overlays.png", buf.tobytes())
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    sbuf = io.StringIO()
-    w = csv.DictWriter(sbuf, keys)
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in r.items()})
-    atomic_write_bytes(args.out / "products.csv", sbuf.getvalue().encode())
+    atomic_write_bytes(args.out / "products.csv", rows_csv(rows))
     atomic_write_bytes(args.out / "products.png", figure_png(rows))
     for m in ("eye", *methods):
         rs = [r for r in rows if r["method"] == m and "within" in r]

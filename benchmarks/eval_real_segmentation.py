@@ -32,8 +32,6 @@ The real images are CC BY-NC 4.0 (CORSMAL): they are read, never copied into the
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import os
 import re
 import sys
@@ -195,7 +193,13 @@ def main(argv: list[str] | None = None) -> int:
 
     import cv2
 
-    from pipeline.evaluate_real import evaluate_image, load_labels, overlay, read_dimensions
+    from pipeline.evaluate_real import (
+        evaluate_image,
+        load_labels,
+        overlay,
+        read_dimensions,
+        rows_csv,
+    )
     from replay.dataset import atomic_write_bytes
     from replay.errors import InputError
 
@@ -278,13 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     if not rows:
         print(f"wrote label overlays to {args.out}")
         return 0
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, keys)
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in r.items()})
-    atomic_write_bytes(args.out / "real_segmentation.csv", buf.getvalue().encode())
+    atomic_write_bytes(args.out / "real_segmentation.csv", rows_csv(rows))
     atomic_write_bytes(args.out / "real_segmentation.png", figure_png(rows))
     for m, s in summarise(rows).items():
         print(f"{m:8s} " + "  ".join(

@@ -72,6 +72,20 @@ class LabelledImage:
         return m > 0
 
 
+def rows_csv(rows: list[dict[str, Any]]) -> bytes:
+    """Result rows as CSV bytes: every key any row has, in first-seen order, floats to four
+    decimals (what the real-image benchmarks write beside their figures)."""
+    import io
+
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, keys)
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.4f}" if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue().encode()
+
+
 def load_labels(path: Path) -> list[LabelledImage]:
     """Read the polygon label file; :class:`InputError` naming it when unreadable."""
     try:
