@@ -457,3 +457,134 @@ def studio_patch(img_bgr: UInt8Image, labels: NDArray[np.uint8], rng: np.random.
     if rng.random() < cfg.p_jpeg:
         u8 = _jpeg(u8, int(rng.integers(50, 95)))
     return np.ascontiguousarray(u8), lab
+
+
+# ----------------------------------------------------------------------------- scale jitter
+def _area_labels(labels: NDArray[np.uint8], z: float) -> NDArray[np.uint8]:
+    """Labels (H, W) shrunk by ``z`` < 1 as :func:`pipeline.training.train_segmentation.
+    downscale_labels` does it (a pixel is container or jug when a quarter of its area is,
+    container winning ties; :data:`PERSON` when half is), for any real factor."""
+    hh, ww = labels.shape
+    size = (max(1, int(round(ww * z))), max(1, int(round(hh * z))))
+
+    def share(k: int) -> NDArray[np.float32]:
+        return np.asarray(cv2.resize((labels == k).astype(np.float32), size,
+                                     interpolation=cv2.INTER_AREA), np.float32)
+
+    out = np.zeros((size[1], size[0]), np.uint8)
+    out[share(PERSON) >= 0.5] = PERSON
+    out[share(2) >= 0.25] = 2
+    out[share(1) >= 0.25] = 1
+    return out
+
+
+def scale_on_container(img_bgr: UInt8Image, labels: NDArray[np.uint8], size: tuple[int, int],
+                       rng: np.random.Generator, fill: tuple[float, float],
+                       zoom: tuple[float, float] = (0.5, 5.0)
+                       ) -> tuple[UInt8Image, NDArray[np.uint8]]:
+    """A (h, w) = ``size`` patch of a whole frame scaled about its container, in or out, so
+    that the container's height is a log-uniform random fraction in ``fill`` of the patch's
+    height (the factor clipped to ``zoom``); the container's centre aimed within ±25 % of the
+    patch's size of its centre, the patch then moved to lie inside the scaled frame where
+    the frame is large enough. The background stays the frame's own room, never a plain
+    field; where the patch must leave the frame (a shrunk frame smaller than the patch) it
+    is mirrored (``BORDER_REFLECT_101``, the labels with it). Zooming out averages areas
+    (``INTER_AREA``, labels as :func:`_area_labels`) and shifts by whole pixels; zooming in
+    is bilinear (labels nearest). Labels keep 0/1/2 and :data:`PERSON`. A frame without a
+    container gives its central crop, unscaled. Pure given the generator (3 draws when
+    there is a container)."""
+    h, w = size
+    fh, fw = labels.shape
+    ys, xs = np.nonzero(labels == 1)
+    if xs.size == 0:
+        y0, x0 = max(0, (fh - h) // 2), max(0, (fw - w) // 2)
+        return img_bgr[y0:y0 + h, x0:x0 + w].copy(), labels[y0:y0 + h, x0:x0 + w].copy()
+    bh = float(ys.max() - ys.min() + 1)
+    target = float(np.exp(rng.uniform(np.log(fill[0]), np.log(fill[1])))) * h
+    z = float(np.clip(target / bh, zoom[0], zoom[1]))
+    px = w / 2 + rng.uniform(-0.25, 0.25) * w  # where the container's centre is aimed
+    py = h / 2 + rng.uniform(-0.25, 0.25) * h
+    cx, cy = 0.5 * (xs.min() + xs.max()), 0.5 * (ys.min() + ys.max())
+    if z >= 1:
+        src, lab, k, sw, sh = img_bgr, labels, z, fw * z, fh * z
+    else:  # shrink first (area average), then shift by whole pixels
+        wh = (max(1, int(round(fw * z))), max(1, int(round(fh * z))))
+        src = np.asarray(cv2.resize(img_bgr, wh, interpolation=cv2.INTER_AREA), np.uint8)
+        lab = _area_labels(labels, z)
+        cx, cy = cx * wh[0] / fw, cy * wh[1] / fh
+        k, sw, sh = 1.0, float(wh[0]), float(wh[1])
+    # the patch's top-left corner in the scaled frame, inside it when it fits
+    ox = float(np.clip(k * cx - px, 0, sw - w)) if sw >= w else k * cx - px
+    oy = float(np.clip(k * cy - py, 0, sh - h)) if sh >= h else k * cy - py
+    if k == 1.0:
+        ox, oy = float(round(ox)), float(round(oy))
+    m = np.array([[k, 0, -ox], [0, k, -oy]], np.float32)
+    flags = cv2.INTER_LINEAR if k > 1 else cv2.INTER_NEAREST
+    out = cv2.warpAffine(src, m, (w, h), flags=flags, borderMode=cv2.BORDER_REFLECT_101)
+    lab_out = cv2.warpAffine(lab, m, (w, h), flags=cv2.INTER_NEAREST,
+                             borderMode=cv2.BORDER_REFLECT_101)
+    return np.asarray(out, np.uint8), np.asarray(lab_out, np.uint8)
+
+
+# ----------------------------------------------------------------------------- one patch
+@dataclass(frozen=True)
+class PatchRecipe:
+    """How :func:`training_patch` makes one training patch: fractions of patches
+    domain-randomised (``augment``), product-photo-like (``studio``, zoomed on the
+    container unless ``studio_zoom`` is False) and scaled about the container on their own
+    room background (``zoom``, the container's height a ``zoom_fill`` fraction of the
+    patch's, the factor within ``zoom_range``). The fractions 0 draw nothing from the
+    generator, so a recipe without studio or zoom patches gives the stream of the weights
+    trained before these existed."""
+
+    augment: float = 0.8
+    studio: float = 0.0
+    studio_zoom: bool = True
+    studio_cfg: StudioConfig = StudioConfig()
+    zoom: float = 0.0
+    zoom_fill: tuple[float, float] = (0.10, 0.85)
+    zoom_range: tuple[float, float] = (0.5, 5.0)
+
+
+NO_ZOOM = AugmentConfig(p_zoom=0.0)
+""":func:`augment` without its own random zoom (for patches already scaled)."""
+
+
+def training_patch(frame_bgr: UInt8Image, labels: NDArray[np.uint8],
+                   container_px: NDArray[np.intp], size: tuple[int, int],
+                   rng: np.random.Generator, recipe: PatchRecipe
+                   ) -> tuple[UInt8Image, NDArray[np.uint8]]:
+    """One (h, w) = ``size`` training patch and its labels (0/1/2) from a whole frame and
+    its labels (0/1/2/:data:`PERSON`); ``container_px`` are the frame's container pixels
+    (row, col). In order: a studio patch (``recipe.studio``, frames with ≥ 60 container
+    px); else a patch scaled about the container (``recipe.zoom``,
+    :func:`scale_on_container`, then :func:`augment` without its zoom for a fraction
+    ``recipe.augment``); else the usual crop — 70 % near a random container pixel, else
+    anywhere — domain-randomised for a fraction ``recipe.augment``. Pure given the
+    generator."""
+    ph, pw = size
+    fh, fw = labels.shape
+    studio = bool(recipe.studio and len(container_px) >= 60 and rng.random() < recipe.studio)
+    cfg = recipe.studio_cfg
+    if studio and recipe.studio_zoom:
+        return studio_patch(*zoom_on_container(frame_bgr, labels, size, rng, cfg.fill,
+                                               cfg.max_zoom), rng, cfg)
+    if not studio and recipe.zoom and len(container_px) and rng.random() < recipe.zoom:
+        xi, yi = scale_on_container(frame_bgr, labels, size, rng, recipe.zoom_fill,
+                                    recipe.zoom_range)
+        if rng.random() < recipe.augment:
+            xi, yi = augment(xi, yi, rng, NO_ZOOM)
+        return xi, np.where(yi == PERSON, 0, yi).astype(np.uint8)
+    if len(container_px) and rng.random() < 0.7:
+        cy, cx = container_px[rng.integers(len(container_px))]
+        y0 = int(np.clip(cy - ph // 2 + rng.integers(-ph // 4, ph // 4 + 1), 0, fh - ph))
+        x0 = int(np.clip(cx - pw // 2 + rng.integers(-pw // 4, pw // 4 + 1), 0, fw - pw))
+    else:
+        y0 = int(rng.integers(fh - ph + 1))
+        x0 = int(rng.integers(fw - pw + 1))
+    xi, yi = frame_bgr[y0:y0 + ph, x0:x0 + pw], labels[y0:y0 + ph, x0:x0 + pw]
+    if studio:  # studio without zoom: the plain background on the usual crop
+        xi, yi = studio_patch(xi, yi, rng, cfg)
+    elif rng.random() < recipe.augment:
+        xi, yi = augment(xi, yi, rng)
+    return xi, np.where(yi == PERSON, 0, yi).astype(np.uint8)

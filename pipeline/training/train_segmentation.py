@@ -11,7 +11,10 @@ set is ``--val-synth-scenes`` generator scenes of another seed in the CCM side v
 (:func:`pipeline.training.segmentation_data.augment`: jug and container looks, procedural
 backgrounds and distractors, zoom, white balance, exposure, blur, noise, codec
 artefacts); a fraction ``--studio`` is made product-photo-like
-(:func:`pipeline.training.segmentation_data.studio_patch`). Frames and labels are
+(:func:`pipeline.training.segmentation_data.studio_patch`) and a fraction ``--zoom`` is
+scaled about the container, in or out, on its own room background
+(:func:`pipeline.training.segmentation_data.scale_on_container`); one patch is
+:func:`pipeline.training.segmentation_data.training_patch`. Frames and labels are
 used at about 320 px wide (labels: a block is container/jug when a quarter of it is).
 Writes atomically the weights (default
 ``perception/models/segmentation.pt``), ``<weights>.metrics.json`` (per-step
@@ -66,6 +69,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--studio-fill", type=float, nargs=2, default=(0.35, 0.85),
                    metavar=("LO", "HI"),
                    help="studio zoom: the container's height as a fraction of the patch's")
+    p.add_argument("--zoom", type=float, default=0.0,
+                   help="fraction of training patches scaled about the container, in or out, "
+                        "on their own room background "
+                        "(pipeline.training.segmentation_data.scale_on_container); 0 = none")
+    p.add_argument("--zoom-fill", type=float, nargs=2, default=(0.10, 0.85),
+                   metavar=("LO", "HI"),
+                   help="--zoom: the container's height as a fraction of the patch's "
+                        "(log-uniform)")
     p.add_argument("--frames-per-scene", type=int, default=4)
     p.add_argument("--val-synth-scenes", type=int, default=25)
     p.add_argument("--cache", type=Path, default=None,
@@ -88,7 +99,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="class weights = (1 / class frequency) ** this (0 = unweighted)")
     p.add_argument("--dice", type=float, default=1.0,
                    help="weight of a soft-Dice term on the container and jug maps")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the rendered data (its cache key too) and, unless "
+                        "--train-seed is given, of the training")
+    p.add_argument("--train-seed", type=int, default=None,
+                   help="seed of the training alone (patch sampling, augmentation, flips, "
+                        "torch), the data staying --seed's: another run on the same data")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--no-progress", action="store_true")
 
@@ -209,18 +225,21 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     from perception.segmentation import SCALE, ContainerSegmenter, SegNet
     from pipeline.training.segmentation_data import (
         PERSON,
+        PatchRecipe,
         StudioConfig,
-        augment,
         dr_frames,
-        studio_patch,
-        zoom_on_container,
+        training_patch,
     )
     from pipeline.training.synth_source import synth_frames
 
-    torch.manual_seed(args.seed)
+    train_seed = args.seed if args.train_seed is None else args.train_seed
+    torch.manual_seed(train_seed)
     torch.set_num_threads(max(1, args.threads))
     torch.use_deterministic_algorithms(True)
     progress = progress_wanted(args.no_progress)
+    if not 0 <= args.zoom <= 1 or not 0 < args.zoom_fill[0] <= args.zoom_fill[1]:
+        raise InputError(f"--zoom {args.zoom} --zoom-fill {args.zoom_fill[0]} "
+                         f"{args.zoom_fill[1]}: give a fraction in [0, 1] and 0 < LO <= HI")
     for root in [*args.recordings, *args.val_recordings]:
         if not Path(root).is_dir():
             raise InputError(f"{root}: recordings folder not found")
@@ -242,7 +261,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         x, y = _joined(x, y, *mini_frames(args.n_mini, args.seed * 1000 + 7, size, progress))
     if len(x) < 4:
         raise InputError("no training frames: give --recordings DIR or --n-mini N")
-    rng = np.random.default_rng(args.seed)
+    rng = np.random.default_rng(train_seed)
     if args.val_recordings or args.val_synth_scenes:
         xv, yv = recording_frames(args.val_recordings, args.every, SCALE, progress)
         if args.val_synth_scenes:
@@ -260,44 +279,23 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         net.load_state_dict(ContainerSegmenter.load(args.init).net.float().state_dict())
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=args.steps)
-    gen = torch.Generator().manual_seed(args.seed)
+    gen = torch.Generator().manual_seed(train_seed)
     seg = ContainerSegmenter(net)
     history: list[dict[str, Any]] = []
     ph, pw = args.patch
     ph, pw = min(ph, x.shape[1]), min(pw, x.shape[2])
     container_px = [np.argwhere(lab == 1) for lab in y]
-    studio_cfg = StudioConfig(fill=(float(args.studio_fill[0]), float(args.studio_fill[1])))
+    recipe = PatchRecipe(
+        augment=args.augment, studio=args.studio, studio_zoom=not args.studio_no_zoom,
+        studio_cfg=StudioConfig(fill=(float(args.studio_fill[0]), float(args.studio_fill[1]))),
+        zoom=args.zoom, zoom_fill=(float(args.zoom_fill[0]), float(args.zoom_fill[1])))
 
     def batch() -> tuple[Any, Any]:
         idx = rng.integers(len(x), size=args.batch)
         xb = np.empty((args.batch, ph, pw, 3), np.uint8)
         yb = np.empty((args.batch, ph, pw), np.int64)
         for k, i in enumerate(idx):
-            pts = container_px[i]
-            studio = bool(args.studio and len(pts) >= 60 and rng.random() < args.studio)
-            if studio and not args.studio_no_zoom:
-                xi, yi = studio_patch(*zoom_on_container(x[i], y[i], (ph, pw), rng,
-                                                         studio_cfg.fill, studio_cfg.max_zoom),
-                                      rng, studio_cfg)
-                xb[k] = xi
-                yb[k] = yi
-                continue
-            if len(pts) and rng.random() < 0.7:
-                cy, cx = pts[rng.integers(len(pts))]
-                y0 = int(np.clip(cy - ph // 2 + rng.integers(-ph // 4, ph // 4 + 1), 0,
-                                 x.shape[1] - ph))
-                x0 = int(np.clip(cx - pw // 2 + rng.integers(-pw // 4, pw // 4 + 1), 0,
-                                 x.shape[2] - pw))
-            else:
-                y0 = int(rng.integers(x.shape[1] - ph + 1))
-                x0 = int(rng.integers(x.shape[2] - pw + 1))
-            xi, yi = x[i, y0:y0 + ph, x0:x0 + pw], y[i, y0:y0 + ph, x0:x0 + pw]
-            if studio:  # --studio-no-zoom: the plain background on the usual crop
-                xi, yi = studio_patch(xi, yi, rng, studio_cfg)
-            elif rng.random() < args.augment:
-                xi, yi = augment(xi, yi, rng)
-            xb[k] = xi
-            yb[k] = np.where(yi == PERSON, 0, yi)
+            xb[k], yb[k] = training_patch(x[i], y[i], container_px[i], (ph, pw), rng, recipe)
         xt = torch.from_numpy(xb).permute(0, 3, 1, 2).float().div_(255.0)
         return xt, torch.from_numpy(yb)
 
