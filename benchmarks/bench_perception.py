@@ -276,7 +276,7 @@ def bench_perceive(
     rec_arg: Path, masks: str, log: bool, out: Path, weights: str | None = None,
     hands: str = "auto", stages: StageTimer | None = None, hands_parallel: bool = True,
     landmark_model: str = "full", decode_ahead: int = 2, repeat: int = 1,
-    cues: str | None = None,
+    cues: str | None = None, mask_refine: str | None = None,
 ) -> tuple[float, int, dict]:  # type: ignore[type-arg]
     """Best wall time of ``repeat`` timed runs (after a 2-frame warm-up), frame count and
     the run's ``extra`` with ``cpu_s`` (process CPU time of that run, all threads)."""
@@ -294,6 +294,8 @@ def bench_perceive(
         if "cues" not in fields:
             raise SystemExit("error: --cues: this code has no cues (PerceptionConfig.cues)")
         ahead["cues"] = cues
+    if mask_refine is not None:
+        ahead["mask_refine"] = mask_refine
     cfg = PerceptionConfig(masks=masks, segmentation_weights=weights, hands=hands,
                            hands_in_parallel=hands_parallel, hand_detector=det,
                            **ahead)  # fmt: skip
@@ -378,6 +380,10 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=1,
                     help="timed runs per configuration; the best wall time is reported")
     ap.add_argument("--lode-repeats", type=int, default=20)
+    ap.add_argument("--segmentation-weights", default=None,
+                    help="segmenter .pt of perceive (default: the code's, chosen by footage)")
+    ap.add_argument("--mask-refine", default=None,
+                    help="--mask-refine of perceive (default: the code's, chosen by footage)")
     ap.add_argument("--skip-lode", action="store_true")
     args = ap.parse_args()
     import os
@@ -393,7 +399,8 @@ def main() -> int:
         print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; code {CODE}")
         print(f"decode only (baseline)      : {n / dec:6.1f} pairs/s  "
               f"({dec / n * 1000:.1f} ms/pair)")  # fmt: skip
-        weights = None if have_weights else str(untrained_segmenter(Path(tmp) / "seg.pt"))
+        weights = args.segmentation_weights if have_weights else \
+            str(untrained_segmenter(Path(tmp) / "seg.pt"))
         if not have_weights:
             print("no perception/models/segmentation.pt: tracker timed with untrained weights")
         for masks in ("tracker",) if args.skip_gt or args.source == "real" else ("tracker", "gt"):
@@ -403,7 +410,8 @@ def main() -> int:
                                              weights if masks == "tracker" else None,
                                              args.hands, timer, not args.hands_serial,
                                              args.landmark_model, args.decode_ahead,
-                                             args.repeat, args.cues)  # fmt: skip
+                                             args.repeat, args.cues,
+                                             args.mask_refine)  # fmt: skip
                 det = extra.get("hand_detector")
                 runs = (f", hand model runs palm {det['palm_runs']} landmark "
                         f"{det['landmark_runs']}" if det else "")  # fmt: skip

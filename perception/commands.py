@@ -28,10 +28,11 @@ def perception_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--masks", choices=("tracker", "gt"), default="tracker",
                    help="container masks: the tracker (default) or ground truth")  # fmt: skip
     p.add_argument("--mask-refine", choices=("none", "guided", "grabcut", "revolve", "auto"),
-                   default="none",
+                   default=None,
                    help="refinement of LoDE's full-resolution masks at the container's edges "
                         "(revolve: grabcut completed as a solid of revolution; auto: revolve "
-                        "unless the filling classifier calls the container opaque)")
+                        "unless the filling classifier calls the container opaque); default: "
+                        "none on our renders, auto on real footage")
     p.add_argument("--hands", choices=("auto", "openpose", "mediapipe", "synthetic", "none"),
                    default="auto",
                    help="2D hand keypoints: OpenPose JSON, the real detector (MediaPipe models), "
@@ -40,7 +41,9 @@ def perception_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the run's random numbers")
     p.add_argument("--max-frames", type=int, default=None,
                    help="perceive only the first N frames (default: all)")
-    p.add_argument("--segmentation-weights", default=None, help="segmenter .pt (default: ours)")
+    p.add_argument("--segmentation-weights", default=None,
+                   help="segmenter .pt (default: perception/models/segmentation.pt on our "
+                        "renders, segmentation_mixed2.pt on real footage)")
     p.add_argument("--cues", default="hands,stereo",
                    help="appearance-independent cues combined with the segmenter "
                         "(perception.cues): comma-separated subset of hands, stereo "

@@ -11,6 +11,7 @@ or refined at the container's edges, :mod:`perception.refine`).
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,12 +34,44 @@ class MaskSettings:
     fine_boxes: bool
     fine_container_only: bool
     fine_threshold: float
-    mask_refine: str
+    mask_refine: str | None
 
     @classmethod
     def of(cls, config: object) -> MaskSettings:
         """The fields of this name from a config object (a ``PerceptionConfig``)."""
         return cls(**{f.name: getattr(config, f.name) for f in dataclasses.fields(cls)})
+
+    def for_footage(self, rec: Recording) -> MaskSettings:
+        """These settings with what is unset (``segmentation_weights`` or ``mask_refine``
+        None) chosen for the recording's footage (:func:`footage_defaults`)."""
+        weights, method = footage_defaults(rec)
+        return dataclasses.replace(
+            self, segmentation_weights=self.segmentation_weights or str(weights),
+            mask_refine=method if self.mask_refine is None else self.mask_refine)
+
+
+REAL_FOOTAGE_REFINE = "auto"
+"""The refinement of LoDE's masks on real footage (GrabCut for an opaque container, its
+completion as a solid of revolution for clear glass: :func:`perception.refine.refine`)."""
+
+
+def is_render(rec: Recording) -> bool:
+    """Whether a recording is one of our generator's renders: it has a ground-truth file
+    (a real CCM folder never does)."""
+    return rec.ground_truth_path is not None
+
+
+def footage_defaults(rec: Recording) -> tuple[Path, str]:
+    """The segmenter weights and the refinement of LoDE's masks for a recording's footage:
+    on our renders the renders-only weights and no refinement (the better volumes there);
+    on real footage the weights trained with domain-randomised renders and
+    :data:`REAL_FOOTAGE_REFINE` (the best measured on real CCM frames: benchmarks/README.md
+    "Fourth round")."""
+    from perception.segmentation import DEFAULT_WEIGHTS, REAL_FOOTAGE_WEIGHTS
+
+    if is_render(rec):
+        return DEFAULT_WEIGHTS, "none"
+    return REAL_FOOTAGE_WEIGHTS, REAL_FOOTAGE_REFINE
 
 
 def fine_box(prob: NDArray[np.float32], mask: NDArray[np.bool_], scale: int,
@@ -76,6 +109,9 @@ class ContainerMasker:
     the full-resolution masks LoDE runs on (:meth:`fine_masks`)."""
 
     def __init__(self, rec: Recording, config: MaskSettings) -> None:
+        config = config.for_footage(rec)
+        self.settings = config
+        """The settings in use: unset ones chosen for the footage (:func:`footage_defaults`)."""
         self.mode = config.masks
         if self.mode == "gt":
             if rec.ground_truth_path is None:
@@ -86,8 +122,7 @@ class ContainerMasker:
             from perception.pixels import PixelStage, parse_cues
             from perception.segmentation import ContainerSegmenter
 
-            w = config.segmentation_weights
-            seg = ContainerSegmenter.load(w) if w else ContainerSegmenter.load_default()
+            seg = ContainerSegmenter.load(str(config.segmentation_weights))
             try:
                 cues = parse_cues(config.cues)
             except ValueError as exc:
@@ -98,7 +133,7 @@ class ContainerMasker:
         self.fine_boxes = config.fine_boxes
         self.container_only = config.fine_container_only
         self.threshold = config.fine_threshold
-        self.refine = config.mask_refine
+        self.refine = str(config.mask_refine)
         self.shape = (rec.height_px, rec.width_px)
 
     def step(

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Generator, Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -84,14 +85,16 @@ class PerceptionConfig:
     fine_boxes: bool = True  # tracked boxes from the upsampled probability, not the 1/4 mask
     fine_container_only: bool = True  # ... of the container class (not container + jug)
     fine_threshold: float = 0.4  # of the full-resolution masks (chosen on a dev set, benchmarks)
-    mask_refine: str = "none"  # LoDE's masks: one of perception.refine.REFINEMENTS
+    mask_refine: str | None = None  # LoDE's masks: one of perception.refine.REFINEMENTS;
+    # None: by footage (perception.container_masks.footage_defaults: none on our renders)
     centroid_gate_px: float = 25.0  # reprojection gate of the box-centre triangulation
     holding_distance_m: float = 0.15  # a hand this close to the centroid holds it
     filling: bool = True
     filling_every: int = 1  # classify every N-th frame pair (fusion steps only on those)
     torch_threads: int = 1  # intra-op threads for the small CNNs (more only contend)
     max_frames: int | None = None
-    segmentation_weights: str | None = None  # default: perception/models/segmentation.pt
+    segmentation_weights: str | None = None  # None: by footage (footage_defaults:
+    # perception/models/segmentation.pt on our renders, segmentation_mixed2.pt on real footage)
     cues: str = "hands,stereo"  # appearance-independent cues (perception.cues): any of
     # hands, stereo (includes the table plane), table; "none" = the network alone
     filling_weights: str | None = None  # default: perception/models/filling.pt
@@ -272,8 +275,14 @@ def _perceive(
 
         pool = ThreadPoolExecutor(1, thread_name_prefix="hands")
     try:
-        return _frame_loop(rec, c, kp2d, kp_source, stereo, pool, frames, (p1, p2),
-                           classifier, masker, on_frame)  # fmt: skip
+        result = _frame_loop(rec, c, kp2d, kp_source, stereo, pool, frames, (p1, p2),
+                             classifier, masker, on_frame)  # fmt: skip
+        chosen = masker.settings
+        if chosen.masks == "tracker":
+            result.estimates.extra.update(
+                segmentation_weights=Path(str(chosen.segmentation_weights)).name,
+                mask_refine=chosen.mask_refine)
+        return result
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)

@@ -49,6 +49,11 @@ def scale_for(width_px: int) -> int:
     return max(1, int(round(width_px / WORK_WIDTH_PX)))
 CLASSES: tuple[str, ...] = ("background", "container", "jug")
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "models" / "segmentation.pt"
+REAL_FOOTAGE_WEIGHTS = DEFAULT_WEIGHTS.with_name("segmentation_mixed2.pt")
+"""The segmenter for real footage: trained on renders and domain-randomised renders (the
+best measured on real CCM frames, benchmarks/README.md "Fourth round"); the renders-only
+:data:`DEFAULT_WEIGHTS` stay the choice on our own renders, whose volumes they measure
+better."""
 FORMAT = "handover.segmentation/1"
 MIN_AREA_LOWRES_PX = 6
 """Components smaller than this (at 1/SCALE) are noise, not candidates."""

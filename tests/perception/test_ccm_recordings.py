@@ -12,6 +12,7 @@ import pytest
 
 from perception.recording import iter_frames, open_recording
 from replay.calibration import load_calibration
+from replay.dataset import RecordingPaths
 from replay.errors import InputError
 from tests.ccm_fixture import (
     CALIBRATION,
@@ -93,3 +94,29 @@ def test_views_of_different_lengths_warn_and_log_a_named_event(ccm: Path, tmp_pa
     ep = read_episode(tmp_path / "p" / "perception.mcap")
     names = [e.name for e in ep.channels["events"].values]
     assert "views_differ_in_length" in names
+
+
+def test_real_footage_gets_the_real_footage_segmenter_and_refinement(
+        ccm: Path, tiny_recording: RecordingPaths) -> None:
+    """A real CCM folder (no ground truth) is perceived with the segmenter and refinement
+    measured best on real frames, our renders keep the renders-only ones, and what the
+    user sets is kept; the choice is recorded with the estimates."""
+    from perception.container_masks import MaskSettings, footage_defaults
+    from perception.perceive import PerceptionConfig, perceive
+    from perception.segmentation import DEFAULT_WEIGHTS, REAL_FOOTAGE_WEIGHTS
+    real = open_recording(ccm / "train" / f"{GOOD:06d}")
+    render = open_recording(tiny_recording.video(1))
+    assert footage_defaults(real) == (REAL_FOOTAGE_WEIGHTS, "auto")
+    assert footage_defaults(render) == (DEFAULT_WEIGHTS, "none")
+    assert REAL_FOOTAGE_WEIGHTS.is_file()
+    chosen = MaskSettings.of(PerceptionConfig()).for_footage(real)
+    assert (chosen.segmentation_weights, chosen.mask_refine) == (str(REAL_FOOTAGE_WEIGHTS),
+                                                                 "auto")
+    mine = MaskSettings.of(PerceptionConfig(mask_refine="none", segmentation_weights="w.pt"))
+    assert mine.for_footage(real) == mine
+
+    extra = perceive(real, PerceptionConfig(max_frames=3, hands="none")).estimates.extra
+    assert (extra["segmentation_weights"], extra["mask_refine"]) == (
+        "segmentation_mixed2.pt", "auto")
+    extra = perceive(render, PerceptionConfig(max_frames=3)).estimates.extra
+    assert (extra["segmentation_weights"], extra["mask_refine"]) == ("segmentation.pt", "none")
