@@ -26,8 +26,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from eval_real_segmentation import summarise  # noqa: E402  (a sibling script)
 
+from pipeline.evaluate_real import rows_csv  # noqa: E402
 from replay.dataset import atomic_write_bytes  # noqa: E402
 from replay.errors import InputError  # noqa: E402
+from replay.report.figures import png_bytes  # noqa: E402
 
 
 def _cell(key: str, v: str) -> Any:
@@ -92,21 +94,9 @@ def variant_row(root: Path, name: str) -> dict[str, Any]:
     }
 
 
-def table_csv(rows: list[dict[str, Any]]) -> bytes:
-    """The rows as CSV text (floats to four decimals)."""
-    keys = list(rows[0])
-    lines = [",".join(keys)]
-    for r in rows:
-        lines.append(",".join(f"{r[k]:.4f}" if isinstance(r[k], float) else str(r[k])
-                              for k in keys))
-    return ("\n".join(lines) + "\n").encode()
-
-
 def figure_png(rows: list[dict[str, Any]]) -> bytes:
     """Three panels per variant: real-image IoUs (with the 0.8 / 0.6 targets), the counts
     within 10 % (products, crops' solids where allowed), the renders' errors."""
-    import io
-
     import matplotlib
 
     matplotlib.use("Agg")
@@ -137,11 +127,7 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
     for a in ax:
         a.set_xticks(x)
         a.set_xticklabels(names, rotation=20, fontsize=8)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -158,7 +144,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    atomic_write_bytes(args.out.with_suffix(".csv"), table_csv(rows))
+    atomic_write_bytes(args.out.with_suffix(".csv"), rows_csv(rows))
     atomic_write_bytes(args.out.with_suffix(".png"), figure_png(rows))
     for r in rows:
         print("  ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"

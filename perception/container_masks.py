@@ -55,12 +55,6 @@ REAL_FOOTAGE_REFINE = "auto"
 completion as a solid of revolution for clear glass: :func:`perception.refine.refine`)."""
 
 
-def is_render(rec: Recording) -> bool:
-    """Whether a recording is one of our generator's renders: it has a ground-truth file
-    (a real CCM folder never does)."""
-    return rec.ground_truth_path is not None
-
-
 def footage_defaults(rec: Recording) -> tuple[Path, str]:
     """The segmenter weights and the refinement of LoDE's masks for a recording's footage:
     on our renders the renders-only weights and no refinement (the better volumes there);
@@ -69,7 +63,7 @@ def footage_defaults(rec: Recording) -> tuple[Path, str]:
     "Fourth round")."""
     from perception.segmentation import DEFAULT_WEIGHTS, REAL_FOOTAGE_WEIGHTS
 
-    if is_render(rec):
+    if rec.is_render:
         return DEFAULT_WEIGHTS, "none"
     return REAL_FOOTAGE_WEIGHTS, REAL_FOOTAGE_REFINE
 

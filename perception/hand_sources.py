@@ -13,7 +13,6 @@ import zlib
 import numpy as np
 from numpy.typing import NDArray
 
-from perception.container_masks import is_render
 from perception.hands import read_openpose_dir, synthetic_detections
 from perception.recording import Recording
 from replay.errors import InputError
@@ -40,7 +39,7 @@ def hand_source(rec: Recording, mode: str) -> str:
         return mode
     if all(d is not None for d in rec.keypoint_dirs):
         return "openpose"
-    if is_render(rec):
+    if rec.is_render:
         return "synthetic"
     return "mediapipe"
 

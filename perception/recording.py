@@ -68,6 +68,12 @@ class Recording:
     warnings: tuple[str, ...] = ()
     frames_per_view: tuple[int, int] = (0, 0)
 
+    @property
+    def is_render(self) -> bool:
+        """Whether this is one of our generator's renders: it has a ground-truth file (a
+        real CCM folder never does)."""
+        return self.ground_truth_path is not None
+
     def ground_truth(self, masks: bool = False) -> GroundTruth | None:
         """The ground truth record, or None when the recording has none."""
         if self.ground_truth_path is None:
