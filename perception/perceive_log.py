@@ -139,6 +139,9 @@ class _Logger:
                       source=ex.get("hands_source"), n_frames=est.n_frames,
                       frames_with_hands_per_view=ex.get("hands_found_frames"),
                       frames_with_3d_hands=ex.get("hands_3d_frames"))  # fmt: skip
+        if container_warning(est) is not None:
+            log.event("container_not_found", frame=0, level="warn", n_frames=est.n_frames,
+                      frames_with_container_per_view=_found_per_view(est))
         start = int(ex.get("handover_start_frame", -1))
         if start >= 0:
             side = SIDES[int(ex["holding_hand"][start])]
@@ -187,6 +190,22 @@ def hands_warning(est: Any) -> str | None:
     return (f"{est.recording_id}: no hand found in 3D in any of {est.n_frames} frames "
             f"(hands source {ex.get('hands_source')}; frames with a hand per view: "
             f"{per_view[0]}, {per_view[1]}): the simulated person has no hands")  # fmt: skip
+
+
+def _found_per_view(est: Any) -> list[int]:
+    """Frames in which the tracker held the container, per view."""
+    lost = est.extra.get("tracking_lost_frames", [est.n_frames, est.n_frames])
+    return [int(est.n_frames - n) for n in lost]
+
+
+def container_warning(est: Any) -> str | None:
+    """One line when the container was located in 3D (a finite centroid) in no frame: the
+    handover then cannot be simulated; None otherwise."""
+    if np.isfinite(est.centroid_m).all(axis=1).any():
+        return None
+    a, b = _found_per_view(est)
+    return (f"{est.recording_id}: no container located in 3D in any of {est.n_frames} frames "
+            f"(frames with a container per view: {a}, {b}): there is nothing to hand over")
 
 
 def _num(x: float) -> float | None:
@@ -246,9 +265,9 @@ def perceive_logged(
     res = perceive(rec, c, on_frame=logger.frame if logger else None, progress=progress)
     if logger is not None:
         logger.finish(res)
-    hands = hands_warning(res.estimates)
-    if hands is not None:
-        print(f"warning: {hands}", file=sys.stderr)
+    for line in (container_warning(res.estimates), hands_warning(res.estimates)):
+        if line is not None:
+            print(f"warning: {line}", file=sys.stderr)
     return res
 
 

@@ -55,7 +55,10 @@ def _run_run(args: argparse.Namespace) -> int:
                        for k, v in doc["scores"].items())  # fmt: skip
     print(f"{doc['recording_id']}: {doc['outcome']}; {scores}")
     print(f"wrote {args.out}/scores.json " + " ".join(doc["logs"]))
-    return 0
+    from sim.commands import unsimulated_exit
+
+    return unsimulated_exit("run", doc["recording_id"], doc["outcome"], doc.get("reason", ""),
+                            args.out)
 
 
 RUN = Command("run", "perceive a recording, then simulate the handover from the estimates",

@@ -78,6 +78,7 @@ def run_recording(
         "recording_id": rec.recording_id,
         "source": est.source,
         "outcome": result.outcome,
+        **({"reason": result.reason} if result.reason else {}),
         "handover_start_frame": cfg.start_frame,
         "handover_start_source": start_source,
         "scores": {k: (v if math.isfinite(v) else None) for k, v in result.scores.items()},

@@ -211,6 +211,7 @@ EVENT_NAMES: tuple[str, ...] = (
     "hand_contact",
     "ik_residual",  # the arm cannot follow the commanded TCP path (IK residual above 1 cm)
     "hands_not_found",  # perception's hand detector found no hand in a view (or in 3D)
+    "container_not_found",  # perception located the container in 3D in no frame
     "outcome",
     "finding",  # written by `handover diagnose`
     "error",

@@ -176,7 +176,22 @@ def _simulate(args: argparse.Namespace) -> int:
         estimates = _estimate(target, recording, log)
         result = run_episode(estimates, target.true_mass_kg, cfg, log)
     write_scores(out, target.recording_id, estimates.source, cfg, result)
-    return 0
+    return unsimulated_exit("simulate", target.recording_id, result.outcome, result.reason, out)
+
+
+def unsimulated_exit(command: str, recording_id: str, outcome: str, reason: str,
+                     out: Path) -> int:
+    """The exit status of a run that wrote its logs: 0, or 2 with one line on stderr when
+    the handover could not be simulated (outcome ``invalid_estimates``: what, why, and
+    that the complete logs in ``out`` hold the outcome)."""
+    from replay.rescore import UNSIMULATED_OUTCOMES
+
+    if outcome not in UNSIMULATED_OUTCOMES:
+        return 0
+    print(f"handover {command}: error: {recording_id}: the handover cannot be simulated "
+          f"({reason or outcome}); the logs in {out} record the outcome {outcome}",
+          file=sys.stderr)
+    return 2
 
 
 def run_metadata(cfg: Any, source: str, command: str, true_mass_kg: float) -> dict[str, Any]:
@@ -206,6 +221,7 @@ def scores_doc(recording_id: str, source: str, cfg: Any, result: Any) -> dict[st
         "measurements": {k: (None if isinstance(v, float) and math.isnan(v) else v)
                          for k, v in dataclasses.asdict(result.measurements).items()},
         "events": list(result.events),
+        **({"reason": result.reason} if result.reason else {}),
         "n_steps": result.n_steps,
         "seed": cfg.seed,
     }  # fmt: skip

@@ -100,13 +100,14 @@ def _finish(
     log.log(schema.SCORES, result.as_array(), step=st.step)
     log.log(schema.OUTCOME, st.outcome, step=st.step)
     if st.outcome == "not_executed" and st.ik_blocked_grasp:
-        log.event("outcome", step=st.step, outcome=st.outcome,
-                  reason=(f"the arm could not follow the approach path "
-                          f"(IK residual up to {st.ik_worst_m * 100:.1f} cm)"))  # fmt: skip
+        st.reason = (f"the arm could not follow the approach path "
+                     f"(IK residual up to {st.ik_worst_m * 100:.1f} cm)")
+    if st.reason:
+        log.event("outcome", step=st.step, outcome=st.outcome, reason=st.reason)
     else:
         log.event("outcome", step=st.step, outcome=st.outcome)
     st.events.append("outcome")
-    return EpisodeResult(st.outcome, meas, scores, st.step, tuple(st.events))
+    return EpisodeResult(st.outcome, meas, scores, st.step, tuple(st.events), st.reason)
 
 
 def run_episode(
@@ -148,6 +149,7 @@ def run_episode(
         log.event("error", step=0, level="error", message=problem)
         st.events.append("error")
         st.outcome = "invalid_estimates"
+        st.reason = problem
         return _finish(log, st, est, true_mass_kg, cfg)
     log.log_static(schema.SIM_CONTAINER_MESH, schema.Mesh(mesh.vertices, mesh.faces))
     scene = build_scene(SceneConfig(solver_iterations=cfg.solver_iterations), cfg.cache_dir)

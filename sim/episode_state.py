@@ -54,13 +54,16 @@ def config_record(cfg: EpisodeConfig) -> dict[str, object]:
 
 @dataclasses.dataclass(frozen=True)
 class EpisodeResult:
-    """What an episode ended with: outcome, raw measurements, scores and its length."""
+    """What an episode ended with: outcome, raw measurements, scores and its length;
+    ``reason`` says why when the outcome needs it (the estimates' problem for
+    ``invalid_estimates``, the blocked arm for ``not_executed``), else empty."""
 
     outcome: str
     measurements: Measurements
     scores: dict[str, float]
     n_steps: int
     events: tuple[str, ...]
+    reason: str = ""
 
 
 @dataclasses.dataclass
@@ -93,6 +96,7 @@ class State:
     delivery_distance_m: float = math.nan
     delivery_tilt_rad: float = math.nan
     outcome: str = ""
+    reason: str = ""  # why the outcome, when it needs saying (EpisodeResult.reason)
     hand_touched: bool = False
     contact_stop: bool = False  # the delivery descent touched a table: hold the arm there
     too_wide: bool = False

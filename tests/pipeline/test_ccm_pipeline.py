@@ -115,3 +115,45 @@ def test_oracle_on_real_data_gives_the_annotated_properties(ccm: Path, tmp_path:
     assert len(err) == 1 and "no annotation row for train/999999" in err[0], err
     assert "ccm_train_annotation.csv" in err[0]
     assert not bad.exists() or not any(bad.iterdir())  # nothing written
+
+
+def test_container_never_found_is_said_logged_and_exits_2(tmp_path: Path, capsys) -> None:
+    """Real-layout recording whose frames show no container (plain grey): the run says
+    so in one warning line, logs ``container_not_found`` and the outcome with its reason,
+    writes complete logs and scores, then exits 2 with one error line."""
+    import json
+
+    import numpy as np
+
+    from replay import schema
+    from replay.cli import main
+    from replay.log import read_episode
+    from tests.ccm_fixture import N_FRAMES, _write_video
+
+    root = build_new_layout(tmp_path / "ccm")
+    for view in (1, 2):
+        _write_video(root / "train" / f"view{view}" / "rgb" / f"{GOOD:06d}.mp4",
+                     [np.full((720, 1280, 3), 128, np.uint8) for _ in range(N_FRAMES)])
+    out = tmp_path / "run"
+    code = main(["run", str(root / "train" / f"{GOOD:06d}"), "--out", str(out),
+                 "--no-progress"])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if not ln.startswith("INFO:")]
+    assert code == 2
+    rid = f"train/{GOOD:06d}"
+    assert any(ln == f"warning: {rid}: no container located in 3D in any of {N_FRAMES} "
+               "frames (frames with a container per view: 0, 0): there is nothing to hand "
+               "over" for ln in err), err
+    errors = [ln for ln in err if "error:" in ln]
+    assert errors == [f"handover run: error: {rid}: the handover cannot be simulated "
+                      "(estimates: no frame with a valid container centroid); the logs in "
+                      f"{out} record the outcome invalid_estimates"]
+    doc = json.loads((out / "scores.json").read_text())
+    assert doc["outcome"] == "invalid_estimates"
+    assert doc["reason"] == "estimates: no frame with a valid container centroid"
+    for path in (out / "run.mcap", out / "run.rrd"):
+        events = read_episode(path).require(schema.EVENTS).values
+        names = [e.name for e in events]
+        assert "container_not_found" in names, path
+        (final,) = [e for e in events if e.name == "outcome"]
+        assert final.detail == {"outcome": "invalid_estimates",
+                                "reason": "estimates: no frame with a valid container centroid"}
