@@ -104,7 +104,7 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
 
     names = [r["variant"] for r in rows]
     x = np.arange(len(rows))
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, ax = plt.subplots(1, 3, figsize=(max(13.0, 1.5 * len(rows)), 4.2))
     keys = ("ccm_iou_opaque", "ccm_iou_transparent", "crop_iou_opaque", "crop_iou_transparent")
     for k, key in enumerate(keys):
         ax[0].bar(x + (k - 1.5) * 0.2, [r[key] for r in rows], 0.2, label=key)
@@ -126,7 +126,7 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
     ax[2].legend(fontsize=7)
     for a in ax:
         a.set_xticks(x)
-        a.set_xticklabels(names, rotation=20, fontsize=8)
+        a.set_xticklabels(names, rotation=35, ha="right", fontsize=8)
     return png_bytes(fig)
 
 
