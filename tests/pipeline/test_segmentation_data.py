@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.training.segmentation_data import PERSON, AugmentConfig, augment, room_background
+from tests.pipeline.patch_checks import seeded_patches
 
 
 def _patch() -> tuple[np.ndarray, np.ndarray]:
@@ -19,12 +20,7 @@ def _patch() -> tuple[np.ndarray, np.ndarray]:
 
 def test_augment_is_seeded_and_keeps_the_classes() -> None:
     img, lab = _patch()
-    a = [augment(img, lab, np.random.default_rng(7)) for _ in range(2)]
-    assert np.array_equal(a[0][0], a[1][0]) and np.array_equal(a[0][1], a[1][1])
-    for seed in range(20):
-        x, y = augment(img, lab, np.random.default_rng(seed))
-        assert x.shape == img.shape and x.dtype == np.uint8
-        assert set(np.unique(y)) <= {0, 1, 2}  # the person trains as background
+    seeded_patches(augment, img, lab, 7, range(20))
 
 
 def test_no_geometry_change_keeps_labels_and_recolours_the_jug() -> None:

@@ -13,6 +13,7 @@ from pipeline.training.segmentation_data import (
     studio_patch,
     zoom_on_container,
 )
+from tests.pipeline.patch_checks import seeded_patches
 
 QUIET = StudioConfig(p_see_through=0.0, p_white_container=0.0, p_shadow=0.0, p_coin=0.0,
                      noise_sigma=(0.0, 0.0), p_blur=0.0, p_jpeg=0.0)
@@ -44,12 +45,7 @@ def test_studio_keeps_the_container_and_replaces_the_background() -> None:
 
 def test_studio_is_seeded_labels_only_0_1_2_and_coin_is_background() -> None:
     img, lab = _patch()
-    a = [studio_patch(img, lab, np.random.default_rng(5)) for _ in range(2)]
-    assert np.array_equal(a[0][0], a[1][0]) and np.array_equal(a[0][1], a[1][1])
-    for seed in range(10):
-        x, y = studio_patch(img, lab, np.random.default_rng(seed))
-        assert x.shape == img.shape and x.dtype == np.uint8
-        assert set(np.unique(y)) <= {0, 1, 2}
+    for _, y in seeded_patches(studio_patch, img, lab, 5, range(10)):
         assert np.array_equal(y == 1, lab == 1)
 
 
