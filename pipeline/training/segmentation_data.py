@@ -398,6 +398,16 @@ def draw_coin(img: NDArray[np.float32], keep: NDArray[np.bool_], rng: np.random.
     return np.zeros((h, w), np.bool_)
 
 
+def _central_crop(img_bgr: UInt8Image, labels: NDArray[np.uint8], size: tuple[int, int]
+                  ) -> tuple[UInt8Image, NDArray[np.uint8]]:
+    """The central (h, w) = ``size`` crop of a frame and its labels, unscaled (copies; the
+    frame's own size where it is smaller): the zooms' answer for a frame without a
+    container."""
+    h, w = size
+    y0, x0 = max(0, (labels.shape[0] - h) // 2), max(0, (labels.shape[1] - w) // 2)
+    return img_bgr[y0:y0 + h, x0:x0 + w].copy(), labels[y0:y0 + h, x0:x0 + w].copy()
+
+
 def zoom_on_container(img_bgr: UInt8Image, labels: NDArray[np.uint8], size: tuple[int, int],
                       rng: np.random.Generator, fill: tuple[float, float], max_zoom: float
                       ) -> tuple[UInt8Image, NDArray[np.uint8]]:
@@ -407,9 +417,7 @@ def zoom_on_container(img_bgr: UInt8Image, labels: NDArray[np.uint8], size: tupl
     h, w = size
     ys, xs = np.nonzero(labels == 1)
     if xs.size == 0:
-        y0 = (labels.shape[0] - h) // 2
-        x0 = (labels.shape[1] - w) // 2
-        return img_bgr[y0:y0 + h, x0:x0 + w].copy(), labels[y0:y0 + h, x0:x0 + w].copy()
+        return _central_crop(img_bgr, labels, size)
     bh = float(ys.max() - ys.min() + 1)
     z = float(np.clip(rng.uniform(*fill) * h / bh, 1.0, max_zoom))
     cy = 0.5 * (ys.min() + ys.max()) + rng.uniform(-0.15, 0.15) * h / z
@@ -497,8 +505,7 @@ def scale_on_container(img_bgr: UInt8Image, labels: NDArray[np.uint8], size: tup
     fh, fw = labels.shape
     ys, xs = np.nonzero(labels == 1)
     if xs.size == 0:
-        y0, x0 = max(0, (fh - h) // 2), max(0, (fw - w) // 2)
-        return img_bgr[y0:y0 + h, x0:x0 + w].copy(), labels[y0:y0 + h, x0:x0 + w].copy()
+        return _central_crop(img_bgr, labels, size)
     bh = float(ys.max() - ys.min() + 1)
     target = float(np.exp(rng.uniform(np.log(fill[0]), np.log(fill[1])))) * h
     z = float(np.clip(target / bh, zoom[0], zoom[1]))
