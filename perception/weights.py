@@ -48,5 +48,9 @@ def load_weights(
         meta = json.loads(blob.get("meta", "{}"))
     except (OSError, RuntimeError, ValueError, KeyError, AttributeError, EOFError,
             pickle.UnpicklingError) as exc:  # fmt: skip
-        raise InputError(f"{path}: unreadable {what} weights ({exc})") from None
+        # torch's messages run to several lines, and for a file that is no torch save at
+        # all they advise loading it unsafely
+        reason = ("not a saved weights file" if isinstance(exc, pickle.UnpicklingError)
+                  else (str(exc).strip().splitlines() or [type(exc).__name__])[0])
+        raise InputError(f"{path}: unreadable {what} weights ({reason})") from None
     return net, meta

@@ -540,9 +540,11 @@ class PatchRecipe:
     domain-randomised (``augment``), product-photo-like (``studio``, zoomed on the
     container unless ``studio_zoom`` is False) and scaled about the container on their own
     room background (``zoom``, the container's height a ``zoom_fill`` fraction of the
-    patch's, the factor within ``zoom_range``). The fractions 0 draw nothing from the
-    generator, so a recipe without studio or zoom patches gives the stream of the weights
-    trained before these existed."""
+    patch's, the factor within ``zoom_range``), and given one more container, a procedural
+    solid of revolution (``solids``, :func:`pipeline.training.solids.paste_solid`, not on
+    studio patches). The fractions 0 draw nothing from the generator, so a recipe without
+    studio, zoom or solid patches gives the stream of the weights trained before these
+    existed."""
 
     augment: float = 0.8
     studio: float = 0.0
@@ -551,6 +553,23 @@ class PatchRecipe:
     zoom: float = 0.0
     zoom_fill: tuple[float, float] = (0.10, 0.85)
     zoom_range: tuple[float, float] = (0.5, 5.0)
+    solids: float = 0.0
+    solid_cfg: Any = None  # pipeline.training.solids.SolidConfig; None = its defaults
+
+
+def with_solid(img_bgr: UInt8Image, labels: NDArray[np.uint8], rng: np.random.Generator,
+               recipe: PatchRecipe) -> tuple[UInt8Image, NDArray[np.uint8]]:
+    """The patch with a procedural solid drawn in for a fraction ``recipe.solids`` of
+    calls (:func:`pipeline.training.solids.paste_solid`; copies), else the patch itself;
+    draws nothing from the generator when the fraction is 0."""
+    if not (recipe.solids and rng.random() < recipe.solids):
+        return img_bgr, labels
+    from pipeline.training.solids import SolidConfig, paste_solid
+
+    img = np.asarray(img_bgr, np.float32) / 255.0
+    lab = np.array(labels, np.uint8)
+    paste_solid(img, lab, rng, recipe.solid_cfg or SolidConfig())
+    return np.clip(img * 255 + 0.5, 0, 255).astype(np.uint8), lab
 
 
 NO_ZOOM = AugmentConfig(p_zoom=0.0)
@@ -577,8 +596,9 @@ def training_patch(frame_bgr: UInt8Image, labels: NDArray[np.uint8],
         return studio_patch(*zoom_on_container(frame_bgr, labels, size, rng, cfg.fill,
                                                cfg.max_zoom), rng, cfg)
     if not studio and recipe.zoom and len(container_px) and rng.random() < recipe.zoom:
-        xi, yi = scale_on_container(frame_bgr, labels, size, rng, recipe.zoom_fill,
-                                    recipe.zoom_range)
+        xi, yi = with_solid(*scale_on_container(frame_bgr, labels, size, rng,
+                                                recipe.zoom_fill, recipe.zoom_range),
+                            rng, recipe)
         if rng.random() < recipe.augment:
             xi, yi = augment(xi, yi, rng, NO_ZOOM)
         return xi, np.where(yi == PERSON, 0, yi).astype(np.uint8)
@@ -592,6 +612,8 @@ def training_patch(frame_bgr: UInt8Image, labels: NDArray[np.uint8],
     xi, yi = frame_bgr[y0:y0 + ph, x0:x0 + pw], labels[y0:y0 + ph, x0:x0 + pw]
     if studio:  # studio without zoom: the plain background on the usual crop
         xi, yi = studio_patch(xi, yi, rng, cfg)
-    elif rng.random() < recipe.augment:
-        xi, yi = augment(xi, yi, rng)
+    else:
+        xi, yi = with_solid(xi, yi, rng, recipe)
+        if rng.random() < recipe.augment:
+            xi, yi = augment(xi, yi, rng)
     return xi, np.where(yi == PERSON, 0, yi).astype(np.uint8)

@@ -77,6 +77,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    metavar=("LO", "HI"),
                    help="--zoom: the container's height as a fraction of the patch's "
                         "(log-uniform)")
+    p.add_argument("--solids", type=float, default=0.0,
+                   help="fraction of training patches given one more container: a procedural "
+                        "solid of revolution (cup, tumbler, bottle, stemmed glass; opaque or "
+                        "clear) drawn in (pipeline.training.solids.paste_solid); 0 = none")
     p.add_argument("--frames-per-scene", type=int, default=4)
     p.add_argument("--val-synth-scenes", type=int, default=25)
     p.add_argument("--cache", type=Path, default=None,
@@ -237,6 +241,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     torch.set_num_threads(max(1, args.threads))
     torch.use_deterministic_algorithms(True)
     progress = progress_wanted(args.no_progress)
+    if not 0 <= args.solids <= 1:
+        raise InputError(f"--solids {args.solids}: give a fraction in [0, 1]")
     if not 0 <= args.zoom <= 1 or not 0 < args.zoom_fill[0] <= args.zoom_fill[1]:
         raise InputError(f"--zoom {args.zoom} --zoom-fill {args.zoom_fill[0]} "
                          f"{args.zoom_fill[1]}: give a fraction in [0, 1] and 0 < LO <= HI")
@@ -288,7 +294,8 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     recipe = PatchRecipe(
         augment=args.augment, studio=args.studio, studio_zoom=not args.studio_no_zoom,
         studio_cfg=StudioConfig(fill=(float(args.studio_fill[0]), float(args.studio_fill[1]))),
-        zoom=args.zoom, zoom_fill=(float(args.zoom_fill[0]), float(args.zoom_fill[1])))
+        zoom=args.zoom, zoom_fill=(float(args.zoom_fill[0]), float(args.zoom_fill[1])),
+        solids=args.solids)
 
     def batch() -> tuple[Any, Any]:
         idx = rng.integers(len(x), size=args.batch)

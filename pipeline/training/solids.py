@@ -1,0 +1,204 @@
+"""Procedural solids of revolution drawn into training patches as extra containers.
+
+The renders only ever show CCM's nine container shapes, so the segmenter learns those
+shapes; real tables hold bottles with necks and caps, tumblers, stemmed glasses, mugs of
+any proportion. :func:`paste_solid` draws one random solid of revolution
+(:func:`random_profile`: cup, barrel tumbler, bottle, stemmed glass) into a patch, seen
+from a random elevation (the rim and base as ellipses), opaque (shaded body, sometimes a
+printed band) or clear (the patch's own background seen through it, refracted, tinted,
+with bright and dark edges, sometimes a liquid inside), and labels it container. What
+lies behind it loses its label; fingers drawn across it are background (a hand in front
+is not the container), a contact shadow under it is background too.
+
+Pure given the generator (``numpy.random.Generator``); shapes are in patch pixels.
+
+>>> rng = np.random.default_rng(0)
+>>> img = np.full((96, 128, 3), 0.5, np.float32); lab = np.zeros((96, 128), np.uint8)
+>>> paste_solid(img, lab, rng)
+>>> int(lab.max()), bool((lab == 1).sum() > 50)
+(1, True)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from pipeline.training.segmentation_data import contact_shadow, procedural_texture
+
+KINDS: tuple[str, ...] = ("cup", "tumbler", "bottle", "stemmed")
+
+
+@dataclass(frozen=True)
+class SolidConfig:
+    """Ranges and probabilities of :func:`paste_solid` (each drawn independently)."""
+
+    fill: tuple[float, float] = (0.2, 0.9)  # solid height / patch height (log-uniform)
+    aspect: tuple[float, float] = (0.7, 4.0)  # height / widest diameter (log-uniform)
+    sin_elevation: tuple[float, float] = (0.0, 0.55)  # the camera above the rim
+    p_clear: float = 0.5
+    p_band: float = 0.5  # an opaque solid's printed band (label, sleeve)
+    p_liquid: float = 0.4  # a clear solid holds a coloured or clear liquid
+    p_shadow: float = 0.5
+    p_fingers: float = 0.3
+
+
+def random_profile(rng: np.random.Generator, n: int = 40
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:
+    """A random outer profile: heights ``z`` (n,) from 0 (base) to 1 (top) and radii
+    ``r`` (n,) with the widest 1, both as fractions, and its kind (:data:`KINDS`)."""
+    kind = KINDS[int(rng.integers(len(KINDS)))]
+    z = np.linspace(0.0, 1.0, n)
+    if kind == "cup":  # straight taper, wider at the top or not
+        r = rng.uniform(0.55, 1.0) + (1 - rng.uniform(0.55, 1.0)) * z
+    elif kind == "tumbler":  # a barrel or a waisted glass
+        r = 1 - rng.uniform(-0.15, 0.25) * (2 * z - 1) ** 2 - rng.uniform(0, 0.15) * z
+    elif kind == "bottle":
+        shoulder = rng.uniform(0.45, 0.75)
+        neck_lo = shoulder + rng.uniform(0.08, 0.2)
+        neck_r, cap_z = rng.uniform(0.18, 0.45), rng.uniform(0.88, 0.96)
+        t = np.clip((z - shoulder) / max(neck_lo - shoulder, 1e-6), 0, 1)
+        r = np.where(z < shoulder, 1.0, 1 - (1 - neck_r) * (3 * t**2 - 2 * t**3))
+        r = np.where(z > cap_z, neck_r * rng.uniform(1.0, 1.2), r)
+    else:  # stemmed: foot, stem, bowl
+        stem_top = rng.uniform(0.2, 0.5)
+        foot_r, stem_r = rng.uniform(0.55, 0.9), rng.uniform(0.05, 0.12)
+        u = np.clip((z - stem_top) / (1 - stem_top), 0, 1)
+        bowl = stem_r + (1 - stem_r) * u ** rng.uniform(0.35, 1.0)
+        r = np.where(z < 0.03, foot_r, np.where(z < stem_top, stem_r, bowl))
+    r = np.clip(r, 0.03, None)
+    return z, r / r.max(), kind
+
+
+def solid_mask(z: NDArray[np.float64], r: NDArray[np.float64], shape: tuple[int, int],
+               base_px: tuple[float, float], height_px: float, width_px: float,
+               sin_el: float) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """The silhouette (h, w) of the profile (``z``, ``r`` as :func:`random_profile`)
+    standing at ``base_px`` (x, y of the base's centre), ``height_px`` tall and
+    ``width_px`` across at its widest, seen from an elevation of sin ``sin_el`` (an
+    orthographic view: each circle of the profile an ellipse), and the top opening's
+    ellipse (the inside seen over the rim)."""
+    h, w = shape
+    m = np.zeros((h, w), np.uint8)
+    cos_el = float(np.sqrt(1 - sin_el**2))
+    bx, by = base_px
+    ys = by - z * height_px * cos_el
+    a = r * width_px / 2
+    prev = None
+    for y, ax in zip(ys, a, strict=True):
+        b = max(ax * sin_el, 0.5)
+        cv2.ellipse(m, (int(round(bx)), int(round(y))), (int(round(max(ax, 1))), int(round(b))),
+                    0, 0, 360, 1, -1)
+        if prev is not None:
+            py, pa = prev
+            quad = np.array([[bx - pa, py], [bx + pa, py], [bx + ax, y], [bx - ax, y]])
+            cv2.fillConvexPoly(m, np.round(quad).astype(np.int32), 1)
+        prev = (y, ax)
+    top = np.zeros((h, w), np.uint8)
+    at = a[-1] * 0.92
+    if sin_el > 0.05:
+        cv2.ellipse(top, (int(round(bx)), int(round(ys[-1]))),
+                    (int(round(max(at, 1))), int(round(max(at * sin_el, 0.5)))), 0, 0, 360, 1, -1)
+    return m > 0, top > 0
+
+
+def _across(mask: NDArray[np.bool_]) -> NDArray[np.float32]:
+    """Per pixel of ``mask``, its place across its row's span, −1 (left) to 1 (right)."""
+    h, w = mask.shape
+    xx = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
+    lo = np.where(mask, xx, np.inf).min(axis=1, keepdims=True)
+    hi = np.where(mask, xx, -np.inf).max(axis=1, keepdims=True)
+    span = np.maximum(hi - lo, 1.0)
+    u = np.where(mask, 2 * (xx - lo) / span - 1, 0.0)
+    return np.asarray(np.clip(u, -1, 1), np.float32)
+
+
+def paste_solid(img: NDArray[np.float32], lab: NDArray[np.uint8], rng: np.random.Generator,
+                cfg: SolidConfig = SolidConfig()) -> None:
+    """Draw one random solid (see the module docstring) into ``img`` (h, w, 3) float BGR in
+    [0, 1] and label it 1 in ``lab`` (h, w), both in place."""
+    h, w = lab.shape
+    z, r, kind = random_profile(rng)
+    hp = float(np.exp(rng.uniform(*np.log(cfg.fill)))) * h
+    wp = hp / float(np.exp(rng.uniform(*np.log(cfg.aspect))))
+    wp = min(wp, 0.9 * w)
+    sin_el = float(rng.uniform(*cfg.sin_elevation))
+    bx = rng.uniform(0.15, 0.85) * w
+    by = rng.uniform(min(0.55, hp / h), 1.05) * h
+    body, top = solid_mask(z, r, (h, w), (bx, by), hp, wp, sin_el)
+    if body.sum() < 12:
+        return
+    if rng.random() < cfg.p_shadow:
+        img[:] = contact_shadow(img, body, rng)
+    u = _across(body)
+    light = float(rng.uniform(-0.6, 0.6))  # where the highlight falls across the body
+    yy = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
+    if rng.random() < cfg.p_clear:
+        # the background seen through, squeezed towards the axis (refraction), tinted
+        squeeze = rng.uniform(0.5, 0.95)
+        xs = (bx + (np.arange(w, dtype=np.float32) - bx) * squeeze).astype(np.float32)
+        behind = cv2.remap(img, np.broadcast_to(xs, (h, w)).astype(np.float32),
+                           yy.astype(np.float32), cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_REFLECT)
+        tint = np.ones(3, np.float32)
+        if rng.random() < 0.3:  # green or brown glass
+            tint = np.array([0.55, 0.8, 0.55] if rng.random() < 0.5 else [0.3, 0.5, 0.75],
+                            np.float32) * rng.uniform(0.7, 1.0)
+        see = behind * tint * rng.uniform(0.75, 1.0) + rng.uniform(0, 0.08)
+        if rng.random() < cfg.p_liquid:
+            level = by - rng.uniform(0.2, 0.85) * hp * np.sqrt(1 - sin_el**2)
+            colour = rng.uniform(0.1, 0.9, 3).astype(np.float32)
+            alpha = np.float32(rng.uniform(0.25, 0.8))
+            wet = body & (yy > level)
+            see[wet] = alpha * colour + (1 - alpha) * see[wet]
+        edge_w = rng.uniform(0.08, 0.25)
+        edge = np.clip((np.abs(u) - (1 - edge_w)) / edge_w, 0, 1)[..., None]
+        rim_c = np.float32(rng.uniform(0.05, 0.35) if rng.random() < 0.6 else rng.uniform(0.7, 1))
+        out = see * (1 - 0.7 * edge) + 0.7 * edge * rim_c
+        streak = np.exp(-((u - light) / rng.uniform(0.04, 0.12)) ** 2)[..., None]
+        out = out + streak * rng.uniform(0.2, 0.6)
+        img[body] = np.clip(out, 0, 1)[body]
+        if top.any():
+            img[top] = np.clip(img[top] * 0.9 + 0.05, 0, 1)
+    else:
+        colour = rng.uniform(0.05, 0.95, 3).astype(np.float32)
+        shade = 0.5 + 0.5 * np.sqrt(np.clip(1 - (u - 0.5 * light) ** 2, 0, 1))
+        out = colour[None, None, :] * shade[..., None]
+        if rng.random() < cfg.p_band:
+            cos_el = np.sqrt(1 - sin_el**2)
+            z0, z1 = sorted(rng.uniform(0.1, 0.8, 2))
+            lo_y, hi_y = by - z0 * hp * cos_el, by - max(z1, z0 + 0.08) * hp * cos_el
+            band = body & (yy < lo_y) & (yy > hi_y)
+            tex = procedural_texture(rng, h, w) * shade[..., None]
+            out = np.where(band[..., None], tex, out)
+        spec = np.exp(-((u - light) / rng.uniform(0.05, 0.15)) ** 2)[..., None]
+        out = out + spec * rng.uniform(0.0, 0.5)
+        img[body] = np.clip(out, 0, 1)[body]
+        if top.any() and kind != "bottle":  # the inside over the rim, in shadow
+            img[top] = np.clip(colour * rng.uniform(0.3, 0.7), 0, 1)
+    lab[body] = 1
+    if rng.random() < cfg.p_fingers:
+        _fingers(img, lab, body, rng)
+
+
+def _fingers(img: NDArray[np.float32], lab: NDArray[np.uint8], body: NDArray[np.bool_],
+             rng: np.random.Generator) -> None:
+    """Two to four skin-coloured fingers across ``body``, labelled background."""
+    ys, xs = np.nonzero(body)
+    y = float(rng.uniform(ys.min() + 0.2 * (ys.max() - ys.min()), ys.max()))
+    span = float(xs.max() - xs.min() + 1)
+    thick = max(2, int(round(span * rng.uniform(0.1, 0.2))))
+    skin = np.array([0.55, 0.65, 0.85], np.float32) * rng.uniform(0.4, 1.1) + rng.normal(0, 0.04, 3)
+    m = np.zeros(lab.shape, np.uint8)
+    side = 1 if rng.random() < 0.5 else -1
+    x_in = float(xs.mean()) + side * span * rng.uniform(-0.1, 0.4)
+    x_out = float(xs.mean()) - side * span * rng.uniform(0.6, 0.9)
+    for k in range(int(rng.integers(2, 5))):
+        yk = y - k * thick * 1.1
+        cv2.line(m, (int(x_out), int(yk)), (int(x_in), int(yk + rng.normal(0, 1))), 1, thick)
+    sel = m > 0
+    img[sel] = np.clip(skin, 0, 1)
+    lab[sel] = 0
