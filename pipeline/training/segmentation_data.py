@@ -564,11 +564,16 @@ def with_solid(img_bgr: UInt8Image, labels: NDArray[np.uint8], rng: np.random.Ge
     draws nothing from the generator when the fraction is 0."""
     if not (recipe.solids and rng.random() < recipe.solids):
         return img_bgr, labels
-    from pipeline.training.solids import SolidConfig, paste_solid
+    from pipeline.training.solids import SolidConfig, paste_jug, paste_negative, paste_solid
 
+    cfg = recipe.solid_cfg or SolidConfig()
     img = np.asarray(img_bgr, np.float32) / 255.0
     lab = np.array(labels, np.uint8)
-    paste_solid(img, lab, rng, recipe.solid_cfg or SolidConfig())
+    paste_solid(img, lab, rng, cfg)
+    if cfg.p_negative and rng.random() < cfg.p_negative:
+        paste_negative(img, lab, rng)
+    if cfg.p_jug and rng.random() < cfg.p_jug:
+        paste_jug(img, lab, rng, cfg)
     return np.clip(img * 255 + 0.5, 0, 255).astype(np.uint8), lab
 
 

@@ -81,6 +81,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fraction of training patches given one more container: a procedural "
                         "solid of revolution (cup, tumbler, bottle, stemmed glass; opaque or "
                         "clear) drawn in (pipeline.training.solids.paste_solid); 0 = none")
+    p.add_argument("--solid-negatives", type=float, default=0.0,
+                   help="--solids: the fraction of those patches also given a shaded object "
+                        "of another shape (box, head, arm, blob) as background "
+                        "(pipeline.training.solids.paste_negative)")
+    p.add_argument("--solid-jugs", type=float, default=0.0,
+                   help="--solids: the fraction of those patches also given a CCM-like jug "
+                        "(white, dark tape, a handle, any tilt) labelled jug "
+                        "(pipeline.training.solids.paste_jug)")
+    p.add_argument("--solid-tilt", type=float, default=0.0, metavar="DEG",
+                   help="--solids: standard deviation of the solids' tilt in the image")
     p.add_argument("--frames-per-scene", type=int, default=4)
     p.add_argument("--val-synth-scenes", type=int, default=25)
     p.add_argument("--cache", type=Path, default=None,
@@ -234,6 +244,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         dr_frames,
         training_patch,
     )
+    from pipeline.training.solids import SolidConfig
     from pipeline.training.synth_source import synth_frames
 
     train_seed = args.seed if args.train_seed is None else args.train_seed
@@ -241,8 +252,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     torch.set_num_threads(max(1, args.threads))
     torch.use_deterministic_algorithms(True)
     progress = progress_wanted(args.no_progress)
-    if not 0 <= args.solids <= 1:
-        raise InputError(f"--solids {args.solids}: give a fraction in [0, 1]")
+    if not all(0 <= f <= 1 for f in (args.solids, args.solid_negatives, args.solid_jugs)):
+        raise InputError(f"--solids {args.solids} --solid-negatives {args.solid_negatives} "
+                         f"--solid-jugs {args.solid_jugs}: give fractions in [0, 1]")
     if not 0 <= args.zoom <= 1 or not 0 < args.zoom_fill[0] <= args.zoom_fill[1]:
         raise InputError(f"--zoom {args.zoom} --zoom-fill {args.zoom_fill[0]} "
                          f"{args.zoom_fill[1]}: give a fraction in [0, 1] and 0 < LO <= HI")
@@ -295,7 +307,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         augment=args.augment, studio=args.studio, studio_zoom=not args.studio_no_zoom,
         studio_cfg=StudioConfig(fill=(float(args.studio_fill[0]), float(args.studio_fill[1]))),
         zoom=args.zoom, zoom_fill=(float(args.zoom_fill[0]), float(args.zoom_fill[1])),
-        solids=args.solids)
+        solids=args.solids, solid_cfg=SolidConfig(p_negative=args.solid_negatives,
+                                                  p_jug=args.solid_jugs,
+                                                  tilt_deg=args.solid_tilt))
 
     def batch() -> tuple[Any, Any]:
         idx = rng.integers(len(x), size=args.batch)

@@ -8,7 +8,16 @@ import pytest
 
 from perception.single_view import silhouette_geometry
 from pipeline.training.segmentation_data import PatchRecipe, training_patch, with_solid
-from pipeline.training.solids import KINDS, SolidConfig, paste_solid, random_profile, solid_mask
+from pipeline.training.solids import (
+    KINDS,
+    SolidConfig,
+    _rotated,
+    paste_jug,
+    paste_negative,
+    paste_solid,
+    random_profile,
+    solid_mask,
+)
 from pipeline.training.train_segmentation import main
 from tests.pipeline.patch_checks import seeded_patches
 
@@ -94,3 +103,49 @@ def test_bad_solids_fraction_exits_2_with_one_line(capsys: pytest.CaptureFixture
                  "--val-synth-scenes", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--solids" in err[0]
+
+
+def test_a_pasted_jug_is_labelled_jug_and_comes_at_any_tilt() -> None:
+    img, lab = _room()
+    lab[:] = 0
+    spans = []
+    for seed in range(30):
+        f, y = img.astype(np.float32) / 255, lab.copy()
+        paste_jug(f, y, np.random.default_rng(seed), SolidConfig(p_fingers=0.0))
+        assert set(np.unique(y)) <= {0, 2}
+        jug = y == 2
+        if jug.sum() < 50:
+            continue
+        body = f[jug]
+        grey = body.max(axis=1) - body.min(axis=1) < 0.15  # white, shaded, or dark tape
+        assert grey.mean() > 0.8
+        rows, cols = np.nonzero(jug.any(axis=1))[0], np.nonzero(jug.any(axis=0))[0]
+        spans.append(cols.size / rows.size)
+    assert len(spans) >= 15
+    assert min(spans) < 0.9 and max(spans) > 1.4  # upright and lying (pouring)
+
+
+def test_negatives_are_background_in_front_of_what_they_cover() -> None:
+    img = np.full((96, 128, 3), 0.5, np.float32)
+    covered = 0
+    for seed in range(20):
+        f, y = img.copy(), np.ones((96, 128), np.uint8)  # all container behind
+        paste_negative(f, y, np.random.default_rng(seed))
+        drawn = np.abs(f - img).max(axis=2) > 1e-6
+        assert set(np.unique(y)) <= {0, 1} and not (drawn & (y == 1)).any()
+        covered += int((y == 0).sum())
+    assert covered > 20 * 200
+
+
+def test_tilted_drawings_come_out_turned() -> None:
+    img = np.zeros((96, 128, 3), np.float32)
+    lab = np.zeros((96, 128), np.uint8)
+
+    def bar(i: np.ndarray, y: np.ndarray) -> None:  # upright, through the centre
+        i[20:76, 60:68] = 1.0
+        y[20:76, 60:68] = 1
+
+    _rotated(img, lab, 90.0, bar)
+    rows, cols = np.nonzero(lab.any(axis=1))[0], np.nonzero(lab.any(axis=0))[0]
+    assert cols.size > 50 and rows.size < 12  # now lying
+    assert np.array_equal(img[..., 0] > 0.5, lab == 1)
