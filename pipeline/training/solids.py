@@ -8,7 +8,11 @@ from a random elevation (the rim and base as ellipses), opaque (shaded body, som
 printed band) or clear (the patch's own background seen through it, refracted, tinted,
 with bright and dark edges, sometimes a liquid inside), and labels it container. What
 lies behind it loses its label; fingers drawn across it are background (a hand in front
-is not the container), a contact shadow under it is background too.
+is not the container), a contact shadow under it is background too. It may be tilted
+(``tilt_deg``). So that the paste's own look does not become the container's cue, the
+same drawing makes objects of other shapes that are background (:func:`paste_negative`:
+boxes, heads, arms, blobs) and CCM-like jugs at any tilt that are jug
+(:func:`paste_jug`).
 
 Pure given the generator (``numpy.random.Generator``); shapes are in patch pixels.
 
