@@ -89,6 +89,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="--solids: the fraction of those patches also given a CCM-like jug "
                         "(white, dark tape, a handle, any tilt) labelled jug "
                         "(pipeline.training.solids.paste_jug)")
+    p.add_argument("--solid-fill", type=float, nargs=2, default=(0.2, 0.9),
+                   metavar=("LO", "HI"),
+                   help="--solids: a solid's height as a fraction of the patch's (log-uniform)")
     p.add_argument("--solid-tilt", type=float, default=0.0, metavar="DEG",
                    help="--solids: standard deviation of the solids' tilt in the image")
     p.add_argument("--frames-per-scene", type=int, default=4)
@@ -252,9 +255,11 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     torch.set_num_threads(max(1, args.threads))
     torch.use_deterministic_algorithms(True)
     progress = progress_wanted(args.no_progress)
-    if not all(0 <= f <= 1 for f in (args.solids, args.solid_negatives, args.solid_jugs)):
+    if not (all(0 <= f <= 1 for f in (args.solids, args.solid_negatives, args.solid_jugs))
+            and 0 < args.solid_fill[0] <= args.solid_fill[1] <= 1):
         raise InputError(f"--solids {args.solids} --solid-negatives {args.solid_negatives} "
-                         f"--solid-jugs {args.solid_jugs}: give fractions in [0, 1]")
+                         f"--solid-jugs {args.solid_jugs} --solid-fill {args.solid_fill[0]} "
+                         f"{args.solid_fill[1]}: give fractions in [0, 1] (fill 0 < LO <= HI)")
     if not 0 <= args.zoom <= 1 or not 0 < args.zoom_fill[0] <= args.zoom_fill[1]:
         raise InputError(f"--zoom {args.zoom} --zoom-fill {args.zoom_fill[0]} "
                          f"{args.zoom_fill[1]}: give a fraction in [0, 1] and 0 < LO <= HI")
@@ -307,7 +312,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         augment=args.augment, studio=args.studio, studio_zoom=not args.studio_no_zoom,
         studio_cfg=StudioConfig(fill=(float(args.studio_fill[0]), float(args.studio_fill[1]))),
         zoom=args.zoom, zoom_fill=(float(args.zoom_fill[0]), float(args.zoom_fill[1])),
-        solids=args.solids, solid_cfg=SolidConfig(p_negative=args.solid_negatives,
+        solids=args.solids, solid_cfg=SolidConfig(fill=(float(args.solid_fill[0]),
+                                                        float(args.solid_fill[1])),
+                                                  p_negative=args.solid_negatives,
                                                   p_jug=args.solid_jugs,
                                                   tilt_deg=args.solid_tilt))
 
