@@ -29,18 +29,13 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from replay.arrays import finite_rows
+
 FloatArray = NDArray[np.float64]
 
 GRIPPER_WIDTH_M = 0.022  # w_g
 HAND_WIDTH_M = 0.020  # w_h
 MARGIN_M = 0.5 * (GRIPPER_WIDTH_M + HAND_WIDTH_M)  # r = 2.1 cm
-
-
-def finite_rows(a: FloatArray) -> FloatArray:
-    """The rows of ``a`` (N, D) without a NaN or inf (``a`` itself when all are finite: the
-    per-frame case, and a whole-array test is ~10x cheaper than a per-row one)."""
-    finite = np.isfinite(a)
-    return a if finite.all() else a[finite.all(axis=1)]
 
 
 @dataclasses.dataclass(frozen=True)

@@ -54,6 +54,7 @@ from mcap.writer import CompressionType
 from mcap_protobuf.schema import build_file_descriptor_set
 
 from replay import schema
+from replay.arrays import finite_rows
 from replay.calibration import CameraCalibration
 from replay.log import mcap_wire as wire
 from replay.log.encoding import dumps, entity_to_json, event_to_text
@@ -456,7 +457,7 @@ class McapSink:
 def _boxes3d(path: str, t_ns: int, arr: np.ndarray) -> bytes:
     """SceneUpdate: one entity with a cube per box row (rows with NaN are not drawn), in the
     entity's colour, the exact (N, 10) array in the entity's metadata."""
-    shown = arr if math.isfinite(arr.sum()) else arr[np.isfinite(arr).all(axis=1)]
+    shown = finite_rows(arr)
     entity = (wire.field(1, wire.timestamp(t_ns)) + wire.field(2, frame_id_of(path).encode())
               + wire.field(3, path.encode()) + b"\x28\x01" + wire.field(6, _values_kv(arr))
               + wire.repeated_cubes(8, shown, _path_color_bytes(path)))  # fmt: skip

@@ -27,6 +27,7 @@ import pyarrow as pa
 import rerun as rr
 
 from replay import schema
+from replay.arrays import finite_rows
 from replay.calibration import CameraCalibration
 from replay.log.blueprint import default_blueprint
 from replay.log.encoding import dumps, entity_to_json, event_to_text, value_to_json
@@ -199,7 +200,7 @@ class RerunSink:
         if kind is Kind.POSE:
             return [rr.Transform3D(translation=arr[:3], quaternion=rr.Quaternion(xyzw=arr[3:]))]
         if kind is Kind.BOXES3D:
-            shown = arr[np.isfinite(arr).all(axis=1)]
+            shown = finite_rows(arr)
             return [rr.Boxes3D(centers=shown[:, :3], half_sizes=shown[:, 3:6],
                                quaternions=shown[:, 6:], colors=[rgba8(color_of(entity.path))],
                                fill_mode=_fill_mode(entity.path))]  # fmt: skip
