@@ -28,13 +28,16 @@ renderer:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from replay.calibration import CameraCalibration
+
+if TYPE_CHECKING:  # solids draws with this module's textures: imported where used
+    from pipeline.training.solids import SolidConfig
 
 UInt8Image = NDArray[np.uint8]
 PERSON = 3
@@ -554,7 +557,7 @@ class PatchRecipe:
     zoom_fill: tuple[float, float] = (0.10, 0.85)
     zoom_range: tuple[float, float] = (0.5, 5.0)
     solids: float = 0.0
-    solid_cfg: Any = None  # pipeline.training.solids.SolidConfig; None = its defaults
+    solid_cfg: SolidConfig | None = None  # None: SolidConfig's defaults
 
 
 def with_solid(img_bgr: UInt8Image, labels: NDArray[np.uint8], rng: np.random.Generator,

@@ -229,8 +229,7 @@ def _draw_solid(img: NDArray[np.float32], lab: NDArray[np.uint8], rng: np.random
         edge = np.clip((np.abs(u) - (1 - edge_w)) / edge_w, 0, 1)[..., None]
         rim_c = np.float32(rng.uniform(0.05, 0.35) if rng.random() < 0.6 else rng.uniform(0.7, 1))
         out = see * (1 - 0.7 * edge) + 0.7 * edge * rim_c
-        streak = np.exp(-((u - light) / rng.uniform(0.04, 0.12)) ** 2)[..., None]
-        out = out + streak * rng.uniform(0.2, 0.6)
+        out = out + _streak(u, light, rng, (0.2, 0.6), (0.04, 0.12))
         img[body] = np.clip(out, 0, 1)[body]
         if top.any():
             img[top] = np.clip(img[top] * 0.9 + 0.05, 0, 1)
@@ -245,7 +244,7 @@ def _draw_solid(img: NDArray[np.float32], lab: NDArray[np.uint8], rng: np.random
             band = body & (yy < lo_y) & (yy > hi_y)
             tex = procedural_texture(rng, h, w) * shade[..., None]
             out = np.where(band[..., None], tex, out)
-        out = out + _streak(u, light, rng, 0.5)
+        out = out + _streak(u, light, rng, (0.0, 0.5))
         img[body] = np.clip(out, 0, 1)[body]
         if top.any() and kind != "bottle":  # the inside over the rim, in shadow
             img[top] = np.clip(colour * rng.uniform(0.3, 0.7), 0, 1)
@@ -261,12 +260,15 @@ def _shade(u: NDArray[np.float32], light: float) -> NDArray[np.float32]:
                       np.float32)
 
 
-def _streak(u: NDArray[np.float32], light: float, rng: np.random.Generator, top: float
+def _streak(u: NDArray[np.float32], light: float, rng: np.random.Generator,
+            strength: tuple[float, float], width: tuple[float, float] = (0.05, 0.15)
             ) -> NDArray[np.float32]:
-    """A vertical specular streak at ``light`` across ``u`` (h, w, 1), up to ``top``
-    bright."""
-    return np.asarray(np.exp(-((u - light) / rng.uniform(0.05, 0.15)) ** 2)[..., None]
-                      * rng.uniform(0.0, top), np.float32)
+    """A vertical specular streak (h, w, 1) at ``light`` across ``u``, of a random
+    ``width`` (in units of ``u``) and ``strength`` (added brightness), drawn in that
+    order."""
+    wd = rng.uniform(*width)
+    return np.asarray(np.exp(-((u - light) / wd) ** 2)[..., None] * rng.uniform(*strength),
+                      np.float32)
 
 
 def _draw_jug(img: NDArray[np.float32], lab: NDArray[np.uint8], rng: np.random.Generator,
@@ -281,20 +283,16 @@ def _draw_jug(img: NDArray[np.float32], lab: NDArray[np.uint8], rng: np.random.G
     if body.sum() < 12:
         return
     side = 1 if rng.random() < 0.5 else -1
-    handle = np.zeros((h, w), np.uint8)
+    handle = np.zeros((h, w), np.uint8)  # half an ellipse's outline on that side
     cv2.ellipse(handle, (int(bx + side * wp / 2), int(by - 0.55 * hp)),
-                (max(1, int(wp * 0.22)), max(1, int(hp * 0.28))), 0, -90, 90 if side > 0
-                else 270, 1, max(1, int(wp * 0.08)))
-    if side < 0:  # the left half of the ellipse
-        handle[:] = 0
-        cv2.ellipse(handle, (int(bx - wp / 2), int(by - 0.55 * hp)),
-                    (max(1, int(wp * 0.22)), max(1, int(hp * 0.28))), 0, 90, 270, 1,
-                    max(1, int(wp * 0.08)))
+                (max(1, int(wp * 0.22)), max(1, int(hp * 0.28))), 0,
+                -90 if side > 0 else 90, 90 if side > 0 else 270, 1, max(1, int(wp * 0.08)))
     jug = body | ((handle > 0) & ~body)
     u = _across(body)
     light = float(rng.uniform(-0.6, 0.6))
     white = np.clip(rng.uniform(0.75, 1.0) + rng.normal(0, 0.03, 3), 0, 1).astype(np.float32)
-    out = white[None, None, :] * _shade(u, light)[..., None] + _streak(u, light, rng, 0.2)
+    out = white[None, None, :] * _shade(u, light)[..., None] + _streak(u, light, rng,
+                                                                     (0.0, 0.2))
     yy = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
     for _ in range(int(rng.integers(1, 4))):  # dark tape, across or along
         if rng.random() < 0.5:
@@ -362,15 +360,14 @@ def paste_negative(img: NDArray[np.float32], lab: NDArray[np.uint8],
     u = _across(m)
     light = float(rng.uniform(-0.6, 0.6))
     if rng.random() < 0.5:
-        shade = 0.5 + 0.5 * np.sqrt(np.clip(1 - (u - 0.5 * light) ** 2, 0, 1))
+        shade = _shade(u, light)
     else:  # rounded all round
         d = cv2.distanceTransform(m.astype(np.uint8), cv2.DIST_L2, 3)
         shade = 0.5 + 0.5 * np.sqrt(d / max(float(d.max()), 1.0))
     out = colour[None, None, :] * shade[..., None]
     if rng.random() < 0.4:  # printed (a box's artwork, a patterned sleeve)
         out = procedural_texture(rng, h, w) * shade[..., None]
-    out = out + np.exp(-((u - light) / rng.uniform(0.05, 0.15)) ** 2)[..., None] * rng.uniform(
-        0.0, 0.4)
+    out = out + _streak(u, light, rng, (0.0, 0.4))
     img[m] = np.clip(out, 0, 1)[m]
     lab[m] = 0
 

@@ -13,7 +13,10 @@ backgrounds and distractors, zoom, white balance, exposure, blur, noise, codec
 artefacts); a fraction ``--studio`` is made product-photo-like
 (:func:`pipeline.training.segmentation_data.studio_patch`) and a fraction ``--zoom`` is
 scaled about the container, in or out, on its own room background
-(:func:`pipeline.training.segmentation_data.scale_on_container`); one patch is
+(:func:`pipeline.training.segmentation_data.scale_on_container`); a fraction ``--solids``
+gets one more container, a procedural solid of revolution
+(:func:`pipeline.training.solids.paste_solid`, with ``--solid-negatives`` and
+``--solid-jugs`` drawn the same way as background and jug); one patch is
 :func:`pipeline.training.segmentation_data.training_patch`. Frames and labels are
 used at about 320 px wide (labels: a block is container/jug when a quarter of it is).
 Writes atomically the weights (default
