@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from pipeline.training.segmentation_data import contact_shadow, procedural_texture
+from pipeline.training.textures import contact_shadow, procedural_texture
 
 KINDS: tuple[str, ...] = ("cup", "tumbler", "bottle", "stemmed")
 
