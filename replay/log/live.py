@@ -227,8 +227,7 @@ Nagle off the queue empties as fast as the client reads, so the quiet time is on
 SDK's thread (scheduled within a millisecond on an idle core): the client got the run's last
 message with 15 ms, also with three busy processes on the 2 cores (tests/replay/test_live.py)."""
 CHANNEL_WAIT_S = 1.0
-"""With ``--wait-for-client``, how long a new channel waits for the subscription of a client
-that does not take every channel."""
+"""With ``--wait-for-client``, how long a new channel waits for the client's subscription."""
 BACKLOG_MESSAGES = 1 << 16
 """Messages buffered per Foxglove client (the SDK drops the oldest beyond it): a simulated
 second is ~2,000 messages sent at once."""
@@ -280,11 +279,8 @@ class _FoxgloveWriter:
     def register_channel(self, topic: str, message_encoding: str, schema_id: int,
                          metadata: dict[str, str]) -> int:  # fmt: skip
         """Advertise a channel to every client; returns its id. With ``--wait-for-client``
-        and a client there, wait for it to subscribe to the new channel too, so the client
-        misses none of its messages: as long as ``--wait-for-client`` allows when a client
-        has subscribed to every channel so far (it takes them all, and a loaded machine may
-        delay it by seconds) and it stays, else at most :data:`CHANNEL_WAIT_S` (a client
-        that picks its topics, as the Foxglove app's panels do, may never take this one)."""
+        and a client there, wait (at most :data:`CHANNEL_WAIT_S`) for it to subscribe to the
+        new channel too, so the client misses none of its messages."""
         channel = self._foxglove.Channel(topic, message_encoding=message_encoding,
                                          schema=self._schemas[schema_id - 1],
                                          metadata=dict(metadata),
@@ -292,18 +288,9 @@ class _FoxgloveWriter:
         self._channels.append(channel)
         if self._waits_for_client and self._any_subscription.is_set():
             cid = int(channel.id())
-            before = {int(c.id()) for c in self._channels[:-1]}
             with self._subscription_seen:
-                followers = {k for k, _ in self._subscriptions
-                             if before <= {c for kk, c in self._subscriptions if kk == k}}
-
-                def done() -> bool:
-                    return any(c == cid for _, c in self._subscriptions) or (
-                        bool(followers) and not any(k in followers
-                                                    for k, _ in self._subscriptions))
-
                 self._subscription_seen.wait_for(
-                    done, max(self._wait_s, CHANNEL_WAIT_S) if followers else CHANNEL_WAIT_S)
+                    lambda: any(c == cid for _, c in self._subscriptions), CHANNEL_WAIT_S)
         return len(self._channels) - 1
 
     def add_message_fast(self, channel_id: int, t_ns: int, data: bytes, sequence: int) -> None:

@@ -305,3 +305,55 @@ def test_unsent_bytes_sees_a_client_that_has_not_read_yet() -> None:
                 drain(port)  # returns once the queue stays empty, well before its cap
                 assert unsent_bytes(port) == 0
                 assert time.monotonic() - t0 < 0.5
+
+
+def _picky_client(port: int, topics: set[str] | None, stop: threading.Event) -> None:
+    """A Foxglove WebSocket client that subscribes, on each advertise, to the channels whose
+    topic is in ``topics`` (None: every channel), until ``stop`` is set."""
+    import websockets
+
+    async def go() -> None:
+        async with websockets.connect(f"ws://127.0.0.1:{port}", max_size=None,
+                                      subprotocols=SUBPROTOCOLS) as ws:  # fmt: skip
+            n = 0
+            while not stop.is_set():
+                try:
+                    msg = await asyncio.wait_for(ws.recv(), timeout=0.1)
+                except TimeoutError:
+                    continue
+                if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
+                    subs = []
+                    for ch in json.loads(msg)["channels"]:
+                        if topics is None or ch["topic"] in topics:
+                            n += 1
+                            subs.append({"id": n, "channelId": ch["id"]})
+                    if subs:
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+
+    asyncio.run(go())
+
+
+def test_a_client_that_never_takes_a_new_channel_holds_the_run_about_a_second() -> None:
+    """``--wait-for-client`` waits on each new channel for the client's subscription, but a
+    client that picks its topics (the Foxglove app's panels) and never takes this one holds
+    the run at most :data:`~replay.log.live.CHANNEL_WAIT_S`, not the whole wait."""
+    from replay.log.live import CHANNEL_WAIT_S, _FoxgloveWriter
+
+    writer = _FoxgloveWriter("127.0.0.1", 0, wait_for_client_s=30.0)
+    stop = threading.Event()
+    client = threading.Thread(target=_picky_client, args=(writer.port, {"/first"}, stop))
+    try:
+        schema = writer.register_schema("handover.Vector", "jsonschema", b"{}")
+        writer.register_channel("/first", "json", schema, {})
+        client.start()
+        assert writer._any_subscription.wait(20), "the client never subscribed"
+        t0 = time.monotonic()
+        index = writer.register_channel("/second", "json", schema, {})
+        waited = time.monotonic() - t0
+        second = int(writer._channels[index].id())
+        assert not any(c == second for _, c in writer._subscriptions)
+        assert CHANNEL_WAIT_S - 0.1 < waited < CHANNEL_WAIT_S + 1.5
+    finally:
+        stop.set()
+        client.join(timeout=10)
+        writer.finish()
