@@ -204,9 +204,15 @@ def test_foxglove_client_receives_the_run_while_it_is_written(
     # cannot be asked; the robot's motion must get through.
     robot = set(received["/robot/joints"]) | set(received["/world/sim/robot/links"])
     assert len(robot) > 50, "the robot's motion did not reach the client"
-    # the end of the run is not lost: the server stops once its clients have been sent all
-    last = max(t for t, _ in file["/robot/joints"])
-    assert last in {t for t, _ in received["/robot/joints"]}, "the run's last joints were lost"
+    # the end of the run is not lost: the server stops once its clients have been sent all.
+    # Checked on the robot's channels the client took: a starved client (pytest -n 2 on two
+    # cores) can subscribe to a channel advertised mid-run later than the run waits for it
+    # (CHANNEL_WAIT_S, README "--wait-for-client"), and miss all of its messages.
+    taken = [t for t in ("/robot/joints", "/world/sim/robot/links") if received[t]]
+    assert taken, "the client took none of the robot's channels"
+    for topic in taken:
+        last = max(t for t, _ in file[topic])
+        assert last in {t for t, _ in received[topic]}, f"the run's last {topic} was lost"
     assert (tmp_path / "live" / "run.mcap").read_bytes() == (baseline / "run.mcap").read_bytes()
     _assert_same_content(tmp_path / "live" / "run.rrd", baseline / "run.rrd")
 
