@@ -28,12 +28,13 @@ renderer:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, cast
+from typing import Any, cast
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from pipeline.training.solids import SolidConfig, paste_jug, paste_negative, paste_solid
 from pipeline.training.textures import (
     contact_shadow,
     procedural_texture,
@@ -41,9 +42,6 @@ from pipeline.training.textures import (
     value_noise,
 )
 from replay.calibration import CameraCalibration
-
-if TYPE_CHECKING:  # solids draws with this module's textures: imported where used
-    from pipeline.training.solids import SolidConfig
 
 UInt8Image = NDArray[np.uint8]
 PERSON = 3
@@ -491,8 +489,6 @@ def with_solid(img_bgr: UInt8Image, labels: NDArray[np.uint8], rng: np.random.Ge
     draws nothing from the generator when the fraction is 0."""
     if not (recipe.solids and rng.random() < recipe.solids):
         return img_bgr, labels
-    from pipeline.training.solids import SolidConfig, paste_jug, paste_negative, paste_solid
-
     cfg = recipe.solid_cfg or SolidConfig()
     img = np.asarray(img_bgr, np.float32) / 255.0
     lab = np.array(labels, np.uint8)
