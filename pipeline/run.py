@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -39,10 +38,10 @@ def run_recording(
     document. ``live``: a :class:`replay.log.live.LiveConfig` to watch the run while it is
     written."""
     from perception.recording import open_recording
-    from replay.dataset import atomic_write_bytes
     from replay.errors import InputError
     from replay.estimator import EstimatorOptions, load_estimator
     from replay.log import RunLog
+    from sim.commands import write_scores_json
     from sim.episode import EpisodeConfig, run_episode
 
     impl = load_estimator(estimator, EstimatorOptions(seed=config.seed, progress=progress,
@@ -85,5 +84,5 @@ def run_recording(
         "estimates": str(est_path),
         "logs": [str(p) for p in log.paths.values()],
     }
-    atomic_write_bytes(out / "scores.json", (json.dumps(doc, indent=1) + "\n").encode())
+    write_scores_json(out, doc)
     return doc
