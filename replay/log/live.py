@@ -26,6 +26,7 @@ unless ``host`` says otherwise.
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import dataclasses
 import os
@@ -226,11 +227,28 @@ longer for a core), polled every :data:`DRAIN_POLL_S`; at the latest after :data
 Nagle off the queue empties as fast as the client reads, so the quiet time is only for the
 SDK's thread (scheduled within a millisecond on an idle core): the client got the run's last
 message with 15 ms, also with three busy processes on the 2 cores (tests/replay/test_live.py)."""
-CHANNEL_WAIT_S = 1.0
-"""With ``--wait-for-client``, how long a new channel waits for the client's subscription."""
+HOLD_S = 10.0
+"""With ``--wait-for-client``, how long a channel's messages are held for a client that has
+not subscribed to it yet (wall time, from when the channel was advertised or the first
+client subscribed, whichever is later): held, not lost, so a client slow to subscribe (the
+Foxglove app picking topics for its panels, a loaded machine) still gets a channel's first
+messages, and the run never waits for it. A channel nobody takes by then is sent on live."""
+CLOSE_HOLD_S = 1.0
+"""At the end of a run, how long channels still held wait for a client's subscription."""
+HOLD_BYTES = 64 << 20
+"""At most this many bytes of held messages per channel (the oldest go first beyond it)."""
 BACKLOG_MESSAGES = 1 << 16
 """Messages buffered per Foxglove client (the SDK drops the oldest beyond it): a simulated
 second is ~2,000 messages sent at once."""
+
+
+@dataclasses.dataclass
+class _Held:
+    """A channel's messages waiting for its first subscription (:data:`HOLD_S`)."""
+
+    since: float  # time.monotonic() when the channel was advertised
+    messages: collections.deque[tuple[bytes, int]]  # (data, log time ns), oldest first
+    nbytes: int = 0
 
 
 class _FoxgloveWriter:
@@ -241,16 +259,17 @@ class _FoxgloveWriter:
         import foxglove
 
         self._wait_s = wait_for_client_s
-        self._waits_for_client = wait_for_client_s > 0
         self._any_subscription = threading.Event()
+        self._first_subscription_at: float | None = None  # time.monotonic()
 
         self._foxglove = foxglove
         self._context = foxglove.Context()
         self._lock = threading.Lock()
-        self._subscription_seen = threading.Condition(self._lock)
         self._schemas: list[Any] = []
         self._channels: list[Any] = []
         self._static: dict[int, list[bytes]] = {}
+        # with --wait-for-client, a channel's messages until a client takes it (by index)
+        self._held: dict[int, _Held] | None = {} if wait_for_client_s > 0 else None
         self._subscribed: set[int] = set()  # SDK channel ids a client subscribed to since
         self._subscriptions: set[tuple[int, int]] = set()  # (client id, SDK channel id)
         self._closing = False
@@ -279,35 +298,79 @@ class _FoxgloveWriter:
     def register_channel(self, topic: str, message_encoding: str, schema_id: int,
                          metadata: dict[str, str]) -> int:  # fmt: skip
         """Advertise a channel to every client; returns its id. With ``--wait-for-client``
-        and a client there, wait (at most :data:`CHANNEL_WAIT_S`) for it to subscribe to the
-        new channel too, so the client misses none of its messages."""
+        its messages are held until a client subscribes to it (:data:`HOLD_S`); the run
+        goes on meanwhile."""
         channel = self._foxglove.Channel(topic, message_encoding=message_encoding,
                                          schema=self._schemas[schema_id - 1],
                                          metadata=dict(metadata),
                                          context=self._context)  # fmt: skip
         self._channels.append(channel)
-        if self._waits_for_client and self._any_subscription.is_set():
-            cid = int(channel.id())
-            with self._subscription_seen:
-                self._subscription_seen.wait_for(
-                    lambda: any(c == cid for _, c in self._subscriptions), CHANNEL_WAIT_S)
-        return len(self._channels) - 1
+        index = len(self._channels) - 1
+        if self._held is not None:
+            self._held[index] = _Held(time.monotonic(), collections.deque())
+        return index
 
     def add_message_fast(self, channel_id: int, t_ns: int, data: bytes, sequence: int) -> None:
-        """Publish one message (log time = sim time, as in the MCAP)."""
+        """Publish one message (log time = sim time, as in the MCAP); on a held channel,
+        keep it until the channel is released (:meth:`_release_ready`)."""
         if t_ns == 0:  # static values are logged at time 0: sent again to later subscribers
             self._static.setdefault(channel_id, []).append(data)
+        if self._held is not None and channel_id in self._held:
+            held = self._held[channel_id]
+            if not self._release_ready(channel_id, held, time.monotonic()):
+                held.messages.append((data, t_ns))
+                held.nbytes += len(data)
+                while held.nbytes > HOLD_BYTES and len(held.messages) > 1:
+                    held.nbytes -= len(held.messages.popleft()[0])
+                return
+            self._release(channel_id)
         self._channels[channel_id].log(data, log_time=t_ns)
 
+    def _release_ready(self, index: int, held: _Held, now: float) -> bool:
+        """Whether a held channel goes live: a client took it (the SDK has the client's sink
+        on it: its subscription callback comes before that, and what is logged in between
+        is dropped), or none did within :data:`HOLD_S` of a client's being there."""
+        if self._channels[index].has_sinks():
+            return True
+        first = self._first_subscription_at
+        return first is not None and now - max(first, held.since) >= HOLD_S
+
+    def _release(self, index: int) -> None:
+        """Send a held channel's messages, oldest first, and stop holding it."""
+        assert self._held is not None
+        held = self._held.pop(index)
+        channel = self._channels[index]
+        for data, t_ns in held.messages:
+            channel.log(data, log_time=t_ns)
+
+    def _release_all(self, wait_s: float | None = None) -> None:
+        """Release the held channels that are ready (``wait_s`` None), or every one after
+        waiting up to ``wait_s`` for the clients to take them all."""
+        if not self._held:
+            return
+        if wait_s is not None:
+            deadline = time.monotonic() + wait_s
+            while (time.monotonic() < deadline
+                   and not all(self._channels[i].has_sinks() for i in self._held)):
+                time.sleep(DRAIN_POLL_S)
+        now = time.monotonic()
+        for index, held in list(self._held.items()):
+            if wait_s is not None or self._release_ready(index, held, now):
+                self._release(index)
+
     def end_chunk(self, compression: Any) -> None:
-        """At each flush: send the static messages of channels subscribed to since (the
-        first flush, with a channel advertised, waits for a client first)."""
+        """At each flush: release the held channels a client took (the first flush, with a
+        channel advertised, waits for a client first; nobody came: nothing is held any
+        more), and send the static messages of channels subscribed to since."""
         if self._wait_s > 0 and self._channels:
+            wait_s, self._wait_s = self._wait_s, 0.0
             if not self._any_subscription.is_set():
-                print(f"live: waiting up to {self._wait_s:g} s for a Foxglove client on "
+                print(f"live: waiting up to {wait_s:g} s for a Foxglove client on "
                       f"ws://{self.host}:{self.port}", file=sys.stderr, flush=True)  # fmt: skip
-            self._any_subscription.wait(self._wait_s)
-            self._wait_s = 0.0
+            if not self._any_subscription.wait(wait_s):
+                self._release_all(0.0)
+                self._held = None
+        self._release_all()
         with self._lock:
             subscribed, self._subscribed = self._subscribed, set()
         if not subscribed:
@@ -328,10 +391,18 @@ class _FoxgloveWriter:
         self._closing = True
         with self._lock:
             clients = bool(self._subscriptions)
-        if clients:
-            self._drainer = threading.Thread(target=drain, args=(self.port,), daemon=True,
-                                             name="foxglove-drain")  # fmt: skip
-            self._drainer.start()
+        if not clients:
+            self._release_all(0.0)  # nobody to wait for
+            return
+        self._drainer = threading.Thread(target=self._release_and_drain, daemon=True,
+                                         name="foxglove-drain")  # fmt: skip
+        self._drainer.start()
+
+    def _release_and_drain(self) -> None:
+        """The end of a run with a client: channels still held wait for it a little
+        (:data:`CLOSE_HOLD_S`) and go out, then the queues drain (:func:`drain`)."""
+        self._release_all(CLOSE_HOLD_S)
+        drain(self.port)
 
     def finish(self) -> None:
         """Let subscribed clients receive what is queued, close every channel, stop the server."""
@@ -350,10 +421,11 @@ class _FoxgloveWriter:
             SendQueues(self.port, push=True).close()
         with self._lock:
             if on:
+                if self._first_subscription_at is None:
+                    self._first_subscription_at = time.monotonic()
                 self._any_subscription.set()
                 self._subscribed.add(channel_id)
                 self._subscriptions.add((client_id, channel_id))
-                self._subscription_seen.notify_all()
             else:
                 self._subscriptions.discard((client_id, channel_id))
 

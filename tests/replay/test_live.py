@@ -24,6 +24,7 @@ import threading
 import time
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import pytest
 from mcap.reader import make_reader
@@ -130,6 +131,16 @@ def test_rerun_grpc_server_receives_the_run_while_it_is_written(
     _assert_same_content(tmp_path / "live" / "run.rrd", baseline / "run.rrd")
 
 
+def _unknown_channel(doc: dict[str, Any], channels: dict[int, Any]) -> Any:
+    """The advertised channel a server's status message says it did not know when the
+    client subscribed (foxglove-sdk 0.30 can answer a subscription sent right after the
+    advertisement so): a client subscribes to it again. None for any other message."""
+    prefix = "Unknown channel ID: "
+    if doc.get("op") == "status" and str(doc.get("message", "")).startswith(prefix):
+        return channels.get(int(doc["message"][len(prefix):]))
+    return None
+
+
 async def _foxglove_client(port: int, run: subprocess.Popen[str]) -> dict[str, object]:
     """Subscribe to every advertised channel; collect messages until the server closes."""
     import websockets
@@ -151,6 +162,8 @@ async def _foxglove_client(port: int, run: subprocess.Popen[str]) -> dict[str, o
                 doc = json.loads(msg)
                 if doc["op"] != "advertise":
                     others.append(doc)
+                if (retry := _unknown_channel(doc, channels)) is not None:
+                    doc = {"op": "advertise", "channels": [retry]}
                 if doc["op"] == "advertise":
                     subs = []
                     for ch in doc["channels"]:
@@ -199,20 +212,10 @@ def test_foxglove_client_receives_the_run_while_it_is_written(
     assert got["during_run"] > 0, "nothing arrived while the run was going on"
     for topic, messages in received.items():  # each message is one of the file's, bytes and all
         assert set(messages) <= set(file[topic]), topic
-    # A channel's messages before the client's subscription reached the server are not sent
-    # to it (a loaded machine delays the client by a simulated second or more), so "none lost"
-    # cannot be asked; the robot's motion must get through.
-    robot = set(received["/robot/joints"]) | set(received["/world/sim/robot/links"])
-    assert len(robot) > 50, "the robot's motion did not reach the client"
-    # the end of the run is not lost: the server stops once its clients have been sent all.
-    # Checked on the robot's channels the client took: a starved client (pytest -n 2 on two
-    # cores) can subscribe to a channel advertised mid-run later than the run waits for it
-    # (CHANNEL_WAIT_S, README "--wait-for-client"), and miss all of its messages.
-    taken = [t for t in ("/robot/joints", "/world/sim/robot/links") if received[t]]
-    assert taken, "the client took none of the robot's channels"
-    for topic in taken:
-        last = max(t for t, _ in file[topic])
-        assert last in {t for t, _ in received[topic]}, f"the run's last {topic} was lost"
+    # every channel's messages wait for the client's subscription (replay.log.live.HOLD_S):
+    # none is lost, also of channels advertised mid-run, and not the run's end either
+    for topic, messages in file.items():
+        assert set(received[topic]) == set(messages), f"{topic}: messages lost"
     assert (tmp_path / "live" / "run.mcap").read_bytes() == (baseline / "run.mcap").read_bytes()
     _assert_same_content(tmp_path / "live" / "run.rrd", baseline / "run.rrd")
 
@@ -313,53 +316,114 @@ def test_unsent_bytes_sees_a_client_that_has_not_read_yet() -> None:
                 assert time.monotonic() - t0 < 0.5
 
 
-def _picky_client(port: int, topics: set[str] | None, stop: threading.Event) -> None:
+def _picky_client(port: int, topics: set[str] | None, stop: threading.Event,
+                  received: dict[str, list[bytes]] | None = None, late_s: float = 0.0) -> None:
     """A Foxglove WebSocket client that subscribes, on each advertise, to the channels whose
-    topic is in ``topics`` (None: every channel), until ``stop`` is set."""
+    topic is in ``topics`` (None: every channel), ``late_s`` late after its first
+    subscription, until ``stop`` is set; ``received`` collects the payloads per topic."""
     import websockets
 
     async def go() -> None:
         async with websockets.connect(f"ws://127.0.0.1:{port}", max_size=None,
                                       subprotocols=SUBPROTOCOLS) as ws:  # fmt: skip
-            n = 0
+            topic_of_sub: dict[int, str] = {}
+            advertised: dict[int, Any] = {}
             while not stop.is_set():
                 try:
                     msg = await asyncio.wait_for(ws.recv(), timeout=0.1)
                 except TimeoutError:
                     continue
-                if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
+                except websockets.ConnectionClosed:
+                    return  # the server stopped
+                doc = json.loads(msg) if isinstance(msg, str) else {}
+                if (retry := _unknown_channel(doc, advertised)) is not None:
+                    doc = {"op": "advertise", "channels": [retry]}
+                if doc.get("op") == "advertise":
+                    advertised.update({ch["id"]: ch for ch in doc["channels"]})
                     subs = []
-                    for ch in json.loads(msg)["channels"]:
+                    for ch in doc["channels"]:
                         if topics is None or ch["topic"] in topics:
-                            n += 1
-                            subs.append({"id": n, "channelId": ch["id"]})
+                            topic_of_sub[len(topic_of_sub) + 1] = ch["topic"]
+                            subs.append({"id": len(topic_of_sub), "channelId": ch["id"]})
                     if subs:
+                        if len(topic_of_sub) > len(subs):  # not the first subscription
+                            await asyncio.sleep(late_s)
                         await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                elif isinstance(msg, bytes) and msg[0] == 0x01 and received is not None:
+                    (sub_id,) = struct.unpack_from("<I", msg, 1)
+                    received.setdefault(topic_of_sub[sub_id], []).append(bytes(msg[13:]))
 
     asyncio.run(go())
 
 
-def test_a_client_that_never_takes_a_new_channel_holds_the_run_about_a_second() -> None:
-    """``--wait-for-client`` waits on each new channel for the client's subscription, but a
-    client that picks its topics (the Foxglove app's panels) and never takes this one holds
-    the run at most :data:`~replay.log.live.CHANNEL_WAIT_S`, not the whole wait."""
-    from replay.log.live import CHANNEL_WAIT_S, _FoxgloveWriter
+def _writer_with_a_client(topics: set[str] | None, received: dict[str, list[bytes]],
+                          late_s: float = 0.0) -> tuple[Any, threading.Event, threading.Thread]:
+    """A ``--wait-for-client`` Foxglove writer with channel ``/first`` and a
+    :func:`_picky_client` subscribed to it."""
+    from replay.log.live import _FoxgloveWriter
 
     writer = _FoxgloveWriter("127.0.0.1", 0, wait_for_client_s=30.0)
     stop = threading.Event()
-    client = threading.Thread(target=_picky_client, args=(writer.port, {"/first"}, stop))
+    client = threading.Thread(target=_picky_client,
+                              args=(writer.port, topics, stop, received, late_s))  # fmt: skip
+    schema = writer.register_schema("handover.Vector", "jsonschema", b"{}")
+    writer.register_channel("/first", "json", schema, {})
+    client.start()
+    writer.end_chunk(None)  # the run's first flush: waits for the client
+    assert writer._any_subscription.is_set(), "the client never subscribed"
+    return writer, stop, client
+
+
+def test_a_new_channel_does_not_hold_the_run_and_a_late_client_misses_none_of_it() -> None:
+    """``--wait-for-client``: a channel advertised mid-run holds its messages, not the run,
+    until the client subscribes to it (here 0.5 s late), then sends them all, in order."""
+    received: dict[str, list[bytes]] = {}
+    writer, stop, client = _writer_with_a_client(None, received, late_s=0.5)
     try:
-        schema = writer.register_schema("handover.Vector", "jsonschema", b"{}")
-        writer.register_channel("/first", "json", schema, {})
-        client.start()
-        assert writer._any_subscription.wait(20), "the client never subscribed"
         t0 = time.monotonic()
-        index = writer.register_channel("/second", "json", schema, {})
-        waited = time.monotonic() - t0
-        second = int(writer._channels[index].id())
-        assert not any(c == second for _, c in writer._subscriptions)
-        assert CHANNEL_WAIT_S - 0.1 < waited < CHANNEL_WAIT_S + 1.5
+        index = writer.register_channel("/second", "json", 1, {})
+        sent = [json.dumps({"i": i}).encode() for i in range(200)]
+        for i, data in enumerate(sent):
+            writer.add_message_fast(index, (i + 1) * 1000, data, i)
+        writer.end_chunk(None)
+        assert time.monotonic() - t0 < 0.3  # the run was not held
+        deadline = time.monotonic() + 20
+        while len(received.get("/second", [])) < len(sent) and time.monotonic() < deadline:
+            writer.end_chunk(None)  # later flushes release the channel once it is taken
+            time.sleep(0.01)
+        assert received.get("/second") == sent
+    finally:
+        writer.finish()
+        stop.set()
+        client.join(timeout=10)
+
+
+def test_a_channel_no_client_takes_is_let_go(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A client that picks its topics (the Foxglove app's panels) and never takes a channel
+    holds neither the run nor, after :data:`~replay.log.live.HOLD_S`, that channel's
+    messages; the end of the run waits for it at most about
+    :data:`~replay.log.live.CLOSE_HOLD_S`."""
+    import replay.log.live as live
+
+    monkeypatch.setattr(live, "HOLD_S", 0.3)
+    received: dict[str, list[bytes]] = {}
+    writer, stop, client = _writer_with_a_client({"/first"}, received)
+    try:
+        t0 = time.monotonic()
+        index = writer.register_channel("/second", "json", 1, {})
+        writer.add_message_fast(index, 1000, b"{}", 0)
+        assert time.monotonic() - t0 < 0.3
+        assert writer._held is not None and writer._held[index].messages
+        time.sleep(0.4)
+        writer.end_chunk(None)
+        assert index not in writer._held  # let go: its messages go on live, to nobody
+        late = writer.register_channel("/third", "json", 1, {})
+        writer.add_message_fast(late, 2000, b"{}", 1)
+        t0 = time.monotonic()
+        writer.finish()  # /third is still held: the end waits for it a little
+        assert time.monotonic() - t0 < live.CLOSE_HOLD_S + live.DRAIN_MAX_S + 1.0
+        assert not writer._held
+        assert "/second" not in received and "/third" not in received
     finally:
         stop.set()
         client.join(timeout=10)
-        writer.finish()
