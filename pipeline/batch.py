@@ -25,7 +25,10 @@ estimator logs its own stages into the recording's ``perception.rrd/.mcap``.
 The task function :func:`run_task` is the same for every executor: it works in
 a private temp folder and returns the files' bytes, which only the driver
 writes — so the local pool and a Ray cluster (shared filesystem or not) give
-the same folders.
+the same folders. Its temp folder is named for its owner,
+``handover-batch-<host>-<pid>-<random>`` (:func:`scratch_prefix`), so the folders a
+SIGKILLed worker never cleaned up are removed by :func:`sweep_stale_scratch` when
+the next batch (driver and each task) starts on that host.
 
 Example::
 
@@ -40,8 +43,10 @@ import dataclasses
 import json
 import math
 import os
+import re
 import resource
 import shutil
+import socket
 import sys
 import tempfile
 import time
@@ -121,6 +126,72 @@ def estimate_to_dir(name: str, recording: Path, recording_id: str, out_dir: Path
     return est
 
 
+# -- scratch folders of the task function ------------------------------------------
+SCRATCH = "handover-batch-"
+# what follows "handover-batch-<host>-" in a scratch folder's name: the pid, then
+# tempfile's 8 random characters (never a "-", so no other host's tag can end up here)
+_SCRATCH_TAIL = re.compile(r"([1-9][0-9]{0,9})-[a-z0-9_]{8}")
+
+
+def host_tag(hostname: str | None = None) -> str:
+    """``hostname`` (default: this host's) as it appears in scratch folder names: every
+    character but ``A-Z a-z 0-9 . -`` replaced by ``_``, at most 63 characters."""
+    name = socket.gethostname() if hostname is None else hostname
+    return re.sub(r"[^A-Za-z0-9.-]", "_", name)[:63] or "_"
+
+
+def scratch_prefix() -> str:
+    """The name prefix of this process's scratch folders: ``handover-batch-<host>-<pid>-``."""
+    return f"{SCRATCH}{host_tag()}-{os.getpid()}-"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (OSError, OverflowError):  # PermissionError: another user's live process
+        return True
+    try:  # a zombie (killed, its parent gone and not reaped by PID 1) is dead for us
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True
+    return stat.rpartition(")")[2].split()[:1] not in (["Z"], ["X"])
+
+
+def sweep_stale_scratch(temp_dir: str | Path | None = None, host: str | None = None
+                        ) -> list[Path]:  # fmt: skip
+    """Remove the scratch folders that killed :func:`run_task` processes of this host left
+    in ``temp_dir`` (default: ``tempfile.gettempdir()``); returns the ones removed.
+
+    Only folders named exactly ``handover-batch-<host_tag(host)>-<pid>-<random>`` whose
+    pid is no running process (nor a zombie) are removed: another host's folders, a live
+    or another user's process's, symlinks and the unnamed ``handover-batch-xxxxxxxx`` of
+    older versions are kept. One listdir; a folder removed meanwhile by another sweep,
+    or one that cannot be removed, is skipped silently.
+    """
+    base = Path(tempfile.gettempdir() if temp_dir is None else temp_dir)
+    prefix = f"{SCRATCH}{host_tag(host)}-"
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(base))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not entry.name.startswith(prefix):
+            continue
+        m = _SCRATCH_TAIL.fullmatch(entry.name, len(prefix))
+        try:
+            if m is None or not entry.is_dir(follow_symlinks=False) or _pid_alive(int(m[1])):
+                continue
+        except OSError:
+            continue
+        shutil.rmtree(entry.path, ignore_errors=True)
+        if not os.path.lexists(entry.path):
+            removed.append(Path(entry.path))
+    return removed
+
+
 # -- the task function (runs in a worker) -------------------------------------------
 def _read_files(folder: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
@@ -171,14 +242,16 @@ def simulate_to_dir(target: Any, estimates: Any, out: Path, safe_grasp: bool, se
 def run_task(task: Task) -> TaskResult:
     """Estimate one recording (unless given) and simulate each of its configurations.
 
-    Works in a private temp folder and returns every folder's files as bytes;
+    Works in a private temp folder (named for this host and process, the stale ones of
+    killed workers on this host swept first) and returns every folder's files as bytes;
     never raises for a failing recording: the folder comes back ``failed`` with
     a one-line reason.
     """
     t0, c0 = time.perf_counter(), _cpu_s()
     folders: list[FolderResult] = []
     rec_path = Path(task.dataset_root) / task.recording_id
-    with tempfile.TemporaryDirectory(prefix="handover-batch-") as tmp_name:
+    sweep_stale_scratch()  # a Ray worker's host may not be the driver's
+    with tempfile.TemporaryDirectory(prefix=scratch_prefix()) as tmp_name:
         tmp = Path(tmp_name)
         pdir = tmp / "perception"
         pdir.mkdir()
@@ -283,6 +356,7 @@ def run_batch(cfg: BatchConfig, executor: Any = None,
     check_results_folder(out, cfg.dataset)
     scratch = out / ".partial"
     shutil.rmtree(scratch, ignore_errors=True)  # leftovers of a killed batch: never finished
+    sweep_stale_scratch()  # and its local workers' temp folders
     summary = BatchSummary()
     tasks = plan_tasks(dataclasses.replace(cfg, out=out), recs, summary, scratch)
     # the costliest first (perception before re-simulations) keeps the workers busy at the end;

@@ -19,7 +19,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from pipeline.batch import run_batch
+from pipeline.batch import host_tag, run_batch, sweep_stale_scratch
 from pipeline.batch_plan import BatchConfig
 from replay import schema
 from replay.cli import main
@@ -80,7 +80,9 @@ def test_killed_batch_resumes_to_the_same_table_and_report(sample_dataset: Path,
                                                            tmp_path: Path) -> None:
     """At least 5 real SIGKILLs of the batch's process group at random moments, then a
     resume: the same results table and report as an uninterrupted batch."""
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    temp = tmp_path / "temp"  # the batches' TMPDIR: their workers' scratch folders
+    temp.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(REPO), "TMPDIR": str(temp)}
     ref, killed = tmp_path / "ref", tmp_path / "killed"
     subprocess.run(_batch_cmd(sample_dataset, ref), check=True, env=env, cwd=REPO,
                    capture_output=True, timeout=600)  # fmt: skip
@@ -105,11 +107,34 @@ def test_killed_batch_resumes_to_the_same_table_and_report(sample_dataset: Path,
     subprocess.run(_batch_cmd(sample_dataset, killed), check=True, env=env, cwd=REPO,
                    capture_output=True, timeout=600)  # fmt: skip
     assert table(killed) == table(ref)
+    # the killed workers' scratch folders are gone: swept by the resume
+    assert not list(temp.glob("handover-batch-*"))
     for res in (ref, killed):
         assert main(["report", str(res), "--out", str(res / "report"), "--no-progress"]) == 0
     for name in ("counts.csv", "challenge.csv", "estimator_table.csv", "heatmaps.csv",
                  "paper_comparison.csv", "scatter_sg_nosg.csv"):
         assert (killed / "report" / name).read_text() == (ref / "report" / name).read_text()
+
+
+def test_sweep_removes_only_the_scratch_of_dead_processes_of_this_host(tmp_path: Path) -> None:
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    host = host_tag()
+    names = {"dead": f"handover-batch-{host}-{dead.pid}-ab_c1234",
+             "live": f"handover-batch-{host}-{os.getpid()}-ab_c1234",
+             "other_host": f"handover-batch-not-{host}-{dead.pid}-ab_c1234",
+             "before_names": "handover-batch-ab_c1234", "unrelated": "unrelated"}
+    for name in names.values():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "run.rrd").write_bytes(b"x")
+    (tmp_path / f"handover-batch-{host}-{dead.pid}-symlink1").symlink_to(tmp_path / "unrelated")
+    assert sweep_stale_scratch(tmp_path) == [tmp_path / names["dead"]]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [f"handover-batch-{host}-{dead.pid}-symlink1",
+         *(n for k, n in names.items() if k != "dead")])
+    assert (tmp_path / "unrelated" / "run.rrd").exists()
+    assert sweep_stale_scratch(tmp_path) == []  # a second sweep: nothing left to remove
+    assert sweep_stale_scratch(tmp_path / "missing") == []
 
 
 def test_failing_recording_is_recorded_and_the_batch_goes_on(tmp_path: Path,
