@@ -28,7 +28,7 @@ from eval_real_segmentation import summarise  # noqa: E402  (a sibling script)
 
 from pipeline.evaluate_real import rows_csv  # noqa: E402
 from replay.dataset import atomic_write_bytes  # noqa: E402
-from replay.errors import InputError  # noqa: E402
+from replay.errors import InputError, cli_main  # noqa: E402
 from replay.report.figures import png_bytes  # noqa: E402
 
 
@@ -130,6 +130,7 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
     return png_bytes(fig)
 
 
+@cli_main
 def main(argv: Sequence[str] | None = None) -> int:
     """``python benchmarks/compare_seg_variants.py --root DIR --names A,B --out PREFIX``."""
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -137,13 +138,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--names", required=True, help="comma-separated variant names")
     p.add_argument("--out", type=Path, required=True, help="output prefix (.csv, .png)")
     args = p.parse_args(argv)
-    try:
-        rows = [variant_row(args.root, n) for n in args.names.split(",") if n]
-        if not rows:
-            raise InputError("--names: give at least one variant")
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    rows = [variant_row(args.root, n) for n in args.names.split(",") if n]
+    if not rows:
+        raise InputError("--names: give at least one variant")
     atomic_write_bytes(args.out.with_suffix(".csv"), rows_csv(rows))
     atomic_write_bytes(args.out.with_suffix(".png"), figure_png(rows))
     for r in rows:

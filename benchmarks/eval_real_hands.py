@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from perception.hand_eval import keypoint_errors_px, load_labels, match_hands  # noqa: E402
 from replay.dataset import atomic_write_bytes  # noqa: E402
-from replay.errors import InputError  # noqa: E402
+from replay.errors import InputError, cli_main  # noqa: E402
 from replay.schema import HAND_SKELETON  # noqa: E402
 
 FRAMES = ROOT.parent / "shared" / "corsmal" / "real" / "frames"
@@ -92,6 +92,7 @@ def overlay(img, labels, hands):  # type: ignore[no-untyped-def]
     return out
 
 
+@cli_main
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "eval_real_hands")
@@ -104,18 +105,13 @@ def main() -> int:
         grid_crop(g[0], *map(int, g[1:6]), Path(g[6]))
         return 0
     if not FRAMES.is_dir():
-        print(f"error: {FRAMES}: real frames absent (../shared/corsmal)", file=sys.stderr)
-        return 2
+        raise InputError(f"{FRAMES}: real frames absent (../shared/corsmal)")
     import cv2
 
     from perception.mediapipe_hands import HandModels
 
-    try:
-        labels = load_labels(args.labels)
-        models = HandModels(landmark_model=args.landmark_model)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    labels = load_labels(args.labels)
+    models = HandModels(landmark_model=args.landmark_model)
     rows: list[dict[str, object]] = []
     tiles = []
     print(f"{'image':18s} {'side':5s} {'visibility':9s} found called  IoU  presence  "
@@ -123,8 +119,7 @@ def main() -> int:
     for name, labs in labels.items():
         img = cv2.imread(str(FRAMES / name))
         if img is None:
-            print(f"error: {FRAMES / name}: cannot read", file=sys.stderr)
-            return 2
+            raise InputError(f"{FRAMES / name}: cannot read")
         t = time.perf_counter()
         hands, tr = detect(models, img)
         ms = (time.perf_counter() - t) * 1000

@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from replay.errors import InputError, cli_main
+
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_REAL = ROOT.parent / "shared" / "corsmal" / "real"
 DEFAULT_ANNOTATION = ROOT.parent / "shared" / "corsmal" / "annotations" / \
@@ -114,6 +116,7 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
     return png_bytes(fig, dpi=90)
 
 
+@cli_main
 def main(argv: list[str] | None = None) -> int:
     """Run the evaluation (see the module docstring)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -135,67 +138,62 @@ def main(argv: list[str] | None = None) -> int:
     from pipeline.evaluate_products import container_sizes_mm, extent_scores, product_scores
     from pipeline.evaluate_real import predict_crop, rows_csv
     from replay.dataset import atomic_write_bytes
-    from replay.errors import InputError
 
     methods = tuple(m for m in args.methods.split(",") if m)
-    try:
-        folder = args.real / "products"
-        if not folder.is_dir():
-            raise InputError(f"{folder}: product photos not found (expected "
-                             "../shared/corsmal/real/products; give --real DIR)")
-        sizes = container_sizes_mm(args.annotation)
-        torch.set_num_threads(args.threads)
-        seg = (ContainerSegmenter.load(args.weights) if args.weights
-               else ContainerSegmenter.load_default())
-        classifier = FillingClassifier.load_default() if "auto" in methods else None
-        args.out.mkdir(parents=True, exist_ok=True)
-        rows: list[dict[str, Any]] = []
-        tiles = []
-        for path in sorted(folder.glob("*.jpg")):
-            frame = cv2.imread(str(path), cv2.IMREAD_COLOR)
-            if frame is None:
-                raise InputError(f"{path}: unreadable image")
-            cid, eye_px, _why = PRODUCTS.get(path.stem, (None, None, "not in PRODUCTS"))
-            known = sizes.get(cid) if cid else None
-            coin = find_coin(frame)
-            preds = predict_crop(frame, seg, methods, classifier=classifier)
-            if eye_px is not None and coin is not None:
-                r = {"image": path.name, "container": cid or "", "method": "eye",
-                     "found": True, "coin_px": coin.diameter_px,
-                     "coin_hough_px": coin.hough_diameter_px}
-                r.update(extent_scores(eye_px, coin.mm_per_px(), known))
-                rows.append(r)
-            for m, mask in preds.items():
-                mm_per_px = coin.mm_per_px() if coin else float("nan")
-                r: dict[str, Any] = {"image": path.name, "container": cid or "",
-                                     "method": m, "found": bool(mask.any()),
-                                     "coin_px": coin.diameter_px if coin else float("nan"),
-                                     "coin_hough_px": (coin.hough_diameter_px if coin
-                                                       else float("nan"))}
-                r.update(product_scores(mask, mm_per_px, known))
-                if coin is not None and mask.any():
-                    on = float((mask & coin.mask).sum())
-                    r["coin_in_mask_frac"] = on / float(coin.mask.sum())
-                    r["mask_on_coin_frac"] = on / float(mask.sum())
-                    r["coin_taken"] = bool(on > 0.5 * float(mask.sum()))
-                    # + : the coin's lowest row below the container's (nearer a camera above)
-                    r["coin_below_px"] = float(np.nonzero(coin.mask)[0].max()
-                                               - np.nonzero(mask)[0].max())
-                rows.append(r)
-                e = (" COIN" if r.get("coin_taken") else "") + (
-                     f" h {r['err_h_pct']:+.0f}% w {r['err_w_pct']:+.0f}%"
-                     f" ratio h {r['ratio_err_h_pct']:+.0f}%" if known else " no known size")
-                print(f"{path.name} {m}: coin {r['coin_px']:.1f} px, "
-                      f"{r['height_mm']:.0f} x {r['top_width_mm']:.0f} mm{e}", flush=True)
-            ov = overlay(frame, preds.get(args.overlay_method), coin)
-            tiles.append(ov)
-            ok, buf = cv2.imencode(".png", ov)
-            atomic_write_bytes(args.out / f"{path.stem}.png", buf.tobytes())
-        if not rows:
-            raise InputError(f"{folder}: no .jpg photos")
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    folder = args.real / "products"
+    if not folder.is_dir():
+        raise InputError(f"{folder}: product photos not found (expected "
+                         "../shared/corsmal/real/products; give --real DIR)")
+    sizes = container_sizes_mm(args.annotation)
+    torch.set_num_threads(args.threads)
+    seg = (ContainerSegmenter.load(args.weights) if args.weights
+           else ContainerSegmenter.load_default())
+    classifier = FillingClassifier.load_default() if "auto" in methods else None
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, Any]] = []
+    tiles = []
+    for path in sorted(folder.glob("*.jpg")):
+        frame = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if frame is None:
+            raise InputError(f"{path}: unreadable image")
+        cid, eye_px, _why = PRODUCTS.get(path.stem, (None, None, "not in PRODUCTS"))
+        known = sizes.get(cid) if cid else None
+        coin = find_coin(frame)
+        preds = predict_crop(frame, seg, methods, classifier=classifier)
+        if eye_px is not None and coin is not None:
+            r = {"image": path.name, "container": cid or "", "method": "eye",
+                 "found": True, "coin_px": coin.diameter_px,
+                 "coin_hough_px": coin.hough_diameter_px}
+            r.update(extent_scores(eye_px, coin.mm_per_px(), known))
+            rows.append(r)
+        for m, mask in preds.items():
+            mm_per_px = coin.mm_per_px() if coin else float("nan")
+            r: dict[str, Any] = {"image": path.name, "container": cid or "",
+                                 "method": m, "found": bool(mask.any()),
+                                 "coin_px": coin.diameter_px if coin else float("nan"),
+                                 "coin_hough_px": (coin.hough_diameter_px if coin
+                                                   else float("nan"))}
+            r.update(product_scores(mask, mm_per_px, known))
+            if coin is not None and mask.any():
+                on = float((mask & coin.mask).sum())
+                r["coin_in_mask_frac"] = on / float(coin.mask.sum())
+                r["mask_on_coin_frac"] = on / float(mask.sum())
+                r["coin_taken"] = bool(on > 0.5 * float(mask.sum()))
+                # + : the coin's lowest row below the container's (nearer a camera above)
+                r["coin_below_px"] = float(np.nonzero(coin.mask)[0].max()
+                                           - np.nonzero(mask)[0].max())
+            rows.append(r)
+            e = (" COIN" if r.get("coin_taken") else "") + (
+                 f" h {r['err_h_pct']:+.0f}% w {r['err_w_pct']:+.0f}%"
+                 f" ratio h {r['ratio_err_h_pct']:+.0f}%" if known else " no known size")
+            print(f"{path.name} {m}: coin {r['coin_px']:.1f} px, "
+                  f"{r['height_mm']:.0f} x {r['top_width_mm']:.0f} mm{e}", flush=True)
+        ov = overlay(frame, preds.get(args.overlay_method), coin)
+        tiles.append(ov)
+        ok, buf = cv2.imencode(".png", ov)
+        atomic_write_bytes(args.out / f"{path.stem}.png", buf.tobytes())
+    if not rows:
+        raise InputError(f"{folder}: no .jpg photos")
     ok, buf = cv2.imencode(".png", np.hstack(tiles))
     atomic_write_bytes(args.out / "products_overlays.png", buf.tobytes())
     atomic_write_bytes(args.out / "products.csv", rows_csv(rows))

@@ -25,7 +25,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from replay.errors import InputError
+from replay.errors import InputError, cli_main
 
 MEDIAPIPE_VERSION = "0.10.18"
 """The mediapipe release the files come from (the same files ship in 0.10.14–0.10.21)."""
@@ -115,10 +115,17 @@ def _atomic_write(path: Path, data: bytes) -> None:
 def extract_models(wheel: Path, folder: Path) -> list[Path]:
     """Extract the model files from a mediapipe wheel into ``folder``, checking sha256.
 
-    Raises :class:`InputError` when the wheel lacks a file or a checksum differs.
+    Raises :class:`InputError` when the wheel is missing or no zip, lacks a file or a
+    checksum differs.
     """
     out = []
-    with zipfile.ZipFile(wheel) as z:
+    try:
+        z = zipfile.ZipFile(wheel)
+    except (OSError, zipfile.BadZipFile) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise InputError(f"{wheel}: cannot read the wheel ({reason}); give the mediapipe "
+                         f"{MEDIAPIPE_VERSION} wheel, or leave --wheel out to fetch it") from None
+    with z:
         names = set(z.namelist())
         for name, (inner, want) in MODEL_FILES.items():
             if inner not in names:
@@ -161,17 +168,14 @@ def ensure_models(folder: Path | None = None, wheel: Path | None = None) -> Path
     return target
 
 
+@cli_main
 def main(argv: list[str] | None = None) -> int:
     """``python -m perception.hand_models [--dir DIR] [--wheel WHL]``: fetch and verify."""
     ap = argparse.ArgumentParser(description="fetch the MediaPipe hand models (install time)")
     ap.add_argument("--dir", type=Path, default=None, help="cache folder (default: ~/.cache/...)")
     ap.add_argument("--wheel", type=Path, default=None, help="a local mediapipe wheel")
     args = ap.parse_args(argv)
-    try:
-        folder = ensure_models(args.dir, args.wheel)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    folder = ensure_models(args.dir, args.wheel)
     print(f"hand models (mediapipe {MEDIAPIPE_VERSION}, Apache-2.0, sha256 verified): {folder}")
     return 0
 

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from replay.dataset import atomic_write_bytes
-from replay.errors import InputError
+from replay.errors import InputError, cli_main
 
 
 def mean_state(states: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -65,18 +65,15 @@ def soup(paths: Sequence[Path]) -> Any:
     return ContainerSegmenter(net, meta)
 
 
+@cli_main
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m pipeline.training.soup W1 W2 ... --out W``."""
     p = argparse.ArgumentParser(prog="segmentation_soup", description=__doc__.split("\n")[0])
     p.add_argument("weights", type=Path, nargs="+", help="segmentation weights files")
     p.add_argument("--out", type=Path, required=True, help="where to write the soup")
     args = p.parse_args(argv)
-    try:
-        seg = soup(args.weights)
-        atomic_write_bytes(args.out, seg.save_bytes())
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    seg = soup(args.weights)
+    atomic_write_bytes(args.out, seg.save_bytes())
     print(f"wrote {args.out}: the mean of {len(args.weights)} weights files")
     return 0
 

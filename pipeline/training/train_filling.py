@@ -37,7 +37,7 @@ import perception
 from pipeline.training.data_cache import cached_arrays
 from replay.commands._batch import progress_wanted
 from replay.dataset import atomic_write_bytes
-from replay.errors import InputError
+from replay.errors import InputError, cli_main
 from replay.schema import FILLING_CLASSES
 
 DEFAULT_WEIGHTS = Path(perception.__file__).resolve().parent / "models" / "filling.pt"
@@ -267,16 +267,13 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+@cli_main
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m pipeline.training.train_filling [ARGS]`` (same as ``handover train-filling``)."""
     parser = argparse.ArgumentParser(prog="train-filling", description=__doc__.split("\n")[0])
     add_arguments(parser)
     args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return run(args)
 
 
 if __name__ == "__main__":

@@ -44,7 +44,7 @@ import perception
 from pipeline.training.data_cache import cached_arrays
 from replay.commands._batch import progress_wanted
 from replay.dataset import atomic_write_bytes
-from replay.errors import InputError
+from replay.errors import InputError, cli_main
 
 DEFAULT_WEIGHTS = Path(perception.__file__).resolve().parent / "models" / "segmentation.pt"
 """Where the committed weights live (no torch import needed to know it)."""
@@ -409,17 +409,14 @@ def _curves_png(history: list[dict[str, Any]]) -> bytes:
     return buf.getvalue()
 
 
+@cli_main
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m pipeline.training.train_segmentation [ARGS]``."""
     parser = argparse.ArgumentParser(prog="segmentation_train",
                                      description=__doc__.split("\n")[0])
     add_arguments(parser)
     args = parser.parse_args(argv)
-    try:
-        m = train(args)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    m = train(args)
     h = m["history"][-1]
     print(f"wrote {args.out}: held-out IoU container {h['val_iou_container']:.3f}, "
           f"jug {h['val_iou_jug']:.3f} (n_val={m['n_val']})")

@@ -15,7 +15,13 @@ import pytest
 
 from perception import hand_geometry as hg
 from perception.hand_eval import keypoint_errors_px, load_labels, match_hands
-from perception.hand_models import MODEL_FILES, model_dir, model_path, models_present
+from perception.hand_models import (
+    MODEL_FILES,
+    extract_models,
+    model_dir,
+    model_path,
+    models_present,
+)
 from perception.hands import handover_start_frame, holding_hand
 from perception.lode import look_at
 from perception.mediapipe_hands import Hand2D, assign_sides
@@ -38,6 +44,14 @@ def test_model_file_missing_or_corrupt_is_one_line(tmp_path: Path) -> None:
     (tmp_path / "palm_detection_full.tflite").write_bytes(b"not a model")
     with pytest.raises(InputError, match=r"wrong sha256 .*make install"):
         model_path("palm_detection_full.tflite", tmp_path)
+
+
+@pytest.mark.parametrize("wheel", ["missing.whl", "junk.whl"])
+def test_a_wheel_missing_or_no_zip_is_one_line(wheel: str, tmp_path: Path) -> None:
+    (tmp_path / "junk.whl").write_bytes(b"not a zip")
+    with pytest.raises(InputError, match=rf"{wheel}: cannot read the wheel .*leave --wheel out"):
+        extract_models(tmp_path / wheel, tmp_path / "models")
+    assert not (tmp_path / "models").exists()
 
 
 def test_perceive_without_models_exits_2_with_one_line(
