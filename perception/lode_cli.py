@@ -7,6 +7,7 @@ True
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,17 @@ def _read_image(path: Path, flags: int) -> NDArray[np.uint8]:
     if img is None:
         raise InputError(f"{path}: not a readable image (PNG/JPEG)")
     return np.asarray(img, np.uint8)
+
+
+def _stated_size(path: Path) -> tuple[int, int] | None:
+    """The image size (width, height px) a calibration JSON states; None for a CCM pickle
+    (it states none) or a JSON without one. The file is already known to load."""
+    if Path(path).suffix.lower() != ".json":
+        return None
+    doc = json.loads(Path(path).read_text())
+    if "width_px" not in doc or "height_px" not in doc:
+        return None
+    return int(doc["width_px"]), int(doc["height_px"])
 
 
 def _mask_box(mask: NDArray[np.bool_], where: str) -> NDArray[np.float64]:
@@ -57,20 +69,22 @@ def _read_masks(paths: tuple[Path | None, Path | None], imgs: list[NDArray[np.ui
     return out
 
 
-def _segment(images: list[NDArray[np.uint8]]) -> tuple[list[NDArray[np.bool_]], int]:
-    """Best container candidate per image from the segmenter, masks at 1/scale."""
+def _segment(images: list[NDArray[np.uint8]]) -> tuple[list[NDArray[np.bool_]], list[int]]:
+    """Best container candidate per image from the segmenter: masks at 1/scale of each
+    image, and each image's scale (views of different sizes have their own)."""
     from perception.segmentation import ContainerSegmenter
 
     seg = ContainerSegmenter.load_default()
-    out = []
-    scale = 1
-    for i, s in enumerate(seg.segment_batch(images)):
+    same_size = len({im.shape for im in images}) == 1  # a batch needs one size
+    segs = seg.segment_batch(images) if same_size else [seg.segment(im) for im in images]
+    out, scales = [], []
+    for i, s in enumerate(segs):
         if not s.candidates:
             raise InputError(f"image{i + 1}: no container found; give --mask{i + 1}")
         best = max(s.candidates, key=lambda c: c.score)
         out.append(best.mask_lowres)
-        scale = best.scale
-    return out, scale
+        scales.append(int(best.scale))
+    return out, scales
 
 
 def lode_pair(
@@ -91,26 +105,33 @@ def lode_pair(
 
     imgs = [_read_image(image1, cv2.IMREAD_COLOR), _read_image(image2, cv2.IMREAD_COLOR)]
     cals = [load_calibration(calib1), load_calibration(calib2)]
+    for i, (path, im) in enumerate(zip((calib1, calib2), imgs, strict=True)):
+        size, stated = (im.shape[1], im.shape[0]), _stated_size(path)
+        if stated is not None and stated != size:
+            raise InputError(f"--calib{i + 1} {path}: is for {stated[0]}x{stated[1]} images, "
+                             f"image{i + 1} is {size[0]}x{size[1]}; give the calibration of "
+                             "that image size")  # fmt: skip
     cals = [
         dataclasses.replace(c, width_px=im.shape[1], height_px=im.shape[0])
         for c, im in zip(cals, imgs, strict=True)
     ]
     given = _read_masks((mask1, mask2), imgs, "mask")
     if given is not None:
-        masks, scale, source = given, 1, "given"
+        masks, scales, source = given, [1, 1], "given"
     else:
-        masks, scale = _segment(imgs)
+        masks, scales = _segment(imgs)
         source = "segmented"
     occ = _read_masks((occluder1, occluder2), imgs, "occluder")
-    if occ is not None and scale > 1:  # to the segmenter's grid: a block any pixel hides
-        occ = [cv2.resize(o.astype(np.float32), (m.shape[1], m.shape[0]),
+    if occ is not None:  # to the segmenter's grid: a block any pixel hides
+        occ = [o if o.shape == m.shape else
+               cv2.resize(o.astype(np.float32), (m.shape[1], m.shape[0]),
                           interpolation=cv2.INTER_AREA) > 0
                for o, m in zip(occ, masks, strict=True)]  # fmt: skip
-    boxes = [_mask_box(m, f"mask{i + 1}") * scale for i, m in enumerate(masks)]
+    boxes = [_mask_box(m, f"mask{i + 1}") * scales[i] for i, m in enumerate(masks)]
     p1, p2 = cals[0].projection, cals[1].projection
     centre = triangulate(p1, p2, box_centre_px(boxes[0]), box_centre_px(boxes[1]), gate_px=None)
-    res = estimate(masks[0], masks[1], scaled_projection(p1, scale),
-                   scaled_projection(p2, scale), centre,
+    res = estimate(masks[0], masks[1], scaled_projection(p1, scales[0]),
+                   scaled_projection(p2, scales[1]), centre,
                    occluders=None if occ is None else (occ[0], occ[1]))  # fmt: skip
     if not res.ok:
         raise InputError(f"{image1}, {image2}: LoDE found no consistent container in both masks")

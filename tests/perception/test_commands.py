@@ -68,3 +68,39 @@ def test_import_estimates_command(tmp_path: Path) -> None:
     missing = _run("import-estimates", tmp_path / "none.csv", "--estimates", tmp_path / "e.npz",
                    "--out", tmp_path / "x.npz")  # fmt: skip
     assert missing.returncode == 2 and "none.csv: CSV not found" in missing.stderr
+
+
+def test_lode_on_views_of_different_sizes(tmp_path: Path) -> None:
+    """Two cameras need not film at one size: the demo recording's frame 100, view 2 at half
+    size with its calibration halved, gives the same container as at full size; view 2 at
+    half size with the full-size calibration is refused in one line."""
+    demo = Path(__file__).resolve().parents[2] / "recordings" / "demo" / "C4"
+    stem = "s0_fi0_fu0_b0_l0"
+    for v in (1, 2):
+        cap = cv2.VideoCapture(str(demo / "rgb" / f"{stem}_c{v}.mp4"))
+        cap.set(cv2.CAP_PROP_POS_FRAMES, 100)
+        ok, frame = cap.read()
+        assert ok
+        cv2.imwrite(str(tmp_path / f"v{v}.png"), frame)
+    half = cv2.resize(frame, (frame.shape[1] // 2, frame.shape[0] // 2),
+                      interpolation=cv2.INTER_AREA)  # fmt: skip
+    cv2.imwrite(str(tmp_path / "v2_half.png"), half)
+    doc = json.loads((demo / "calib" / f"{stem}_c2_calib.json").read_text())
+    k = doc["k"]
+    k[0][0], k[1][1] = k[0][0] / 2, k[1][1] / 2
+    k[0][2], k[1][2] = (k[0][2] + 0.5) / 2 - 0.5, (k[1][2] + 0.5) / 2 - 0.5  # pixel centres
+    doc["width_px"], doc["height_px"] = doc["width_px"] // 2, doc["height_px"] // 2
+    (tmp_path / "c2_half.json").write_text(json.dumps(doc))
+    calib1 = demo / "calib" / f"{stem}_c1_calib.json"
+    full = _run("lode", tmp_path / "v1.png", tmp_path / "v2.png", "--calib1", calib1,
+                "--calib2", demo / "calib" / f"{stem}_c2_calib.json", "--json")  # fmt: skip
+    mixed = _run("lode", tmp_path / "v1.png", tmp_path / "v2_half.png", "--calib1", calib1,
+                 "--calib2", tmp_path / "c2_half.json", "--json")  # fmt: skip
+    assert full.returncode == 0 and mixed.returncode == 0, full.stderr + mixed.stderr
+    a, b = (json.loads(r.stdout)["dimensions"] for r in (full, mixed))
+    for key in ("width_max_mm", "height_mm"):
+        assert abs(a[key] - b[key]) <= 0.05 * a[key], (key, a[key], b[key])
+    wrong = _run("lode", tmp_path / "v1.png", tmp_path / "v2_half.png", "--calib1", calib1,
+                 "--calib2", demo / "calib" / f"{stem}_c2_calib.json")  # fmt: skip
+    assert wrong.returncode == 2 and wrong.stderr.count("\n") == 1
+    assert "is for 640x360 images, image2 is 320x180" in wrong.stderr
