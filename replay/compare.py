@@ -61,6 +61,7 @@ class Comparison:
     n_entities: int
     n_rows: int
     ignored: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()  # what the reader should know first (other recordings, ...)
 
     @property
     def matched(self) -> bool:
@@ -82,6 +83,7 @@ class Comparison:
             "n_diverging_entities": len(self.divergences),
             "by_check": by_check,
             "ignored": list(self.ignored),
+            "notes": list(self.notes),
             "first": self.first.as_dict() if self.first else None,
             "divergences": [d.as_dict() for d in self.divergences],
         }
@@ -322,7 +324,23 @@ def compare_episodes(
             found.append(d)
     order = {c: i for i, c in enumerate(CHECKS)}
     found.sort(key=lambda d: (d.t_ns if d.t_ns is not None else -1, order[d.check], d.entity))
-    return Comparison(tuple(found), len(paths_e | paths_g), rows, ignored)
+    return Comparison(tuple(found), len(paths_e | paths_g), rows, ignored,
+                      comparison_notes(golden, candidate))  # fmt: skip
+
+
+def comparison_notes(golden: Episode, candidate: Episode) -> tuple[str, ...]:
+    """What a reader of a comparison should know before its divergences: the logs are of
+    different recordings (``recording_id`` in ``meta/run``), or one was read truncated."""
+    notes = []
+    ids = [str(e.metadata.get("recording_id", "")) for e in (golden, candidate)]
+    if all(ids) and ids[0] != ids[1]:
+        notes.append(f"the logs are of different recordings: golden {ids[0]}, "
+                     f"candidate {ids[1]}")  # fmt: skip
+    for name, e in (("golden", golden), ("candidate", candidate)):
+        if e.truncated:
+            notes.append(f"the {name} log is truncated (read with --allow-truncated): "
+                         "what it lacks at the end is compared as missing")  # fmt: skip
+    return tuple(notes)
 
 
 def _absent(present: Channel, message: str) -> Divergence:
@@ -337,14 +355,16 @@ def _absent(present: Channel, message: str) -> Divergence:
 
 def format_comparison(result: Comparison, golden: str, candidate: str, limit: int = 20) -> str:
     """Terminal text: verdict, first divergence, then one line per diverging entity."""
+    notes = [f"note: {n}" for n in result.notes]
     if result.matched:
-        return (f"MATCH: {candidate} matches {golden} "
-                f"({result.n_entities} entities, {result.n_rows} rows)")
+        return "\n".join([f"MATCH: {candidate} matches {golden} "
+                          f"({result.n_entities} entities, {result.n_rows} rows)", *notes])
     first = result.first
     assert first is not None
     lines = [
         f"MISMATCH: {candidate} differs from {golden} in {len(result.divergences)} of "
         f"{result.n_entities} entities",
+        *notes,
         f"first divergence: {first.line()}",
     ]
     for d in result.divergences[:limit]:

@@ -155,3 +155,24 @@ def test_parse_tolerances_defaults_and_overrides():
     assert tol.for_unit("_n").abs == 0.5 and tol.for_unit("_m") == default_tolerances().for_unit(
         "_m")
     assert load_tolerances(None) == default_tolerances()
+
+
+def test_logs_of_other_recordings_or_truncated_say_so_first(tmp_path, capsys):
+    """Two golden logs of different recordings: the comparison says so before its first
+    divergence (text and JSON); a truncated log read with --allow-truncated is named too."""
+    golden = Path(__file__).resolve().parents[2] / "recordings" / "golden"
+    demo, other = golden / "demo.mcap", golden / "clear_region.mcap"
+    assert main(["compare", str(demo), str(other)]) == 1
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[1] == ("note: the logs are of different recordings: golden C4/s0_fi0_fu0_b0_l0,"
+                        " candidate C5/s1_fi2_fu2_b0_l0")
+    assert lines[2].startswith("first divergence:")
+    assert main(["compare", str(demo), str(other), "--json"]) == 1
+    assert json.loads(capsys.readouterr().out)["notes"] == [lines[1][len("note: "):]]
+    assert main(["compare", str(demo), str(demo)]) == 0
+    assert "note:" not in capsys.readouterr().out  # the same log: nothing to note
+    cut = tmp_path / "cut.mcap"
+    data = demo.read_bytes()
+    cut.write_bytes(data[:len(data) * 9 // 10])
+    assert main(["compare", str(demo), str(cut), "--allow-truncated"]) == 1
+    assert "note: the candidate log is truncated" in capsys.readouterr().out
