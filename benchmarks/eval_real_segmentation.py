@@ -48,6 +48,8 @@ DEFAULT_LABELS = ROOT / "benchmarks" / "labels" / "real_segmentation.json"
 def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per method: mean IoU of CCM frames (opaque / transparent) and crops (opaque /
     transparent), jug confusions, median |dimension errors| of the crops."""
+    from pipeline.evaluate_real import ON_CONTAINER_IOU, WITHIN_PCT
+
     out: dict[str, dict[str, Any]] = {}
     for m in sorted({r["method"] for r in rows}):
         rs = [r for r in rows if r["method"] == m]
@@ -64,8 +66,10 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             return float(np.median(v)) if v else float("nan")
 
         def within(sel: list[dict[str, Any]], pre: str = "") -> str:
-            ok = sum(abs(r[f"{pre}err_h_pct"]) <= 10 and abs(r[f"{pre}err_w_pct"]) <= 10
-                     for r in sel if np.isfinite(r[f"{pre}err_h_pct"]))
+            # the mask must be the container's: another object's can have its proportions
+            ok = sum(abs(r[f"{pre}err_h_pct"]) <= WITHIN_PCT
+                     and abs(r[f"{pre}err_w_pct"]) <= WITHIN_PCT and r["iou"] >= ON_CONTAINER_IOU
+                     for r in sel if np.isfinite(r[f"{pre}err_h_pct"]))  # fmt: skip
             return f"{ok}/{len(sel)}"
 
         def label_within(pre: str = "", dims: list[dict[str, Any]] = dims) -> str:

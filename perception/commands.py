@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -22,13 +23,19 @@ from replay.cli import Command
 from replay.commands._batch import progress_wanted
 from replay.log.live import add_live_args, live_config
 
+REFINE_CHOICES = ("none", "guided", "grabcut", "revolve", "auto")
+"""``--mask-refine`` choices: :data:`perception.refine.REFINEMENTS` (not imported here, to
+keep the CLI light; a test holds them equal)."""
+LODE_REFINE = "auto"
+"""``handover lode``'s default refinement:
+:data:`perception.container_masks.REAL_FOOTAGE_REFINE` (a test holds them equal)."""
+
 
 def perception_args(p: argparse.ArgumentParser) -> None:
     """The vision baseline's options (shared by perceive, run, demo, evaluate)."""
     p.add_argument("--masks", choices=("tracker", "gt"), default="tracker",
                    help="container masks: the tracker (default) or ground truth")  # fmt: skip
-    p.add_argument("--mask-refine", choices=("none", "guided", "grabcut", "revolve", "auto"),
-                   default=None,
+    p.add_argument("--mask-refine", choices=REFINE_CHOICES, default=None,
                    help="refinement of LoDE's full-resolution masks at the container's edges "
                         "(revolve: grabcut completed as a solid of revolution; auto: revolve "
                         "unless the filling classifier calls the container opaque); default: "
@@ -118,6 +125,12 @@ def _lode_args(p: argparse.ArgumentParser) -> None:
                    help="binary PNG of what hides the container in view 1 (a hand): unknown, "
                         "not background, for LoDE")
     p.add_argument("--occluder2", type=Path, help="the same for view 2")
+    p.add_argument("--segmentation-weights", type=Path, default=None,
+                   help="segmenter .pt for views without masks (default: "
+                        "segmentation_mixed2.pt, the real-footage weights; containers on a "
+                        "table with nobody in view: segmentation_tabletop.pt)")
+    p.add_argument("--mask-refine", choices=REFINE_CHOICES, default=LODE_REFINE,
+                   help="refinement of the segmented masks (default: %(default)s)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -125,7 +138,8 @@ def _lode_run(args: argparse.Namespace) -> int:
     from perception.lode_cli import lode_pair
 
     doc = lode_pair(args.image1, args.image2, args.calib1, args.calib2, args.mask1, args.mask2,
-                    args.occluder1, args.occluder2)
+                    args.occluder1, args.occluder2, args.segmentation_weights,
+                    args.mask_refine)  # fmt: skip
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
@@ -143,18 +157,39 @@ LODE = Command("lode", "LoDE dimensions and volume from one stereo pair", _lode_
 def _import_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("source", help="a challenge CSV (2020 or 2021-22 format), or 'oracle'")
     p.add_argument("--estimates", type=Path, required=True, help="our estimates.npz (trajectories)")
-    p.add_argument("--out", type=Path, required=True, help="new estimates.npz")
+    p.add_argument("--out", required=True,
+                   help="new estimates.npz (written atomically; its folder is created)")
     p.add_argument("--recording", help="recording (for the oracle, and to find its CSV row)")
     p.add_argument("--team", default=None, help="name of the other pipeline (default: CSV stem)")
     p.add_argument("--row", default=None,
                    help="CSV row: configuration id, or 'container,sequence' (2020)")  # fmt: skip
 
 
+def import_out_path(out: str) -> Path:
+    """``--out`` of ``import-estimates`` checked before any work: a file path whose folder is
+    (or can be made) a writable folder; :class:`InputError` (one line) otherwise."""
+    from replay.errors import InputError
+    from replay.files import output_dir
+
+    path = Path(out)
+    if out.endswith(("/", os.sep)) or path.is_dir():
+        raise InputError(f"--out {out}: names a folder; give the .npz file to write, e.g. "
+                         f"{path / 'estimates.npz'}")  # fmt: skip
+    output_dir(path.parent, "--out")  # a file on the way, or not writable: say so now
+    return path
+
+
 def _import_run(args: argparse.Namespace) -> int:
     from perception.importers import import_estimates
+    from replay.errors import InputError
 
+    out = import_out_path(args.out)
     est = import_estimates(args.source, args.estimates, args.recording, args.team, args.row)
-    path = est.save(args.out)
+    try:
+        path = est.save(out)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot write ({exc.strerror or exc}); give a writable "
+                         "place") from None
     print(f"wrote {path} (source {est.source}): {summary(est)}")
     return 0
 

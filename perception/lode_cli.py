@@ -14,8 +14,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from perception.container_masks import REAL_FOOTAGE_REFINE
 from perception.lode import estimate
-from perception.perceive import box_centre_px, scaled_projection
+from perception.perceive import box_centre_px
 from perception.triangulation import triangulate
 from replay.calibration import load_calibration
 from replay.errors import InputError
@@ -69,22 +70,27 @@ def _read_masks(paths: tuple[Path | None, Path | None], imgs: list[NDArray[np.ui
     return out
 
 
-def _segment(images: list[NDArray[np.uint8]]) -> tuple[list[NDArray[np.bool_]], list[int]]:
-    """Best container candidate per image from the segmenter: masks at 1/scale of each
-    image, and each image's scale (views of different sizes have their own)."""
-    from perception.segmentation import ContainerSegmenter
+def _segment(images: list[NDArray[np.uint8]], weights: Path | None, method: str
+             ) -> list[NDArray[np.bool_]]:  # fmt: skip
+    """The container's full-resolution mask in each image by the single-frame perception
+    path (:func:`perception.frame_masks.container_masks`: the segmenter ``weights``,
+    default the real-footage ones, the tracker's start, refinement ``method``)."""
+    from perception.frame_masks import container_masks
+    from perception.segmentation import REAL_FOOTAGE_WEIGHTS, ContainerSegmenter
 
-    seg = ContainerSegmenter.load_default()
-    same_size = len({im.shape for im in images}) == 1  # a batch needs one size
-    segs = seg.segment_batch(images) if same_size else [seg.segment(im) for im in images]
-    out, scales = [], []
-    for i, s in enumerate(segs):
-        if not s.candidates:
+    seg = ContainerSegmenter.load(weights or REAL_FOOTAGE_WEIGHTS)
+    classifier = None
+    if method == "auto":
+        from perception.filling.model import FillingClassifier
+
+        classifier = FillingClassifier.load_default()
+    out = []
+    for i, im in enumerate(images):
+        mask = container_masks(im, seg, (method,), classifier=classifier)[method]
+        if not mask.any():
             raise InputError(f"image{i + 1}: no container found; give --mask{i + 1}")
-        best = max(s.candidates, key=lambda c: c.score)
-        out.append(best.mask_lowres)
-        scales.append(int(best.scale))
-    return out, scales
+        out.append(mask)
+    return out
 
 
 def lode_pair(
@@ -96,11 +102,15 @@ def lode_pair(
     mask2: Path | None = None,
     occluder1: Path | None = None,
     occluder2: Path | None = None,
+    segmentation_weights: Path | None = None,
+    mask_refine: str = REAL_FOOTAGE_REFINE,
 ) -> dict[str, Any]:
     """Run LoDE on a stereo pair; returns a JSON-ready dict (dimensions mm/mL, centre m).
 
     ``occluder1/2``: binary PNGs of what is in front of the container in each view (a
-    hand), which LoDE treats as unknown rather than background."""
+    hand), which LoDE treats as unknown rather than background. Without masks, each view
+    is segmented (:func:`_segment`) with ``segmentation_weights`` (default: the
+    real-footage weights) and refined by ``mask_refine`` (:data:`perception.refine.REFINEMENTS`)."""
     import cv2
 
     imgs = [_read_image(image1, cv2.IMREAD_COLOR), _read_image(image2, cv2.IMREAD_COLOR)]
@@ -117,22 +127,15 @@ def lode_pair(
     ]
     given = _read_masks((mask1, mask2), imgs, "mask")
     if given is not None:
-        masks, scales, source = given, [1, 1], "given"
+        masks, source = given, "given"
     else:
-        masks, scales = _segment(imgs)
-        source = "segmented"
+        masks, source = _segment(imgs, segmentation_weights, mask_refine), "segmented"
     occ = _read_masks((occluder1, occluder2), imgs, "occluder")
-    if occ is not None:  # to the segmenter's grid: a block any pixel hides
-        occ = [o if o.shape == m.shape else
-               cv2.resize(o.astype(np.float32), (m.shape[1], m.shape[0]),
-                          interpolation=cv2.INTER_AREA) > 0
-               for o, m in zip(occ, masks, strict=True)]  # fmt: skip
-    boxes = [_mask_box(m, f"mask{i + 1}") * scales[i] for i, m in enumerate(masks)]
+    boxes = [_mask_box(m, f"mask{i + 1}") for i, m in enumerate(masks)]
     p1, p2 = cals[0].projection, cals[1].projection
     centre = triangulate(p1, p2, box_centre_px(boxes[0]), box_centre_px(boxes[1]), gate_px=None)
-    res = estimate(masks[0], masks[1], scaled_projection(p1, scales[0]),
-                   scaled_projection(p2, scales[1]), centre,
-                   occluders=None if occ is None else (occ[0], occ[1]))  # fmt: skip
+    res = estimate(masks[0], masks[1], p1, p2, centre,
+                   occluders=None if occ is None else (occ[0], occ[1]))
     if not res.ok:
         raise InputError(f"{image1}, {image2}: LoDE found no consistent container in both masks")
     return {

@@ -3,10 +3,9 @@
 Labels: ``benchmarks/labels/real_segmentation.json`` (polygons of the container,
 the jug and other objects in the real CCM frames and the real-container crops of
 ``../shared/corsmal/real/``; how they were made is written in the file). Per
-image, the perception path for one frame without hands — the tracker's
-initialisation on the segmenter's candidates
-(:class:`perception.tracking.ContainerTracker`), its container part, then the
-full-resolution mask by one refinement of :mod:`perception.refine` — is scored:
+image, the perception path for one frame (:func:`perception.frame_masks.container_masks`:
+the tracker's initialisation on the segmenter's candidates, its container part, then the
+full-resolution mask by one refinement of :mod:`perception.refine`) is scored:
 
 - container mask IoU against the label;
 - jug confusion: the predicted container covers more of the labelled jug than of
@@ -34,7 +33,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
-import time
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +40,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from perception.frame_masks import container_masks
 from replay.errors import InputError
 
 CROP_FILL = 0.65
@@ -162,6 +161,10 @@ def dims_from_solid(mask: NDArray[np.bool_], height_mm: float, width_mm: float
 
 WITHIN_PCT = 10.0
 """The issue's dimension target: height and width within this many per cent."""
+ON_CONTAINER_IOU = 0.5
+"""A mask's dimensions count as within the target only when its IoU with the container's
+label is at least this: a mask of another object (the jug, a head) can have the
+container's proportions by chance."""
 
 
 def dimension_scores(pred: NDArray[np.bool_], label: NDArray[np.bool_],
@@ -194,72 +197,20 @@ def dimension_scores(pred: NDArray[np.bool_], label: NDArray[np.bool_],
     return out
 
 
-def opaque_probability(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
-                       classifier: Any) -> float:
-    """The filling classifier's probability of *unknown* (opaque) on the square crop
-    around ``mask`` (as perception crops the tracked box); NaN for an empty mask."""
-    from perception.filling.model import square_crop
-    from replay.schema import FILLING_CLASSES
-
-    ys, xs = np.nonzero(mask)
-    if ys.size == 0:
-        return float("nan")
-    crop = square_crop(frame_bgr, (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1))
-    return float(classifier.predict([crop])[0][FILLING_CLASSES.index("unknown")])
-
-
-def predict(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ...],
-            threshold: float = 0.4, hands_px: NDArray[np.float64] | None = None,
-            cues: frozenset[str] = frozenset(), classifier: Any = None,
-            cpu_ms: dict[str, float] | None = None) -> dict[str, NDArray[np.bool_]]:
-    """Container mask of one frame by each refinement method (the perception path of one
-    frame: the network's probabilities combined with ``cues`` (:mod:`perception.cues`;
-    a single image has no second view, so only ``hands`` applies), tracker
-    initialisation — near ``hands_px`` (..., 21, 2) px when given — container part,
-    refinement, which also gets ``hands_px``, and for ``auto`` the filling ``classifier``'s
-    opaque probability on the network's mask); empty masks when no candidate starts a
-    track. ``cpu_ms``, when given, receives each refinement's CPU time (ms; the opaque
-    probability of ``auto`` not included)."""
-    from perception.pixels import CueCombiner
-    from perception.refine import refine
-    from perception.tracking import ContainerTracker
-
-    seg = segmenter.segment(frame_bgr)
-    if cues and hands_px is not None:
-        (seg,) = CueCombiner(cues, None).apply([seg], (hands_px, None))
-    track = ContainerTracker(segmenter).update(None, hands_px, seg)
-    shape = (int(frame_bgr.shape[0]), int(frame_bgr.shape[1]))
-    if track.lost:
-        return {m: np.zeros(shape, bool) for m in methods}
-    opaque = None
-    if "auto" in methods and classifier is not None:
-        opaque = opaque_probability(
-            frame_bgr, refine("none", frame_bgr, seg.probs, track.mask, seg.scale, threshold),
-            classifier)
-    out = {}
-    for m in methods:
-        t0 = time.process_time()
-        out[m] = refine(m, frame_bgr, seg.probs, track.mask, seg.scale, threshold, hands_px,
-                        opaque)
-        if cpu_ms is not None:
-            cpu_ms[m] = 1e3 * (time.process_time() - t0)
-    return out
-
-
 def predict_crop(crop_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ...],
                  hands_px: NDArray[np.float64] | None = None,
                  cues: frozenset[str] = frozenset(), classifier: Any = None,
                  cpu_ms: dict[str, float] | None = None) -> dict[str, NDArray[np.bool_]]:
-    """:func:`predict` on a tight crop around one container: the crop is placed in its
-    edge-replicated canvas (:func:`crop_canvas`), the masks are cut back to the crop's
-    size; ``hands_px`` are in the crop's px."""
+    """:func:`perception.frame_masks.container_masks` on a tight crop around one container:
+    the crop is placed in its edge-replicated canvas (:func:`crop_canvas`), the masks are
+    cut back to the crop's size; ``hands_px`` are in the crop's px."""
     canvas, (x0, y0) = crop_canvas(crop_bgr)
     h, w = crop_bgr.shape[:2]
     if hands_px is not None:
         hands_px = np.asarray(hands_px, np.float64) + (x0, y0)
     return {m: p[y0:y0 + h, x0:x0 + w] for m, p in
-            predict(canvas, segmenter, methods, hands_px=hands_px, cues=cues,
-                    classifier=classifier, cpu_ms=cpu_ms).items()}
+            container_masks(canvas, segmenter, methods, hands_px=hands_px, cues=cues,
+                            classifier=classifier, cpu_ms=cpu_ms).items()}
 
 
 def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: Any,
@@ -275,8 +226,8 @@ def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: 
     if img.is_crop:
         preds = predict_crop(frame_bgr, segmenter, methods, hands_px, cues, classifier, cpu)
     else:
-        preds = predict(frame_bgr, segmenter, methods, hands_px=hands_px, cues=cues,
-                        classifier=classifier, cpu_ms=cpu)
+        preds = container_masks(frame_bgr, segmenter, methods, hands_px=hands_px, cues=cues,
+                                classifier=classifier, cpu_ms=cpu)
     cont, jug, other = img.mask("container"), img.mask("jug"), img.mask("other")
     rows = []
     for m, pred in preds.items():

@@ -104,3 +104,12 @@ def test_lode_on_views_of_different_sizes(tmp_path: Path) -> None:
                  "--calib2", demo / "calib" / f"{stem}_c2_calib.json")  # fmt: skip
     assert wrong.returncode == 2 and wrong.stderr.count("\n") == 1
     assert "is for 640x360 images, image2 is 320x180" in wrong.stderr
+
+
+def test_the_light_cli_names_the_refinements_of_the_code() -> None:
+    from perception import commands
+    from perception.container_masks import REAL_FOOTAGE_REFINE
+    from perception.refine import REFINEMENTS
+
+    assert commands.REFINE_CHOICES == REFINEMENTS
+    assert commands.LODE_REFINE == REAL_FOOTAGE_REFINE

@@ -148,3 +148,43 @@ def test_real_ccm_frames_auto_refinement_floor() -> None:
                                     FillingClassifier.load_default())
     assert np.mean(opaque) >= AUTO_OPAQUE_FLOOR, opaque
     assert np.mean(transparent) >= AUTO_TRANSPARENT_FLOOR, transparent
+
+
+TABLETOP = ROOT / "perception" / "models" / "segmentation_tabletop.pt"
+TABLETOP_OPAQUE_FLOOR = 0.85  # measured 0.881 (benchmarks/README.md, "The tabletop weights")
+TABLETOP_TRANSPARENT_FLOOR = 0.63  # measured 0.669
+TABLETOP_DIMS_FLOOR = 10  # of the 19 crops whose view allows it; measured 11 (mixed2: 9)
+
+
+@pytest.mark.skipif(not REAL.is_dir(), reason="../shared/corsmal/real not present")
+def test_real_containers_on_a_table_with_the_tabletop_weights_floor() -> None:
+    """segmentation_tabletop.pt with ``auto`` on the real-container crops (no person in
+    view, its use): IoU floors, and the dimensions within 10 % as a solid of revolution
+    (:func:`pipeline.evaluate_real.dimension_scores`, the mask on the container) where the
+    label's own silhouette allows it."""
+    import re
+
+    from perception.filling.model import FillingClassifier
+    from perception.segmentation import ContainerSegmenter
+    from pipeline.evaluate_real import ON_CONTAINER_IOU, WITHIN_PCT
+
+    seg, classifier = ContainerSegmenter.load(TABLETOP), FillingClassifier.load_default()
+    dims = read_dimensions(REAL / "containers" / "dimensions.csv")
+    ious: dict[bool, list[float]] = {False: [], True: []}
+    within = allowed = 0
+    for img in load_labels(LABELS):
+        found = re.fullmatch(r"containers/object_(\d+)\.jpeg", img.path)
+        if found is None:
+            continue
+        frame = cv2.imread(str(REAL / img.path), cv2.IMREAD_COLOR)
+        (row,), _ = evaluate_image(img, frame, seg, ("auto",), dims[int(found[1])], None,
+                                   frozenset(), classifier)  # fmt: skip
+        ious[bool(img.transparent)].append(row["iou"])
+        if row["solid_allows"]:
+            allowed += 1
+            within += bool(abs(row["solid_err_h_pct"]) <= WITHIN_PCT
+                           and abs(row["solid_err_w_pct"]) <= WITHIN_PCT
+                           and row["iou"] >= ON_CONTAINER_IOU)  # fmt: skip
+    assert np.mean(ious[False]) >= TABLETOP_OPAQUE_FLOOR, ious[False]
+    assert np.mean(ious[True]) >= TABLETOP_TRANSPARENT_FLOOR, ious[True]
+    assert allowed == 19 and within >= TABLETOP_DIMS_FLOOR, (within, allowed)

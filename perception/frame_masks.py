@@ -1,0 +1,69 @@
+"""A container's mask in one frame, the perception path for a single image.
+
+The network's probabilities (:class:`perception.segmentation.ContainerSegmenter`),
+combined with the cues a single image has (the hands' grip, :mod:`perception.cues`),
+the tracker's initialisation on its candidates (:class:`perception.tracking.ContainerTracker`,
+near the hands when given), then one full-resolution refinement of :mod:`perception.refine`
+per method. Used by ``handover lode`` and by the real-image evaluations
+(:mod:`pipeline.evaluate_real`).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def opaque_probability(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
+                       classifier: Any) -> float:
+    """The filling classifier's probability of *unknown* (opaque) on the square crop
+    around ``mask`` (as perception crops the tracked box); NaN for an empty mask."""
+    from perception.filling.model import square_crop
+    from replay.schema import FILLING_CLASSES
+
+    ys, xs = np.nonzero(mask)
+    if ys.size == 0:
+        return float("nan")
+    crop = square_crop(frame_bgr, (xs.min(), ys.min(), xs.max() + 1, ys.max() + 1))
+    return float(classifier.predict([crop])[0][FILLING_CLASSES.index("unknown")])
+
+
+def container_masks(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ...],
+                    threshold: float = 0.4, hands_px: NDArray[np.float64] | None = None,
+                    cues: frozenset[str] = frozenset(), classifier: Any = None,
+                    cpu_ms: dict[str, float] | None = None) -> dict[str, NDArray[np.bool_]]:
+    """Container mask of one frame by each refinement method (the perception path of one
+    frame: the network's probabilities combined with ``cues`` (:mod:`perception.cues`;
+    a single image has no second view, so only ``hands`` applies), tracker
+    initialisation — near ``hands_px`` (..., 21, 2) px when given — container part,
+    refinement, which also gets ``hands_px``, and for ``auto`` the filling ``classifier``'s
+    opaque probability on the network's mask); empty masks when no candidate starts a
+    track. ``cpu_ms``, when given, receives each refinement's CPU time (ms; the opaque
+    probability of ``auto`` not included)."""
+    from perception.pixels import CueCombiner
+    from perception.refine import refine
+    from perception.tracking import ContainerTracker
+
+    seg = segmenter.segment(frame_bgr)
+    if cues and hands_px is not None:
+        (seg,) = CueCombiner(cues, None).apply([seg], (hands_px, None))
+    track = ContainerTracker(segmenter).update(None, hands_px, seg)
+    shape = (int(frame_bgr.shape[0]), int(frame_bgr.shape[1]))
+    if track.lost:
+        return {m: np.zeros(shape, bool) for m in methods}
+    opaque = None
+    if "auto" in methods and classifier is not None:
+        opaque = opaque_probability(
+            frame_bgr, refine("none", frame_bgr, seg.probs, track.mask, seg.scale, threshold),
+            classifier)
+    out = {}
+    for m in methods:
+        t0 = time.process_time()
+        out[m] = refine(m, frame_bgr, seg.probs, track.mask, seg.scale, threshold, hands_px,
+                        opaque)
+        if cpu_ms is not None:
+            cpu_ms[m] = 1e3 * (time.process_time() - t0)
+    return out
