@@ -21,7 +21,11 @@ The oracle (``source="oracle"``) takes the true properties from
 at hand, else from the catalog + annotation + CCM name.
 
 ``−1`` (or an empty cell) means *not estimated*: our value is kept (NaN if we
-had none). A row is matched to our recording by the configuration id (2021–22)
+had none). Any other cell of a column read must be a finite number in range
+(capacity, container mass, widths, height > 0; filling mass >= 0; probabilities
+in [0, 1]), else the CSV is refused in one line naming the line and column.
+With ``--recording``, it must be the recording the estimates are of.
+A row is matched to our recording by the configuration id (2021–22)
 or by (container number, sequence) (2020), from the recording's annotation row
 (``sequence``); ``row_id`` picks one explicitly.
 
@@ -75,6 +79,47 @@ def _num(text: Any) -> float:
     return math.nan if v == -1 else v
 
 
+# The columns read as quantities: column (normalised name) -> (unit, lower bound, the bound
+# allowed?, upper bound). -1 or an empty cell = not estimated; any other value must be a
+# finite number in range, else the row would give a silently wrong score.
+_RANGES: dict[str, tuple[str, float, bool, float]] = {
+    "container capacity": ("mL", 0.0, False, math.inf),
+    "container mass": ("g", 0.0, False, math.inf),
+    "filling mass": ("g", 0.0, True, math.inf),
+    "width at the top": ("mm", 0.0, False, math.inf),
+    "width at the bottom": ("mm", 0.0, False, math.inf),
+    "height": ("mm", 0.0, False, math.inf),
+    **{name: ("", 0.0, True, 1.0)
+       for name in ("none", "pasta", "rice", "water", "empty", "half-full", "full")},
+    "filling type": ("", 0.0, True, 3.0),
+    "filling level": ("", 0.0, True, 2.0),
+}  # fmt: skip
+_RANGES_2020 = ("container capacity", "filling type", "filling level")
+
+
+def _check_cell(where: str, column: str, text: Any, unit: str, lo: float, lo_ok: bool,
+                hi: float) -> None:  # fmt: skip
+    """InputError (one line naming ``where``, the file and row, and the column) unless the
+    cell is empty, -1 or a finite number in (lo, hi] — [lo, hi] with ``lo_ok`` — in
+    ``unit`` (mL, g, mm; none for probabilities and class codes)."""
+    cell = str(text if text is not None else "").strip()
+    if cell == "":
+        return
+    try:
+        v = float(cell)
+    except ValueError:
+        v = math.nan
+    if v == -1:
+        return
+    if math.isfinite(v) and (lo <= v if lo_ok else lo < v) and v <= hi:
+        return
+    bound = (f"between {lo:g} and {hi:g}" if math.isfinite(hi)
+             else f"{'>=' if lo_ok else '>'} {lo:g}")  # fmt: skip
+    raise InputError(f"{where}, column '{column}': {cell!r} is not a valid value "
+                     f"(must be a finite number {bound}{' ' + unit if unit else ''}, or -1 = "
+                     "not estimated); fix the cell")
+
+
 def parse_csv_text(text: str, where: str = "csv") -> list[dict[str, Any]]:
     """Rows of a challenge CSV (either format) in our units (mL, kg, m; NaN = not estimated)."""
     reader = csv.DictReader(io.StringIO(text))
@@ -95,9 +140,18 @@ def parse_csv_text(text: str, where: str = "csv") -> list[dict[str, Any]]:
         key = cols.get(name)
         return _num(row.get(key, "")) if key else math.nan
 
+    def check(row: dict[str, str], line: int) -> None:
+        ids = ("configuration id",) if fmt == FMT_2021 else ("container id", "sequence")
+        label = ", ".join(f"{cols[k]} {str(row.get(cols[k]) or '').strip()}" for k in ids)
+        for name in _RANGES if fmt == FMT_2021 else _RANGES_2020:
+            if name in cols:
+                _check_cell(f"{where} line {line} ({label})", cols[name], row.get(cols[name]),
+                            *_RANGES[name])
+
     rows = []
     for i, row in enumerate(reader):
         out: dict[str, Any] = {"format": fmt, "line": i + 2}
+        check(row, i + 2)
         if fmt == FMT_2021:
             out["id"] = get(row, "configuration id")
             out["capacity_ml"] = get(row, "container capacity")
@@ -371,6 +425,12 @@ def import_estimates(source: str, estimates: Path, recording: str | None,
         from perception.recording import open_recording
 
         rec = open_recording(recording)
+        if est.recording_id and rec.recording_id != est.recording_id:
+            # its annotation/ground truth would label our trajectories with another
+            # recording's properties: a silently wrong score later
+            raise InputError(f"--recording {recording}: is {rec.recording_id}, but {estimates} "
+                             f"holds estimates of {est.recording_id}; give the recording the "
+                             "estimates were made from (or its estimates.npz)")  # fmt: skip
         annotation, container = rec.annotation, rec.container_id
         gt = rec.ground_truth(masks=False)
         profile = None if gt is None else gt.width_profile_m

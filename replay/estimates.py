@@ -18,8 +18,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import tempfile
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -167,17 +170,29 @@ class Estimates:
         path = Path(path)
         if not path.is_file():
             raise InputError(f"{path}: estimates file not found")
+        if path.stat().st_size == 0:
+            raise InputError(f"{path}: empty estimates file (0 bytes; an interrupted copy or "
+                             f"write?); {WHAT_ESTIMATES_ARE}")
         try:
             with np.load(path, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"]))
                 arrays: dict[str, Any] = {name: np.array(data[name]) for name in _ARRAYS}
+        except (zipfile.BadZipFile, EOFError, zlib.error):
+            raise InputError(f"{path}: truncated or corrupt estimates file (not a complete "
+                             f".npz); {WHAT_ESTIMATES_ARE}") from None
         except (OSError, ValueError, KeyError, json.JSONDecodeError):
             raise InputError(f"{path}: not an estimates file; {WHAT_ESTIMATES_ARE}") from None
-        if meta.get("format") != "handover.estimates/1":
+        if not isinstance(meta, dict) or meta.get("format") != "handover.estimates/1":
+            meta = meta if isinstance(meta, dict) else {}
             raise InputError(f"{path}: not an estimates file (format {meta.get('format')!r}); "
                              f"{WHAT_ESTIMATES_ARE}")
         try:
             fields: dict[str, Any] = {name: float(meta[name]) for name in _SCALARS}
+            for name in _SCALARS:  # NaN = not estimated; a negative or infinite one is wrong
+                if not (math.isnan(fields[name]) or 0 <= fields[name] < math.inf):
+                    raise InputError(f"{path}: {name} {fields[name]} is not a physical value "
+                                     f"(must be >= 0, or NaN = not estimated); "
+                                     f"{WHAT_ESTIMATES_ARE}")
             fields.update(arrays)
             return cls(
                 recording_id=meta["recording_id"],
@@ -187,5 +202,5 @@ class Estimates:
                 extra=meta.get("extra", {}),
                 **fields,
             )
-        except (KeyError, ValueError) as exc:
+        except (KeyError, ValueError, TypeError) as exc:
             raise InputError(f"{path}: inconsistent estimates file ({exc})") from None

@@ -40,9 +40,10 @@ def _simulate_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-safe-grasp", action="store_true",
                         help="baseline: grasp at the centroid (the paper's 'No SG')")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0,
-                        help="seed of the run's random numbers, logged with it (default 0)")
+                        help="seed of the run's random numbers, >= 0, logged with it (default 0)")
     parser.add_argument("--solver-iterations", type=int, default=None,
-                        help="PyBullet solver iterations (default 150, the reference)")  # fmt: skip
+                        help="PyBullet solver iterations, >= 1 (default 150, the "
+                             "reference)")  # fmt: skip
     parser.add_argument("--effort-model", type=Path, default=None,
                         help="effort model JSON (default sim/data/gripper_effort.json)")
     parser.add_argument("--cache-dir", type=Path, default=None,
@@ -103,7 +104,12 @@ def resolve_target(recording: str, estimator: str, seed: int = 0) -> SimulateTar
         case = scripted_case(name)
         est = case.estimates
         if estimator.startswith("npz:"):
+            own = est.recording_id
             est = Estimates.load(estimator[4:])
+            if est.recording_id and est.recording_id != own:
+                # the case's true mass and effort with another recording's estimates
+                raise InputError(f"{estimator[4:]}: estimates of {est.recording_id}, not of "
+                                 f"{own}; pass the matching file")  # fmt: skip
         elif estimator != "oracle":
             raise InputError(f"--estimator {estimator}: a scripted case takes its own estimates "
                              "or --estimates FILE")  # fmt: skip
@@ -147,10 +153,29 @@ def _estimate(target: SimulateTarget, recording: str, log: Any) -> Any:
     return est
 
 
+def check_sim_options(args: argparse.Namespace) -> None:
+    """``simulate``'s numeric and path options checked before any work (InputError, one
+    line): ``--solver-iterations`` >= 1, ``--seed`` >= 0, ``--cache-dir`` a (creatable,
+    writable) folder, ``--effort-model`` a readable effort model JSON."""
+    from replay.files import output_dir
+    from sim.effort import load_effort_model
+
+    if args.solver_iterations is not None and args.solver_iterations < 1:
+        raise InputError(f"--solver-iterations {args.solver_iterations}: must be >= 1 "
+                         "(default 150, the reference)")  # fmt: skip
+    if args.seed < 0:
+        raise InputError(f"--seed {args.seed}: must be >= 0 (numpy seeds); give 0 or more")
+    if args.cache_dir is not None:
+        output_dir(args.cache_dir, "--cache-dir")
+    if args.effort_model is not None:
+        load_effort_model(args.effort_model)
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from replay.files import output_dir
     from replay.log import RunLog
 
+    check_sim_options(args)
     output_dir(args.out, "--out")  # a file or an unwritable place: say so before simulating
     recording = str(args.recording)
     target = resolve_target(recording, estimator_name(args.estimator, args.estimates),
@@ -165,7 +190,8 @@ def _simulate(args: argparse.Namespace) -> int:
         effort_override=target.effort_override,
         effort_model_path=args.effort_model,
         cache_dir=args.cache_dir,
-        **({"solver_iterations": args.solver_iterations} if args.solver_iterations else {}),
+        **({"solver_iterations": args.solver_iterations}
+           if args.solver_iterations is not None else {}),
     )
     metadata = run_metadata(cfg, target.estimator.source, "simulate", target.true_mass_kg)
     out = Path(args.out)

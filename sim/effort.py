@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 FORCE_PER_EFFORT_N = 12.5
@@ -48,5 +49,23 @@ def load_effort_model(path: Path | None = None) -> EffortModel:
 
             raise InputError(f"{target}: effort model not found; run handover calibrate-gripper")
         return EffortModel()
-    data = json.loads(target.read_text())
-    return EffortModel(float(data["a"]), float(data["b"]), float(data["r2"]), str(target.name))
+    from replay.errors import InputError
+
+    what = ('give a JSON object {"a": ..., "b": ..., "r2": ...} as handover calibrate-gripper '
+            "writes it")
+    try:
+        data = json.loads(target.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{target}: cannot read the effort model "
+                         f"({getattr(exc, 'strerror', None) or exc}); {what}") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{target}: not JSON (line {exc.lineno}, column {exc.colno}: "
+                         f"{exc.msg}); {what}") from None
+    try:
+        a, b, r2 = (float(data[k]) for k in ("a", "b", "r2"))
+    except (KeyError, TypeError, ValueError):
+        raise InputError(f"{target}: not an effort model (need numbers a, b, r2); {what}") from None
+    if not (math.isfinite(a) and a > 0 and math.isfinite(b)):
+        raise InputError(f"{target}: effort model a={a}, b={b}: the slope a (N per unit effort) "
+                         f"must be finite and > 0, the offset b (N) finite; {what}")
+    return EffortModel(a, b, r2, str(target.name))
