@@ -346,6 +346,9 @@ def run_batch(cfg: BatchConfig, executor: Any = None,
     yielding results as they finish (see :mod:`pipeline.executors`).
     """
     t0 = time.perf_counter()
+    from replay.files import output_dir
+
+    output_dir(cfg.out, "--out")  # a file, or not creatable (/proc/x): one line, before work
     check_estimators(cfg.estimators, cfg.seed)
     if cfg.safe_grasp not in SAFE_GRASP_CHOICES:
         raise InputError(f"--safe-grasp {cfg.safe_grasp}: use on, off or both")

@@ -191,15 +191,53 @@ def plan_recordings(dataset: Path, patterns: Sequence[str] | str | None
     return recs
 
 
-def is_finished(folder: Path) -> bool:
-    """True when ``folder`` holds its completion marker."""
-    return (folder / MARKER).is_file()
+LOG_NAMES: tuple[str, ...] = ("run.mcap", "run.rrd", "perception.mcap", "perception.rrd")
+"""The log files a finished folder may hold (checked complete by :func:`is_finished`)."""
 
 
-def read_marker(folder: Path) -> dict[str, Any]:
-    """The completion marker of a finished folder."""
-    doc: dict[str, Any] = json.loads((folder / MARKER).read_text())
+def read_marker(folder: Path) -> dict[str, Any] | None:
+    """The completion marker of a finished folder; None when it is missing or unreadable
+    (not JSON, not an object, no ``status``): such a folder is not finished."""
+    try:
+        doc = json.loads((folder / MARKER).read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    if not isinstance(doc, dict) or not isinstance(doc.get("status"), str):
+        return None
     return doc
+
+
+def log_complete(path: Path) -> bool:
+    """True when the ``.mcap``/``.rrd`` log at ``path`` ends in its footer (a cheap check:
+    the last bytes, or the message heads of an ``.rrd``; no data is decoded)."""
+    from replay.errors import LogReadError
+    from replay.log.mcap_index import summary_start
+    from replay.log.rrd_framing import complete_prefix
+
+    try:
+        if path.suffix == ".mcap":
+            return summary_start(path) is not None
+        return complete_prefix(path)[1]
+    except (OSError, LogReadError):
+        return False
+
+
+def is_finished(folder: Path) -> bool:
+    """True when ``folder`` holds a readable completion marker and, when its status is
+    ``ok``, every file the marker lists, each log of them complete (:func:`log_complete`).
+
+    A garbage marker or a truncated or missing log makes the folder unfinished, so a
+    resumed batch does it again (:func:`install_folder` replaces the folder)."""
+    marker = read_marker(folder)
+    if marker is None:
+        return False
+    if marker["status"] != "ok":
+        return True
+    files = marker.get("files")
+    names = [str(n) for n in files] if isinstance(files, list) else []
+    if any(not (folder / n).is_file() for n in names):
+        return False
+    return all(log_complete(folder / n) for n in names if n in LOG_NAMES)
 
 
 def install_folder(out: Path, result: FolderResult, scratch: Path) -> None:
@@ -228,11 +266,16 @@ def plan_tasks(cfg: BatchConfig, recs: Sequence[RecordingPaths], summary: BatchS
     out = cfg.out
     tasks: list[Task] = []
 
-    def finished(key: str) -> bool:
+    def finished(key: str, pkey: str | None = None) -> bool:
+        """``key`` is done: finished, not a failure to retry and, for a run, its perception
+        (``pkey``) finished too (a run never outlives the estimates it came from)."""
         folder = out / key
         if not is_finished(folder):
             return False
-        return not (cfg.retry_failed and read_marker(folder).get("status") == "failed")
+        marker = read_marker(folder) or {}
+        if marker.get("status") == "failed":
+            return not cfg.retry_failed
+        return pkey is None or is_finished(out / pkey)
 
     for rec in recs:
         missing = missing_inputs(rec)
@@ -240,7 +283,7 @@ def plan_tasks(cfg: BatchConfig, recs: Sequence[RecordingPaths], summary: BatchS
             pkey = perception_key(est_name, rec.recording_id)
             todo = [(c, run_key(est_name, c, rec.recording_id)) for c in configs]
             summary.planned_runs += len(todo)
-            left = [(c, k) for c, k in todo if not finished(k)]
+            left = [(c, k) for c, k in todo if not finished(k, pkey)]
             summary.skipped_runs += len(todo) - len(left)
             if not left:
                 continue
@@ -254,7 +297,7 @@ def plan_tasks(cfg: BatchConfig, recs: Sequence[RecordingPaths], summary: BatchS
                 summary.input_failures.append(missing)
                 continue
             npz: bytes | None = None
-            if finished(pkey) and read_marker(out / pkey).get("status") == "ok":
+            if finished(pkey) and (read_marker(out / pkey) or {}).get("status") == "ok":
                 npz = (out / pkey / "estimates.npz").read_bytes()
             vision: bytes | None = None
             vkey = out / perception_key("vision", rec.recording_id)

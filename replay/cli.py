@@ -16,6 +16,7 @@ import argparse
 import dataclasses
 import importlib
 import importlib.util
+import os
 import sys
 from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
@@ -123,8 +124,34 @@ def missing_extra(name: str, target: str, exc: ModuleNotFoundError) -> str | Non
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``handover`` script; returns the exit status."""
-    args = list(sys.argv[1:] if argv is None else argv)
+    """Entry point of the ``handover`` script; returns the exit status.
+
+    A reader that closed stdout early (``handover inspect LOG | head -3``) ends the command
+    quietly with status 1, no traceback: stdout is pointed at ``os.devnull`` so the flush
+    at exit cannot fail again (the recipe of the Python docs, "Note on SIGPIPE").
+    """
+    try:
+        status = _dispatch(list(sys.argv[1:] if argv is None else argv))
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+    except BrokenPipeError:
+        _stdout_to_devnull()
+        return 1
+    return status
+
+
+def _stdout_to_devnull() -> None:
+    """Point the stdout file descriptor at ``os.devnull`` (nothing when it has none)."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # replaced by a test's capture
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    os.close(devnull)
+
+
+def _dispatch(args: list[str]) -> int:
+    """Run the command ``args[0]`` with the arguments ``args[1:]``; the exit status."""
     commands = _available()
     if not args or args[0] in ("-h", "--help"):
         print(_usage(commands))

@@ -37,9 +37,10 @@ from replay import schema
 from replay.containers import CONTAINERS, filling_class, parse_ccm_name
 from replay.dataset import atomic_write_bytes
 from replay.episode_scores import ScoreParameters
-from replay.errors import InputError
+from replay.errors import InputError, LogReadError
 from replay.findings import KINDS, Finding
 from replay.log import Episode, read_episode
+from replay.log.read_common import read_hint
 
 MARKER = "DONE.json"
 PERCEPTION_ONLY: tuple[str, ...] = ("wrong_object", "hand_pose")
@@ -275,15 +276,57 @@ def run_row(
     """One table row from one finished run folder (see the module docstring).
 
     Scores are always re-computed from the run log (its rescore entities only when its
-    findings are cached; the whole log, read once, when they are not).
+    findings are cached; the whole log, read once, when they are not). A broken folder
+    (unreadable ``DONE.json``, truncated or corrupt log) is an InputError naming the file
+    and saying to delete the folder and resume the batch: a report silently missing runs
+    would give wrong means and counts.
     """
-    from replay.rescore import NEEDED, read_for_rescore, rescore_episode
-    from replay.thresholds import DEFAULT_THRESHOLDS
-
     results = Path(results)
     key = folder.relative_to(results).as_posix()
     row = _empty_row(results, key)
-    marker = json.loads((folder / MARKER).read_text())
+    try:
+        marker = json.loads((folder / MARKER).read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        what = exc.msg if isinstance(exc, json.JSONDecodeError) else type(exc).__name__
+        raise InputError(f"{folder / MARKER}: unreadable completion marker ({what}); "
+                         f"{redo_advice(results, folder)}") from None
+    if not isinstance(marker, dict) or not isinstance(marker.get("status"), str):
+        raise InputError(f"{folder / MARKER}: not a completion marker (no status); "
+                         f"{redo_advice(results, folder)}")  # fmt: skip
+    try:
+        return _run_row(results, folder, key, row, marker, params, recording, use_cache)
+    except LogReadError as exc:
+        text = str(exc).replace(f"; {read_hint()}", "")
+        pfolder = results / _perception_key(key)
+        bad = pfolder if text.startswith(str(pfolder)) else folder
+        raise InputError(f"{text}; {redo_advice(results, bad)}") from None
+
+
+def redo_advice(results: Path, folder: Path) -> str:
+    """What to do with a broken finished folder of a results folder: delete it and resume
+    the batch (which then does it again, and the runs that came from it)."""
+    try:
+        dataset = json.loads((Path(results) / "batch.json").read_text()).get("dataset")
+    except (OSError, ValueError, AttributeError):
+        dataset = None
+    return (f"delete {folder} and run 'handover batch {dataset or 'DATASET'} --out {results}' "
+            "again to redo it")
+
+
+def _perception_key(key: str) -> str:
+    """``runs/<estimator>/<config>/<C>/<stem>`` -> ``perception/<estimator>/<C>/<stem>``."""
+    parts = key.split("/")
+    return "/".join(["perception", parts[1], *parts[3:]])
+
+
+def _run_row(
+    results: Path, folder: Path, key: str, row: dict[str, Any], marker: dict[str, Any],
+    params: ScoreParameters, recording: _Recording | None, use_cache: bool,
+) -> dict[str, Any]:  # fmt: skip
+    """:func:`run_row` once the marker is read (raises LogReadError for a broken log)."""
+    from replay.rescore import NEEDED, read_for_rescore, rescore_episode
+    from replay.thresholds import DEFAULT_THRESHOLDS
+
     if marker.get("status") != "ok":
         row.update(outcome="failed", reason=str(marker.get("reason", "")), executed=False,
                    n_findings=0, findings="")  # fmt: skip
@@ -291,9 +334,8 @@ def run_row(
     log = _log_path(folder)
     if log is None:
         raise InputError(f"{folder}: finished run without run.mcap or run.rrd; "
-                         "delete the folder and run the batch again")  # fmt: skip
-    parts = key.split("/")  # runs/<estimator>/<config>/<C>/<stem> -> perception/<estimator>/..
-    pkey = "/".join(["perception", parts[1], *parts[3:]])
+                         f"{redo_advice(results, folder)}")  # fmt: skip
+    pkey = _perception_key(key)
     pfolder = results / pkey
     rec = recording if recording is not None else _Recording(_perception_log(pfolder))
     findings: list[tuple[str, int]] | None = None

@@ -23,16 +23,49 @@ from replay.errors import InputError
 FILLING_CHOICES = tuple(filling_class(t, lv) for t, lv in FEASIBLE_FILLINGS)
 
 
+MIN_SIDE_PX = 64
+"""Smallest image side, pixels."""
+MAX_SIZE_PX = (3840, 2160)
+"""Largest image (width, height), pixels: 4K UHD, ~25 MB per RGB frame (the renderer holds
+a few per camera; 100000x100000 would need ~30 GB each)."""
+MIN_FRAMES = 8
+"""Fewest frames per recording (the handover needs a few to happen)."""
+MAX_SEED = 2**63 - 1
+"""Largest master seed (it is stored as a signed 64-bit integer in the annotations)."""
+
+
 def _size(text: str) -> tuple[int, int]:
+    """``WIDTHxHEIGHT`` in pixels: even sides, each >= 64, at most 3840x2160."""
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 640x360"
         ) from None
-    if w < 64 or h < 64 or w % 2 or h % 2:
-        raise argparse.ArgumentTypeError(f"--size {text!r}: both sides must be even and >= 64")
+    if w < MIN_SIDE_PX or h < MIN_SIDE_PX or w % 2 or h % 2:
+        raise argparse.ArgumentTypeError(
+            f"--size {text!r}: both sides must be even and >= {MIN_SIDE_PX}")
+    if w > MAX_SIZE_PX[0] or h > MAX_SIZE_PX[1]:
+        raise argparse.ArgumentTypeError(
+            f"--size {text!r}: at most {MAX_SIZE_PX[0]}x{MAX_SIZE_PX[1]} (4K; larger frames do "
+            "not fit in memory), e.g. 1280x720")
     return w, h
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    """InputError (one line) for a bad ``--frames``, ``--seed``, ``--workers`` or output
+    folder, before anything heavy loads or renders."""
+    if args.frames is not None and args.frames < MIN_FRAMES:
+        raise InputError(f"--frames {args.frames}: need at least {MIN_FRAMES} frames "
+                         "(omit it for the default)")
+    if not 0 <= args.seed <= MAX_SEED:
+        raise InputError(f"--seed {args.seed}: use an integer from 0 to 2**63-1")
+    if args.workers < 1:
+        raise InputError(f"--workers {args.workers}: need at least 1")
+    from replay.files import output_dir
+
+    if args.samples is not None:
+        output_dir(args.samples, "--samples")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -66,10 +99,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--size",
         type=_size,
         default=None,
-        help="image size WxH (default 640x360: see benchmarks/README.md)",
+        help="image size WxH, pixels: even sides from 64 to 3840x2160 (default 640x360: see "
+             "benchmarks/README.md)",
     )
-    parser.add_argument("--frames", type=int, default=None, help="frames per recording (240)")
-    parser.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
+    parser.add_argument("--frames", type=int, default=None,
+                        help="frames per recording, at least 8 (240)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="master seed, 0 to 2**63-1 (default 0)")
     parser.add_argument("--workers", type=int, default=1, help="parallel processes")
     parser.add_argument(
         "--case",
@@ -106,15 +142,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Generate the requested recordings; exit status 0."""
+    check_arguments(args)
     from sim.synth.generate import DEFAULT_FRAMES, DEFAULT_SIZE, generate_batch, make_specs
     from sim.synth.samples import write_samples
 
     size = args.size or DEFAULT_SIZE
-    frames = args.frames or DEFAULT_FRAMES
-    if frames < 8:
-        raise InputError(f"--frames {frames}: need at least 8 frames")
-    if args.workers < 1:
-        raise InputError(f"--workers {args.workers}: need at least 1")
+    frames = DEFAULT_FRAMES if args.frames is None else args.frames
     if args.samples is not None:
         write_samples(
             args.samples,
