@@ -63,6 +63,7 @@ class RescoreResult:
     frame: int  # where the new scores sit on the timelines (the live row's, else the end)
     t_ns: int
     outcome: str | None
+    truncated: bool = False  # read with allow_truncated: the scores are of what was logged
 
     @property
     def matches_live(self) -> bool:
@@ -82,6 +83,7 @@ class RescoreResult:
         return {
             "path": str(self.path), "recording_id": self.recording_id, "run_id": self.run_id,
             "frame": self.frame, "t_ns": self.t_ns, "outcome": self.outcome,
+            "truncated": self.truncated,
             "scores": clean(dataclasses.asdict(self.scores)),
             "live": clean(dataclasses.asdict(self.live)) if self.live else None,
             "matches_live": self.matches_live,
@@ -125,7 +127,8 @@ def measurements_from_episode(ep: Episode) -> Measurements:
         at_grasp = float(d[before[-1]]) if before.size else math.nan
     forces = ep.get(schema.GRASP_FORCES.path)
     delivery = ep.get(schema.DELIVERY.path)
-    if executed:  # a grasp happened: its force and delivery measurements must be there
+    if executed and not ep.truncated:  # a grasp happened: its measurements must be there
+        # (a log cut after the grasp lacks them: those scores are not measured, NE)
         ep.require(schema.GRASP_FORCES, "ψ̄_f (measured normal force)")
         ep.require(schema.DELIVERY, "Δ (delivery distance and tilt)")
     return Measurements(
@@ -159,6 +162,7 @@ def rescore_episode(ep: Episode, params: ScoreParameters | None = None) -> Resco
         run_id=str(ep.metadata.get("run_id", "")),
         measurements=m, scores=scores, live=live, frame=frame, t_ns=t_ns,
         outcome=str(outcome.values[-1]) if outcome is not None and len(outcome) else None,
+        truncated=ep.truncated,
     )
 
 
@@ -193,7 +197,8 @@ def format_table(results: list[RescoreResult], failures: list[tuple[str, str]]) 
     for r in results:
         vals = [getattr(r.scores, name) for name, _ in SCORE_COLUMNS]
         live = "none" if r.live is None else ("same" if r.matches_live else "differs")
-        rows.append([r.path.name, r.recording_id or "-", r.outcome or "-",
+        name = f"{r.path.name} (truncated)" if r.truncated else r.path.name
+        rows.append([name, r.recording_id or "-", r.outcome or "-",
                      *("NE" if math.isnan(v) else f"{v:.4f}" for v in vals), live])
     for path, message in failures:
         rows.append([Path(path).name, "", "ERROR", message] + [""] * (len(head) - 4))

@@ -77,6 +77,10 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"{path}: no handover entities in this log; "
                              "is it a handover run log?")
         result = rescore_episode(ep, params)
+        if result.truncated:
+            print(f"warning: {path}: truncated log read with --allow-truncated: the scores are "
+                  f"of what was logged, up to frame {result.frame} "
+                  f"({result.t_ns / 1e9:.2f} s), not of the whole run", file=sys.stderr)
         written: list[str] = []
         if out_dir is not None:
             from replay.derived_log import write_rescore_log

@@ -3,6 +3,7 @@ leaves a readable prefix."""
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -279,3 +280,25 @@ def test_forgotten_close_still_writes_footers_at_exit(tmp_path: Path) -> None:
     for suffix in ("rrd", "mcap"):
         ep = read_episode(tmp_path / f"run.{suffix}")
         assert not ep.truncated and len(ep.channels["robot/joints"]) == 100
+
+
+def test_rescore_of_a_truncated_log_says_what_its_scores_are_of(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``rescore --allow-truncated`` of the demo's golden log cut at 95 % (after the grasp,
+    before the delivery is logged): the scores are of the logged part, what was not logged
+    is not measured (NE), and the table, the JSON and a warning say so."""
+    golden = Path(__file__).resolve().parents[2] / "recordings" / "golden" / "demo.mcap"
+    data = golden.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[:len(data) * 95 // 100])
+    assert main(["rescore", str(cut)]) == 2
+    assert "--allow-truncated" in capsys.readouterr().err
+    assert main(["rescore", str(cut), "--allow-truncated"]) == 0
+    out, err = capsys.readouterr()
+    assert "cut.mcap (truncated)" in out and " NE " in out
+    assert err.startswith(f"warning: {cut}: truncated log read with --allow-truncated")
+    assert main(["rescore", str(golden), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["results"][0]["truncated"] is False
+    assert main(["rescore", str(cut), "--allow-truncated", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["results"][0]["truncated"] is True
