@@ -183,7 +183,10 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--real", type=Path, default=DEFAULT_REAL)
     p.add_argument("--labels", type=Path, default=DEFAULT_LABELS)
-    p.add_argument("--weights", type=Path, default=None)
+    p.add_argument("--weights", default=None,
+                   help="segmenter .pt (default: the renders-only one), or 'scene': per image "
+                        "as handover lode chooses (perception.segmentation.scene_weights: a "
+                        "hand found, the real-footage weights; nobody, the tabletop ones)")
     p.add_argument("--methods", default="none,guided,grabcut,revolve,auto")
     p.add_argument("--overlay-method", default="grabcut")
     p.add_argument("--out", type=Path, default=Path("out/real_seg"))
@@ -220,8 +223,18 @@ def main(argv: list[str] | None = None) -> int:
             from perception.segmentation import ContainerSegmenter
 
             torch.set_num_threads(args.threads)
-            seg = (ContainerSegmenter.load(args.weights) if args.weights
-                   else ContainerSegmenter.load_default())
+            if args.weights == "scene":
+                from perception.segmentation import REAL_FOOTAGE_WEIGHTS, TABLETOP_WEIGHTS
+
+                if args.hands != "detect":
+                    raise InputError("--weights scene: needs --hands detect (the scene is "
+                                     "told by a hand in view)")  # fmt: skip
+                by_scene = {True: ContainerSegmenter.load(REAL_FOOTAGE_WEIGHTS),
+                            False: ContainerSegmenter.load(TABLETOP_WEIGHTS)}  # fmt: skip
+                seg = by_scene[True]
+            else:
+                seg = (ContainerSegmenter.load(args.weights) if args.weights
+                       else ContainerSegmenter.load_default())
         classifier = None
         if seg is not None and "auto" in args.methods.split(","):
             from perception.filling.model import FillingClassifier
@@ -260,14 +273,12 @@ def main(argv: list[str] | None = None) -> int:
                 if img.container == "C1":
                     d = (119.0, 98.0)  # DESIGN §6: C1 height, top width
                 hands = None
-                if hand_models is not None and not img.is_crop:
-                    from perception.mediapipe_hands import HandTracker
+                if hand_models is not None:
+                    from perception.mediapipe_hands import hand_in_view, hands_in_image
 
-                    tracker = HandTracker(hand_models)
-                    tracker.step(frame)  # palm search, then one tracking step
-                    found = tracker.step(frame)
-                    hands = (np.stack([h.keypoints_px[:, :2] for h in found]) if found
-                             else None)
+                    hands = hands_in_image(hand_models, frame)
+                if args.weights == "scene":  # as handover lode tells the scene
+                    seg = by_scene[hands is not None or hand_in_view(hand_models, frame)]
                 r, preds = evaluate_image(img, frame, seg, methods, d, hands, cues, classifier)
                 rows.extend(r)
                 pred = preds.get(args.overlay_method)

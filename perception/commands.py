@@ -126,9 +126,9 @@ def _lode_args(p: argparse.ArgumentParser) -> None:
                         "not background, for LoDE")
     p.add_argument("--occluder2", type=Path, help="the same for view 2")
     p.add_argument("--segmentation-weights", type=Path, default=None,
-                   help="segmenter .pt for views without masks (default: "
-                        "segmentation_mixed2.pt, the real-footage weights; containers on a "
-                        "table with nobody in view: segmentation_tabletop.pt)")
+                   help="segmenter .pt for views without masks (default: by the scene: "
+                        "segmentation_mixed2.pt where a hand is found in either view, "
+                        "segmentation_tabletop.pt where nobody is)")
     p.add_argument("--mask-refine", choices=REFINE_CHOICES, default=LODE_REFINE,
                    help="refinement of the segmented masks (default: %(default)s)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -146,7 +146,9 @@ def _lode_run(args: argparse.Namespace) -> int:
         d = doc["dimensions"]
         print(f"width top {d['width_top_mm']:.1f} mm, bottom {d['width_bottom_mm']:.1f} mm, "
               f"max {d['width_max_mm']:.1f} mm; height {d['height_mm']:.1f} mm; "
-              f"volume {d['volume_ml']:.0f} mL (masks: {doc['masks']})")  # fmt: skip
+              f"volume {d['volume_ml']:.0f} mL (masks: {doc['masks']}"
+              + (f" by {doc['segmentation_weights']}, {doc['mask_refine']})"
+                 if doc["segmentation_weights"] else ")"))  # fmt: skip
     return 0
 
 

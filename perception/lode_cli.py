@@ -70,27 +70,53 @@ def _read_masks(paths: tuple[Path | None, Path | None], imgs: list[NDArray[np.ui
     return out
 
 
-def _segment(images: list[NDArray[np.uint8]], weights: Path | None, method: str
-             ) -> list[NDArray[np.bool_]]:  # fmt: skip
-    """The container's full-resolution mask in each image by the single-frame perception
-    path (:func:`perception.frame_masks.container_masks`: the segmenter ``weights``,
-    default the real-footage ones, the tracker's start, refinement ``method``)."""
-    from perception.frame_masks import container_masks
-    from perception.segmentation import REAL_FOOTAGE_WEIGHTS, ContainerSegmenter
+def _hands(images: list[NDArray[np.uint8]]) -> tuple[list[NDArray[np.float64] | None], bool]:
+    """The 2D hands found in each image (:func:`perception.mediapipe_hands.hands_in_image`),
+    and whether a person is in view (a hand found, or one probably there:
+    :func:`~perception.mediapipe_hands.hand_in_view`); Nones and False, with a warning,
+    where the hand models are not installed."""
+    import sys
 
-    seg = ContainerSegmenter.load(weights or REAL_FOOTAGE_WEIGHTS)
+    from perception.hand_models import models_present
+    from perception.mediapipe_hands import HandModels, hand_in_view, hands_in_image
+
+    if not models_present():
+        print("warning: hand models absent (run make install): the views are taken to have "
+              "nobody in them", file=sys.stderr)  # fmt: skip
+        return [None for _ in images], False
+    models = HandModels()
+    hands = [hands_in_image(models, im) for im in images]
+    person = any(h is not None for h in hands) or any(hand_in_view(models, im) for im in images)
+    return hands, person
+
+
+def _segment(images: list[NDArray[np.uint8]], weights: Path | None, method: str
+             ) -> tuple[list[NDArray[np.bool_]], Path]:  # fmt: skip
+    """The container's full-resolution mask in each image by the single-frame perception
+    path (:func:`perception.frame_masks.container_masks`: the segmenter, the hands' grip
+    and the tracker's start near them, refinement ``method``), and the weights used:
+    ``weights``, or by the scene (:func:`perception.segmentation.scene_weights`: a hand
+    in either view, a person; none, a table top)."""
+    from perception.frame_masks import container_masks
+    from perception.segmentation import ContainerSegmenter, scene_weights
+
+    hands, person = _hands(images)
+    chosen = weights or scene_weights(person)
+    seg = ContainerSegmenter.load(chosen)
     classifier = None
     if method == "auto":
         from perception.filling.model import FillingClassifier
 
         classifier = FillingClassifier.load_default()
     out = []
-    for i, im in enumerate(images):
-        mask = container_masks(im, seg, (method,), classifier=classifier)[method]
+    for i, (im, h) in enumerate(zip(images, hands, strict=True)):
+        cues = frozenset({"hands"}) if h is not None else frozenset()
+        mask = container_masks(im, seg, (method,), hands_px=h, cues=cues,
+                               classifier=classifier)[method]  # fmt: skip
         if not mask.any():
             raise InputError(f"image{i + 1}: no container found; give --mask{i + 1}")
         out.append(mask)
-    return out
+    return out, Path(chosen)
 
 
 def lode_pair(
@@ -109,8 +135,9 @@ def lode_pair(
 
     ``occluder1/2``: binary PNGs of what is in front of the container in each view (a
     hand), which LoDE treats as unknown rather than background. Without masks, each view
-    is segmented (:func:`_segment`) with ``segmentation_weights`` (default: the
-    real-footage weights) and refined by ``mask_refine`` (:data:`perception.refine.REFINEMENTS`)."""
+    is segmented (:func:`_segment`) with ``segmentation_weights`` (default: by the scene,
+    a person in view or a table top) and refined by ``mask_refine``
+    (:data:`perception.refine.REFINEMENTS`)."""
     import cv2
 
     imgs = [_read_image(image1, cv2.IMREAD_COLOR), _read_image(image2, cv2.IMREAD_COLOR)]
@@ -126,10 +153,12 @@ def lode_pair(
         for c, im in zip(cals, imgs, strict=True)
     ]
     given = _read_masks((mask1, mask2), imgs, "mask")
+    used: Path | None = None
     if given is not None:
         masks, source = given, "given"
     else:
-        masks, source = _segment(imgs, segmentation_weights, mask_refine), "segmented"
+        masks, used = _segment(imgs, segmentation_weights, mask_refine)
+        source = "segmented"
     occ = _read_masks((occluder1, occluder2), imgs, "occluder")
     boxes = [_mask_box(m, f"mask{i + 1}") for i, m in enumerate(masks)]
     p1, p2 = cals[0].projection, cals[1].projection
@@ -140,6 +169,8 @@ def lode_pair(
         raise InputError(f"{image1}, {image2}: LoDE found no consistent container in both masks")
     return {
         "masks": source,
+        "segmentation_weights": None if used is None else used.name,
+        "mask_refine": None if used is None else mask_refine,
         "centre_m": [float(v) for v in res.center_m],
         "dimensions": {
             "width_top_mm": res.width_top_m * 1000,

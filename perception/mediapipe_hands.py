@@ -220,6 +220,37 @@ class HandTracker:
         return found
 
 
+def hands_in_image(models: HandModels, bgr: NDArray[np.uint8],
+                   config: HandDetectorConfig | None = None) -> FloatArray | None:
+    """The hands of one still image (BGR): a palm search, then one tracking step from it
+    (the landmarks refined on their own regions, as in a recording's second frame);
+    their 2D keypoints (n, 21, 2) px, best presence first, or None when none is found."""
+    tracker = HandTracker(models, config)
+    tracker.step(bgr)
+    found = tracker.step(bgr)
+    return np.stack([h.keypoints_px[:, :2] for h in found]) if found else None
+
+
+SCENE_MIN_PALM = 0.1
+SCENE_MIN_PRESENCE = 0.2
+"""A hand is taken to be in view, for telling a scene with a person from a table top
+(:func:`hand_in_view`), at a palm score and a landmark presence well below the detector's
+own (0.4, 0.5: those keep hands to track): on the real CCM frames a blurred hand holding a
+box gives 0.34 / 0.34 and the others 0.79–1.00, the real table-top crops and product photos
+at most 0.09 presence (benchmarks/README.md "The tabletop weights"; chosen on those images)."""
+
+
+def hand_in_view(models: HandModels, bgr: NDArray[np.uint8], max_palms: int = 3) -> bool:
+    """Whether a hand is probably in this image (BGR), a person with it: one of its best
+    ``max_palms`` palms scores at least :data:`SCENE_MIN_PALM` and its landmarks' presence
+    at least :data:`SCENE_MIN_PRESENCE`."""
+    config = HandDetectorConfig(min_palm_score=SCENE_MIN_PALM)
+    for _, box, kps in models.palms(bgr, config)[:max_palms]:
+        if models.landmarks(bgr, hg.roi_from_palm(box, kps))[1] >= SCENE_MIN_PRESENCE:
+            return True
+    return False
+
+
 def _inside(p: FloatArray, box: FloatArray) -> bool:
     return bool(box[0] <= p[0] <= box[2] and box[1] <= p[1] <= box[3])
 

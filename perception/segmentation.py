@@ -54,6 +54,18 @@ REAL_FOOTAGE_WEIGHTS = DEFAULT_WEIGHTS.with_name("segmentation_mixed2.pt")
 best measured on real CCM frames, benchmarks/README.md "Fourth round"); the renders-only
 :data:`DEFAULT_WEIGHTS` stay the choice on our own renders, whose volumes they measure
 better."""
+TABLETOP_WEIGHTS = DEFAULT_WEIGHTS.with_name("segmentation_tabletop.pt")
+"""The segmenter for real images of containers on a table with nobody in view (trained
+with procedural solids of revolution; in scenes with people it takes the person:
+benchmarks/README.md "The tabletop weights")."""
+
+
+def scene_weights(person_in_view: bool) -> Path:
+    """The segmenter weights for one real scene: :data:`REAL_FOOTAGE_WEIGHTS` where a person
+    is in view (a hand was found), :data:`TABLETOP_WEIGHTS` where nobody is."""
+    return REAL_FOOTAGE_WEIGHTS if person_in_view else TABLETOP_WEIGHTS
+
+
 FORMAT = "handover.segmentation/1"
 MIN_AREA_LOWRES_PX = 6
 """Components smaller than this (at 1/SCALE) are noise, not candidates."""

@@ -92,12 +92,9 @@ def _ccm_ious(seg: object, hands: bool, method: str = "grabcut", classifier: obj
         frame = cv2.imread(str(REAL / img.path), cv2.IMREAD_COLOR)
         kp = None
         if models is not None:
-            from perception.mediapipe_hands import HandTracker
+            from perception.mediapipe_hands import hands_in_image
 
-            tracker = HandTracker(models)
-            tracker.step(frame)
-            found = tracker.step(frame)
-            kp = np.stack([h.keypoints_px[:, :2] for h in found]) if found else None
+            kp = hands_in_image(models, frame)
         rows, _ = evaluate_image(img, frame, seg, (method,), None, kp,
                                  frozenset({"hands"}) if hands else frozenset(), classifier)
         (row,) = rows
