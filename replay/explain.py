@@ -22,16 +22,23 @@ import argparse
 import contextlib
 import dataclasses
 import io
+import math
 from collections.abc import Callable
 from importlib.metadata import entry_points
 from pathlib import Path
 
+import numpy as np
+
+from replay import schema
 from replay.errors import InputError
 from replay.findings import Finding
 from replay.log import Episode, read_episode
 
 LEAD_FRAMES = 5
 """Branch this many frames before the finding's first frame (the cause comes before)."""
+
+PERSON_FLAGS = ("--freeze-hand", "--hand-offset", "--estimator")
+"""``handover branch`` flags that change the person's per-frame estimates from frame K."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,6 +54,12 @@ class Candidate:
     def label(self) -> str:
         """The flags as typed on the command line."""
         return " ".join(self.args)
+
+    @property
+    def changes_person(self) -> bool:
+        """Whether it changes the person's per-frame estimates (hands, container pose): a
+        branch can only do that at a frame the recording has (see :func:`explain`)."""
+        return any(a in PERSON_FLAGS for a in self.args)
 
 
 CANDIDATES: dict[str, tuple[Candidate, ...]] = {
@@ -114,16 +127,24 @@ def explain(
 
     command = branch or load_branch_command()
     out: list[Explanation] = []
-    parent = read_episode(log_path, entities=["sim/phase", "scores"])
+    parent = read_episode(log_path, entities=["sim/phase", "scores",
+                                              schema.SIM_INPUT_PROPERTIES.path])  # fmt: skip
     last = int(parent.require("scores").frames[-1])
+    recorded = _recorded_frames(parent)
     for f in findings:
         if f.severity == "info":
             continue
         for i, cand in enumerate(CANDIDATES.get(f.kind, ())):
+            start, end = f.frame_start, last
+            if cand.changes_person and recorded is not None:
+                # the run goes on past the recording holding the person's last pose, and a
+                # change of the person can only start at a recorded frame: a finding at or
+                # after the end is addressed a little before the recording ends
+                start, end = min(start, recorded), min(end, recorded)
             k = _phase_frame(parent, cand.anchor) if cand.anchor != "finding" else None
-            if k is None or k > f.frame_start:
-                k = f.frame_start - LEAD_FRAMES
-            k = min(max(k, 0), max(last - 1, 0))
+            if k is None or k > start:
+                k = start - LEAD_FRAMES
+            k = min(max(k, 0), max(end - 1, 0))
             target = out_dir / f"{f.kind}-{f.frame_start}-{i}"
             ns = command.parser.parse_args(
                 [str(log_path), "--at-frame", str(k), "--out", str(target), *cand.args])
@@ -137,6 +158,18 @@ def explain(
             outcome = str(outcome_ch.last()) if outcome_ch is not None and len(outcome_ch) else ""
             out.append(Explanation(f, cand.label, k, not again, outcome, str(child_log)))
     return out
+
+
+def _recorded_frames(ep: Episode) -> int | None:
+    """How many frames of the person the run read (its inputs' ``n_frames``; the simulation
+    goes on after them with the last pose held); None for a log without simulator inputs."""
+    ch = ep.get(schema.SIM_INPUT_PROPERTIES.path)
+    if ch is None or not len(ch):
+        return None
+    props = dict(zip(schema.SIM_INPUT_PROPERTIES.fields,
+                     np.asarray(ch.last(), np.float64), strict=True))  # fmt: skip
+    n = float(props["n_frames_1"])
+    return int(n) if math.isfinite(n) else None
 
 
 def _phase_frame(ep: Episode, phase: str) -> int | None:

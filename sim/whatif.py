@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -108,10 +109,44 @@ def parse_set(items: list[str]) -> tuple[tuple[str, float], ...]:
         except ValueError:
             raise InputError(f"--set {item}: {text!r} is not a number") from None
         lo, hi = BRANCH_PARAMETERS[name]
-        if not (math.isfinite(value) and lo <= value <= hi):
+        if not math.isfinite(value):
+            raise InputError(f"--set {item}: {name} must be a finite number in "
+                             f"[{lo:g}, {hi:g}]")  # fmt: skip
+        if not lo <= value <= hi:
             raise InputError(f"--set {item}: {name} must be in [{lo:g}, {hi:g}]")
+        if type(getattr(EpisodeConfig(), name) or 0.0) is int and not value.is_integer():
+            raise InputError(f"--set {item}: {name} is a whole number of steps; "
+                             f"give one in [{lo:g}, {hi:g}]")  # fmt: skip
         out.append((name, value))
     return tuple(out)
+
+
+RUN_FILES = ("run.rrd", "run.mcap")
+"""The logs a what-if run writes into its output folder (``scores.json`` beside them)."""
+
+
+def check_output(log_path: Path, out: Path, what: str = "branched from",
+                 given: Path | None = None) -> None:  # fmt: skip
+    """InputError (one line) when writing a what-if run into ``out`` would replace the log
+    ``log_path`` it reads (``out/run.{rrd,mcap}`` is that file): the parent's logs and
+    scores would be lost. ``given`` is the ``--out`` typed when ``out`` is a folder under
+    it (a sweep's). Nothing is created; :func:`make_output` makes the folder."""
+    src = Path(log_path)
+    for name in RUN_FILES:
+        target = Path(out) / name
+        if src.exists() and target.exists() and os.path.samefile(src, target):
+            where = (f"--out {given}: its folder {out}" if given is not None
+                     else f"--out {out}: writing there")  # fmt: skip
+            raise InputError(f"{where} would overwrite {log_path}, the log being {what} "
+                             "(and its scores); give another output folder")  # fmt: skip
+
+
+def make_output(out: Path) -> Path:
+    """Make the output folder ``out`` before any simulation; InputError (one line) when it
+    is a file or cannot be made or written (``replay.files.output_dir``)."""
+    from replay.files import output_dir
+
+    return output_dir(out, "--out")
 
 
 def config_from_logged(config: dict[str, Any]) -> EpisodeConfig:
@@ -206,11 +241,14 @@ def _run(parent: ParentLog, inputs: SimInputs, est: Estimates, cfg: EpisodeConfi
 
 
 def resimulate(log_path: Path, out: Path) -> WhatIfRun:
-    """Run the simulator again on the inputs logged in ``log_path``; logs into ``out``."""
+    """Run the simulator again on the inputs logged in ``log_path``; logs into ``out``
+    (InputError, one line, when ``out`` holds ``log_path`` itself or cannot be made)."""
+    check_output(log_path, out, "re-simulated")
     parent = read_parent(log_path)
     inputs = inputs_from_episode(parent.episode)
     cfg = config_from_logged(inputs.config)
     changes = tuple((k, config_from_logged(c)) for k, c in inputs.config_changes)
+    make_output(out)
     meta = {"command": "resimulate", "resimulated_from": str(log_path)}
     result = _run(parent, inputs, inputs.estimates, cfg, out, meta, None, changes)
     return WhatIfRun(result, inputs.estimates, cfg)
@@ -224,6 +262,34 @@ def _last_frame(ep: Any) -> int:
     return int(inputs_from_episode(ep).estimates.n_frames)
 
 
+def _check_frame(at_frame: int, last: int) -> None:
+    """InputError (one line) when ``at_frame`` is not a frame of a run that ended at ``last``."""
+    if not 0 <= at_frame < last:
+        raise InputError(f"--at-frame {at_frame}: outside the run (frames 0-{last - 1}); "
+                         "pick a frame before the run ended")  # fmt: skip
+
+
+def _check_changes(changes: BranchChanges, at_frame: int, n_frames: int, last: int) -> None:
+    """InputError (one line) for changes a branch at ``at_frame`` cannot make: a non-finite
+    hand offset or parameter, or a change of the person's per-frame estimates (hands,
+    container pose) at a frame past the ``n_frames`` the recording has (the run then holds
+    the last pose until its frame ``last - 1``: nothing there to change from K on)."""
+    parse_set([f"{name}={float(value)!r}" for name, value in changes.parameters])
+    offset = changes.hand_offset_m
+    if offset is not None and not all(math.isfinite(float(v)) for v in offset):
+        raise InputError(f"--hand-offset {','.join(f'{float(v):g}' for v in offset)}: "
+                         "X,Y,Z must be finite numbers (metres)")  # fmt: skip
+    person = [flag for flag, on in (("--freeze-hand", changes.freeze_hand),
+                                    ("--hand-offset", offset is not None),
+                                    ("--estimator", changes.estimator is not None)) if on]
+    if person and at_frame >= n_frames:
+        frames = f"frames 0-{n_frames - 1}" if n_frames else "no frames"
+        raise InputError(f"--at-frame {at_frame}: {person[0]} changes the person's recorded "
+                         f"frames, and the recording has {frames} (the run holds the last "
+                         f"pose from there to frame {last - 1}); pick a frame in 0-"
+                         f"{n_frames - 1}")  # fmt: skip
+
+
 def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path,
            log_prefix: bool = False) -> WhatIfRun:  # fmt: skip
     """The logged run, identical up to frame ``at_frame``, then continued with ``changes``.
@@ -232,14 +298,17 @@ def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path,
     controller reads is measured) and the parent's own rows of them are carried into the
     branch (``replay.carry``): the same log at about the cost of the frames after K.
     ``log_prefix=True`` measures and logs the prefix like the parent did (slower; the
-    reference the carried prefix is tested against)."""
+    reference the carried prefix is tested against). Bad input (a frame outside the run, a
+    change it cannot make there, ``out`` holding ``log_path`` itself or not a folder that can
+    be made) is an InputError before any simulation."""
+    check_output(log_path, out)
     parent_log = read_parent(log_path)
     ep = parent_log.episode
     inputs = inputs_from_episode(ep)
     last = _last_frame(ep)
-    if not 0 <= at_frame < last:
-        raise InputError(f"--at-frame {at_frame}: outside the run (frames 0-{last - 1}); "
-                         "pick a frame before the run ended")  # fmt: skip
+    _check_frame(at_frame, last)
+    _check_changes(changes, at_frame, inputs.estimates.n_frames, last)
+    make_output(out)
     cfg = config_from_logged(inputs.config)
     after = _changed_config(config_from_logged(inputs.config_at(at_frame)), changes)
     # the parent's own changes: as they were before K, with this branch's on top after it
@@ -283,10 +352,22 @@ def _sweep_one(job: tuple[Path, int, str, float, Path]) -> SweepRow:
 def sweep(log_path: Path, at_frame: int, name: str, values: list[float], out: Path,
           workers: int = 2, progress: bool = False) -> list[SweepRow]:  # fmt: skip
     """One branch of ``log_path`` at ``at_frame`` per value of parameter ``name``, run on
-    ``workers`` processes; each into ``out/<name>=<value>/``. Rows in the order of values."""
-    parse_set([f"{name}={v}" for v in values])  # range checks before any work
-    inputs_from_episode(read_episode(log_path))  # a log without inputs fails before any work
+    ``workers`` processes; each into ``out/<name>=<value>/``. Rows in the order of values.
+    Bad input (a value out of range or not finite, two values for one folder, a folder that
+    holds ``log_path`` or cannot be made) is an InputError before any work."""
+    parse_set([f"{name}={float(v)!r}" for v in values])  # range checks before any work
     jobs = [(log_path, at_frame, name, v, out / f"{name}={v:g}") for v in values]
+    folders: dict[Path, float] = {}
+    for _, _, _, v, folder in jobs:
+        if folder in folders:
+            raise InputError(f"--set {name}={v:g}: {folders[folder]!r} and {v!r} would both "
+                             f"be written to {folder}; give distinct values")  # fmt: skip
+        folders[folder] = v
+        check_output(log_path, folder, given=out)
+    ep = read_episode(log_path)
+    inputs_from_episode(ep)  # a log without inputs fails before any work
+    _check_frame(at_frame, _last_frame(ep))
+    make_output(out)
     if workers <= 1 or len(jobs) == 1:
         return [_sweep_one(j) for j in _progress(jobs, progress)]
     import multiprocessing as mp
