@@ -161,6 +161,8 @@ def detect_not_executed(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> lis
         return []
     if result is None and channel(ep, schema.PHASE) is None:
         return []  # not a simulated run (perception only): nothing to say
+    if result is None and ep.truncated:
+        return []  # cut before its outcome: the grasp may have come after the cut
     phases = phase_at(ep)
     start = phases[-1][0] if phases else 0
     reason: Any = None
@@ -225,7 +227,10 @@ def detect_slip_or_drop(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> lis
             end = t_phase
             break
     forces = channel(ep, schema.CONTACT_FORCES)
-    if start is not None and forces is not None and len(forces.frames):
+    # a truncated log without the robot's release does not say when holding ended: its
+    # contact losses (the release itself, maybe) are not judged
+    judged = end is not None or not ep.truncated
+    if judged and start is not None and forces is not None and len(forces.frames):
         t = np.asarray(forces.times_ns)
         held = (t >= start) & (t < (end if end is not None else t[-1] + 1))
         lost = held & (column(forces, "container_n") < th.lost_contact_n)
@@ -387,6 +392,15 @@ NOT_READ: frozenset[str] = frozenset(
 simulator's inputs): a reader that only diagnoses may leave them out
 (``read_episode(..., exclude=NOT_READ)``: a third of a run log's decoding); the findings
 are the same (tested on the goldens and the diagnosis corpus)."""
+
+
+def diagnosable(ep: Episode) -> bool:
+    """Whether the detectors have anything to read in ``ep``: a run (``sim/phase``) or a
+    perception (its container centroid or either hand); a recording's ground-truth log has
+    neither, and "no findings" would say nothing of it."""
+    paths = [schema.PHASE.path, schema.CONTAINER_CENTROID.path,
+             *(schema.entity(schema.HAND_KEYPOINTS, side=s).path for s in schema.SIDES)]
+    return any(len(ep.channels[p]) for p in paths if p in ep.channels)
 
 
 def diagnose(ep: Episode, th: Thresholds = DEFAULT_THRESHOLDS) -> list[Finding]:

@@ -368,6 +368,8 @@ def detect_perception_sim_mismatch(
     if not hands or not cpos:
         return []
     end = grasp_frame(ep)
+    if end is None and ep.truncated:
+        return []  # cut before the grasp: the log's last frames are not the handover
     common = sorted(f for f in cpos if any(f in h for h in hands.values()))
     if not common:
         return []

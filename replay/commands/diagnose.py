@@ -65,7 +65,7 @@ def format_findings(path: str, findings: list[Finding], recording_id: str = "") 
 def run(args: argparse.Namespace) -> int:
     """Diagnose every log; per-file results, exit 2 at the end if any failed."""
     from replay.commands._batch import run_batch
-    from replay.diagnose import diagnose
+    from replay.diagnose import diagnosable, diagnose
     from replay.errors import InputError
     from replay.files import output_dir, unique_stems
     from replay.findings import SEVERITIES
@@ -79,7 +79,15 @@ def run(args: argparse.Namespace) -> int:
         if len(ep.channels) <= 1:
             raise InputError(f"{path}: no handover entities in this log; "
                              "is it a handover run log?")
+        if not diagnosable(ep):
+            raise InputError(f"{path}: neither a run nor a perception in this log (a "
+                             "recording's ground truth?); diagnose a run.rrd/.mcap or a "
+                             "perception.rrd/.mcap")  # fmt: skip
         findings = diagnose(ep)
+        if ep.truncated:
+            print(f"warning: {path}: truncated log read with --allow-truncated: the findings "
+                  "are of what was logged, and what was not (a later phase, the delivery) "
+                  "can make a finding that did not happen", file=sys.stderr)  # fmt: skip
         written: list[str] = []
         if out_dir is not None:
             from replay.derived_log import write_findings_log
@@ -91,10 +99,12 @@ def run(args: argparse.Namespace) -> int:
 
             explained[path] = explain(ep.path, findings, explain_dir / stems[path],
                                       branch_command)
+        truncated[path] = ep.truncated
         return path, findings, written, str(ep.metadata.get("recording_id", ""))
 
     explain_dir = output_dir(args.explain, "--explain") if args.explain else None
     explained: dict[str, list[Explanation]] = {}
+    truncated: dict[str, bool] = {}
     branch_command = None
     if explain_dir is not None:
         from replay.explain import load_branch_command
@@ -104,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
                                progress=None if args.no_progress else "diagnose")
     if args.json:
         doc = {
-            "results": [{"path": p, "recording_id": rid, "findings": [f.as_dict() for f in fs],
+            "results": [{"path": p, "recording_id": rid, "truncated": truncated.get(p, False),
+                         "findings": [f.as_dict() for f in fs],
                          "derived_logs": w,
                          "explanations": [e.as_dict() for e in explained.get(p, [])]}
                         for p, fs, w, rid in done],
@@ -114,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write("\n")
     else:
         for p, fs, written, rid in done:
-            print(format_findings(p, fs, rid))
+            print(format_findings(f"{p} (truncated)" if truncated.get(p) else p, fs, rid))
             for w in written:
                 print(f"  wrote {w}")
             if explain_dir is not None:

@@ -326,3 +326,29 @@ def test_robot_collision_names_frames_force_and_links(episodes):
     chans[schema.CONTACT_FORCES.path] = dataclasses.replace(forces, values=v)
     (hand,) = dx.detect_robot_collision(dataclasses.replace(ep, channels=chans))
     assert hand.severity == "error" and hand.evidence["with"] == "hands"
+
+
+def test_a_ground_truth_log_is_not_diagnosed_as_a_run(capsys):
+    """A recording's ground-truth log has neither a run nor a perception: one line, exit 2,
+    not "no findings"."""
+    gt = Path(__file__).resolve().parents[2] / "recordings" / "demo" / "C4" / "gt"
+    assert main(["diagnose", str(gt / "s0_fi0_fu0_b0_l0.rrd")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "neither a run nor a perception" in err
+
+
+@pytest.mark.parametrize("percent", [50, 80, 95])
+def test_a_truncated_log_says_so_and_invents_no_failure(percent, tmp_path, capsys):
+    """The demo's golden (delivered, no findings) cut anywhere: no "no grasp" before the
+    grasp was logged, no drop from a release not logged; marked truncated, with a warning."""
+    golden = Path(__file__).resolve().parents[2] / "recordings" / "golden" / "demo.mcap"
+    data = golden.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[:len(data) * percent // 100])
+    assert main(["diagnose", str(cut), "--allow-truncated", "--json"]) == 0
+    out, err = capsys.readouterr()
+    (result,) = json.loads(out)["results"]
+    assert result["truncated"] is True and result["findings"] == []
+    assert err.startswith(f"warning: {cut}: truncated log read with --allow-truncated")
+    assert main(["diagnose", str(golden), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["results"][0]["truncated"] is False
