@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -167,25 +166,12 @@ def _import_args(p: argparse.ArgumentParser) -> None:
                    help="CSV row: configuration id, or 'container,sequence' (2020)")  # fmt: skip
 
 
-def import_out_path(out: str) -> Path:
-    """``--out`` of ``import-estimates`` checked before any work: a file path whose folder is
-    (or can be made) a writable folder; :class:`InputError` (one line) otherwise."""
-    from replay.errors import InputError
-    from replay.files import output_dir
-
-    path = Path(out)
-    if out.endswith(("/", os.sep)) or path.is_dir():
-        raise InputError(f"--out {out}: names a folder; give the .npz file to write, e.g. "
-                         f"{path / 'estimates.npz'}")  # fmt: skip
-    output_dir(path.parent, "--out")  # a file on the way, or not writable: say so now
-    return path
-
-
 def _import_run(args: argparse.Namespace) -> int:
     from perception.importers import import_estimates
     from replay.errors import InputError
+    from replay.files import output_file
 
-    out = import_out_path(args.out)
+    out = output_file(args.out, "--out", "estimates.npz")
     est = import_estimates(args.source, args.estimates, args.recording, args.team, args.row)
     try:
         path = est.save(out)

@@ -53,6 +53,26 @@ def output_dir(path: str | os.PathLike[str], flag: str = "--out") -> Path:
     return out
 
 
+def output_file(path: str | os.PathLike[str], flag: str = "--out",
+                example: str = "out.npz") -> Path:
+    """Check, before any work, that ``path`` can be written as a file and return it: not a
+    folder (nor written as one, ending in ``/``), its folder created if missing and writable
+    (:func:`output_dir`, which also names a file in the way); :class:`InputError` (one line,
+    exit 2) otherwise. ``example``: the file name the message suggests inside a folder."""
+    text = os.fspath(path)
+    out = Path(text)
+    if text.endswith(("/", os.sep)) or out.is_dir():
+        raise InputError(f"{flag} {text}: names a folder; give the file to write, e.g. "
+                         f"{out / example}")  # fmt: skip
+    missing = [q for q in (out.parent, *out.parent.parents) if not q.exists()]
+    first = missing[-1].parent if missing else out.parent
+    if first.exists() and not first.is_dir():
+        raise InputError(f"{flag} {text}: {first} is a file, not a folder; give a path in a "
+                         "folder")  # fmt: skip
+    output_dir(out.parent, f"{flag} {text}: folder")
+    return out
+
+
 def unique_stems(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
     """One output name per input: its stem, prefixed by parent folder names where two inputs
     share a stem (``a/run.mcap``, ``b/run.mcap`` → ``a-run``, ``b-run``), numbered as a last

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -39,6 +38,7 @@ from pipeline.training.data_cache import cached_arrays
 from replay.commands._batch import progress_wanted
 from replay.dataset import atomic_write_bytes
 from replay.errors import InputError, cli_main
+from replay.files import output_file
 from replay.schema import FILLING_CLASSES
 
 DEFAULT_WEIGHTS = Path(perception.__file__).resolve().parent / "models" / "filling.pt"
@@ -258,30 +258,10 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     return metrics
 
 
-def check_output_file(out: Path, flag: str = "--out") -> None:
-    """InputError (one line) unless ``out`` can be written as a file: not a folder, its
-    folder a folder (created if missing) and writable. Checked before any training."""
-    if out.is_dir():
-        raise InputError(f"{flag} {out}: is a folder; give a file name, e.g. {out}/filling.pt")
-    parent = out.parent
-    missing = [q for q in (parent, *parent.parents) if not q.exists()]
-    first = missing[-1].parent if missing else parent
-    if not first.is_dir():
-        raise InputError(f"{flag} {out}: {first} is a file, not a folder; "
-                         "give a path in a folder")  # fmt: skip
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{flag} {out}: cannot create {parent} ({exc.strerror or exc}); "
-                         "give a writable path") from None
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(f"{flag} {out}: {parent} is not writable; give a writable path")
-
-
 def run(args: argparse.Namespace) -> int:
     """Command runner: check the output path, train and print a one-line summary."""
     out = DEFAULT_WEIGHTS if getattr(args, "update_committed", False) else Path(args.out)
-    check_output_file(out, "--out")
+    output_file(out, "--out", "filling.pt")  # a bad path: one line, before any training
     metrics = train(args)
     val = metrics["val"]
     print(f"wrote {out}: held-out accuracy {val['accuracy']:.3f} "

@@ -15,7 +15,14 @@ import numpy as np
 import pytest
 
 from replay.cli import main
-from replay.files import atomic_write_bytes, default_file_mode, output_dir, unique_stems
+from replay.errors import InputError
+from replay.files import (
+    atomic_write_bytes,
+    default_file_mode,
+    output_dir,
+    output_file,
+    unique_stems,
+)
 from replay.scoring import ScoreParameters
 from tests.replay.handover_cases import Faults, write_case
 
@@ -78,6 +85,23 @@ def test_output_dir_refuses_a_read_only_folder(tmp_path):
             output_dir(ro)
     finally:
         ro.chmod(0o700)
+
+
+@pytest.mark.parametrize(("where", "says"), [
+    ("afile/x.npz", "afile is a file, not a folder"),
+    ("afile/sub/x.npz", "afile is a file, not a folder"),
+    ("adir", "names a folder; give the file to write, e.g. adir/estimates.npz"),
+    ("new/", "names a folder"),
+    ("/proc/x/y.npz", "cannot create"),
+])  # fmt: skip
+def test_output_file_is_checked_before_work(where, says, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    Path("afile").write_text("keep")
+    Path("adir").mkdir()
+    with pytest.raises(InputError, match=f"--out {where}: .*{says}"):
+        output_file(where, "--out", "estimates.npz")
+    assert Path("afile").read_text() == "keep" and not Path("new").exists()
+    assert output_file("deep/er/x.npz") == Path("deep/er/x.npz") and Path("deep/er").is_dir()
 
 
 def test_same_named_runs_keep_both_derived_logs(logs, tmp_path, capsys):
