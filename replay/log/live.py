@@ -93,9 +93,10 @@ def add_live_args(parser: argparse.ArgumentParser) -> None:
                    help="serve the run to Foxglove over its WebSocket protocol "
                         f"(default port {DEFAULT_FOXGLOVE_PORT}; no authentication)")
     g.add_argument("--wait-for-client", metavar="SECONDS", type=float, default=0.0,
-                   help="with --serve-foxglove: wait up to SECONDS for a Foxglove client "
-                        "before the run starts, then for its subscription to each new "
-                        "channel, so it misses nothing (default 0: start at once)")
+                   help="with --serve-foxglove: wait up to SECONDS for a Foxglove client to "
+                        "connect before the run starts, then hold each channel's messages "
+                        "until it subscribes (up to 10 s), so it misses nothing (default 0: "
+                        "start at once)")
     g.add_argument("--host", default=DEFAULT_HOST,
                    help="address the Foxglove server listens on (default 127.0.0.1; anyone "
                         "who reaches a wider one sees the run: images, scene, no auth)")
@@ -235,6 +236,8 @@ Foxglove app picking topics for its panels, a loaded machine) still gets a chann
 messages, and the run never waits for it. A channel nobody takes by then is sent on live."""
 CLOSE_HOLD_S = 1.0
 """At the end of a run, how long channels still held wait for a client's subscription."""
+CONNECT_POLL_S = 0.02
+"""How often ``--wait-for-client`` looks for a client's connection, s."""
 HOLD_BYTES = 64 << 20
 """At most this many bytes of held messages per channel (the oldest go first beyond it)."""
 BACKLOG_MESSAGES = 1 << 16
@@ -260,7 +263,7 @@ class _FoxgloveWriter:
 
         self._wait_s = wait_for_client_s
         self._any_subscription = threading.Event()
-        self._first_subscription_at: float | None = None  # time.monotonic()
+        self._client_since: float | None = None  # time.monotonic() a client was first seen
 
         self._foxglove = foxglove
         self._context = foxglove.Context()
@@ -332,7 +335,7 @@ class _FoxgloveWriter:
         is dropped), or none did within :data:`HOLD_S` of a client's being there."""
         if self._channels[index].has_sinks():
             return True
-        first = self._first_subscription_at
+        first = self._client_since
         return first is not None and now - max(first, held.since) >= HOLD_S
 
     def _release(self, index: int) -> None:
@@ -358,6 +361,20 @@ class _FoxgloveWriter:
             if wait_s is not None or self._release_ready(index, held, now):
                 self._release(index)
 
+    def _wait_for_a_client(self, wait_s: float) -> bool:
+        """Wait up to ``wait_s`` for a client: connected to the port (a client that picks
+        its topics may take none of the first channels; theirs are held for it anyway) or,
+        where connections cannot be listed, subscribed to a channel. Whether one came."""
+        deadline = time.monotonic() + wait_s
+        while not self._any_subscription.is_set():
+            if client_connected(self.port):
+                return True
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return False
+            self._any_subscription.wait(min(CONNECT_POLL_S, left))
+        return True
+
     def end_chunk(self, compression: Any) -> None:
         """At each flush: release the held channels a client took (the first flush, with a
         channel advertised, waits for a client first; nobody came: nothing is held any
@@ -367,7 +384,10 @@ class _FoxgloveWriter:
             if not self._any_subscription.is_set():
                 print(f"live: waiting up to {wait_s:g} s for a Foxglove client on "
                       f"ws://{self.host}:{self.port}", file=sys.stderr, flush=True)  # fmt: skip
-            if not self._any_subscription.wait(wait_s):
+            if self._wait_for_a_client(wait_s):
+                with self._lock:
+                    self._client_since = self._client_since or time.monotonic()
+            else:  # nobody came: nothing to hold messages for
                 self._release_all(0.0)
                 self._held = None
         self._release_all()
@@ -421,8 +441,8 @@ class _FoxgloveWriter:
             SendQueues(self.port, push=True).close()
         with self._lock:
             if on:
-                if self._first_subscription_at is None:
-                    self._first_subscription_at = time.monotonic()
+                if self._client_since is None:
+                    self._client_since = time.monotonic()
                 self._any_subscription.set()
                 self._subscribed.add(channel_id)
                 self._subscriptions.add((client_id, channel_id))
@@ -517,6 +537,15 @@ def _own_connections(port: int) -> list[socket.socket]:
     return out
 
 
+def client_connected(port: int) -> bool:
+    """Whether a TCP client is connected to this process's server on local ``port`` (its
+    connections among this process's sockets); False where they cannot be listed."""
+    conns = _own_connections(port)
+    for conn in conns:
+        conn.close()
+    return bool(conns)
+
+
 def _proc_tx_queue(port: int) -> int | None:
     """Σ ``tx_queue`` of the established connections of local ``port`` in ``/proc/net/tcp``
     and ``tcp6``; None where those files cannot be read."""
@@ -596,7 +625,7 @@ class _Listener(_ServerListener):
 def foxglove_sink(host: str, port: int, wait_for_client_s: float = 0.0) -> McapSink:
     """A :class:`~replay.log.mcap_sink.McapSink` serving the run's MCAP messages to Foxglove
     on ``host:port`` (0: a free port; the bound one is ``sink.path``'s port). Its first
-    flush waits up to ``wait_for_client_s`` for a client to subscribe."""
+    flush waits up to ``wait_for_client_s`` for a client to connect."""
     from replay.log.mcap_sink import McapSink
 
     writer = _FoxgloveWriter(host, port, wait_for_client_s)

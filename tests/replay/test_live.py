@@ -370,7 +370,7 @@ def _writer_with_a_client(topics: set[str] | None, received: dict[str, list[byte
     writer.register_channel("/first", "json", schema, {})
     client.start()
     writer.end_chunk(None)  # the run's first flush: waits for the client
-    assert writer._any_subscription.is_set(), "the client never subscribed"
+    assert writer._any_subscription.wait(20), "the client never subscribed"
     return writer, stop, client
 
 
@@ -392,6 +392,40 @@ def test_a_new_channel_does_not_hold_the_run_and_a_late_client_misses_none_of_it
             writer.end_chunk(None)  # later flushes release the channel once it is taken
             time.sleep(0.01)
         assert received.get("/second") == sent
+    finally:
+        writer.finish()
+        stop.set()
+        client.join(timeout=10)
+
+
+def test_a_client_that_takes_none_of_the_first_channels_does_not_hold_the_run() -> None:
+    """``--wait-for-client`` waits for a client to connect, not to subscribe: the Foxglove
+    app takes only its panels' topics, maybe none of the first ones (before, the first flush
+    waited the whole --wait-for-client for it); what it takes later reaches it whole."""
+    from replay.log.live import _FoxgloveWriter
+
+    writer = _FoxgloveWriter("127.0.0.1", 0, wait_for_client_s=30.0)
+    stop = threading.Event()
+    received: dict[str, list[bytes]] = {}
+    client = threading.Thread(target=_picky_client,
+                              args=(writer.port, {"/later"}, stop, received))  # fmt: skip
+    try:
+        schema = writer.register_schema("handover.Vector", "jsonschema", b"{}")
+        writer.register_channel("/first", "json", schema, {})
+        client.start()
+        t0 = time.monotonic()
+        writer.end_chunk(None)  # the first flush: a client connected is enough
+        assert time.monotonic() - t0 < 10, "the first flush waited for a subscription"
+        assert writer._held is not None  # a client is there: channels are held for it
+        later = writer.register_channel("/later", "json", schema, {})
+        sent = [json.dumps({"i": i}).encode() for i in range(50)]
+        for i, data in enumerate(sent):
+            writer.add_message_fast(later, (i + 1) * 1000, data, i)
+        deadline = time.monotonic() + 20
+        while len(received.get("/later", [])) < len(sent) and time.monotonic() < deadline:
+            writer.end_chunk(None)
+            time.sleep(0.01)
+        assert received.get("/later") == sent and "/first" not in received
     finally:
         writer.finish()
         stop.set()
