@@ -93,10 +93,10 @@ def add_live_args(parser: argparse.ArgumentParser) -> None:
                    help="serve the run to Foxglove over its WebSocket protocol "
                         f"(default port {DEFAULT_FOXGLOVE_PORT}; no authentication)")
     g.add_argument("--wait-for-client", metavar="SECONDS", type=float, default=0.0,
-                   help="with --serve-foxglove: wait up to SECONDS for a Foxglove client to "
-                        "connect before the run starts, then hold each channel's messages "
-                        "until it subscribes (up to 10 s), so it misses nothing (default 0: "
-                        "start at once)")
+                   help="with --serve-foxglove: wait up to SECONDS for a Foxglove client "
+                        "before the run starts, then hold each channel's messages until it "
+                        "subscribes (up to 10 s), so it misses nothing (default 0: start at "
+                        "once)")
     g.add_argument("--host", default=DEFAULT_HOST,
                    help="address the Foxglove server listens on (default 127.0.0.1; anyone "
                         "who reaches a wider one sees the run: images, scene, no auth)")
@@ -235,9 +235,14 @@ client subscribed, whichever is later): held, not lost, so a client slow to subs
 Foxglove app picking topics for its panels, a loaded machine) still gets a channel's first
 messages, and the run never waits for it. A channel nobody takes by then is sent on live."""
 CLOSE_HOLD_S = 1.0
-"""At the end of a run, how long channels still held wait for a client's subscription."""
+"""At the end of a run, how long channels still held wait for a client's subscription
+(from the end, or from the client's latest subscription while it is still taking
+channels; at most :data:`HOLD_S` in all)."""
 CONNECT_POLL_S = 0.02
 """How often ``--wait-for-client`` looks for a client's connection, s."""
+CONNECT_GRACE_S = 2.0
+"""``--wait-for-client``: a client connected this long without subscribing to any of the
+first channels (it picks its topics) lets the run start; theirs are held for it."""
 HOLD_BYTES = 64 << 20
 """At most this many bytes of held messages per channel (the oldest go first beyond it)."""
 BACKLOG_MESSAGES = 1 << 16
@@ -264,6 +269,7 @@ class _FoxgloveWriter:
         self._wait_s = wait_for_client_s
         self._any_subscription = threading.Event()
         self._client_since: float | None = None  # time.monotonic() a client was first seen
+        self._last_subscription: float | None = None  # time.monotonic() of the latest
 
         self._foxglove = foxglove
         self._context = foxglove.Context()
@@ -352,9 +358,14 @@ class _FoxgloveWriter:
         if not self._held:
             return
         if wait_s is not None:
-            deadline = time.monotonic() + wait_s
-            while (time.monotonic() < deadline
-                   and not all(self._channels[i].has_sinks() for i in self._held)):
+            # a client still subscribing (one more channel taken) gets wait_s more, up to
+            # HOLD_S in all: a loaded machine can delay it by seconds
+            start = time.monotonic()
+            deadline = start + wait_s
+            while not all(self._channels[i].has_sinks() for i in self._held):
+                deadline = max(deadline, (self._last_subscription or 0.0) + wait_s)
+                if time.monotonic() >= min(deadline, start + HOLD_S):
+                    break
                 time.sleep(DRAIN_POLL_S)
         now = time.monotonic()
         for index, held in list(self._held.items()):
@@ -362,17 +373,20 @@ class _FoxgloveWriter:
                 self._release(index)
 
     def _wait_for_a_client(self, wait_s: float) -> bool:
-        """Wait up to ``wait_s`` for a client: connected to the port (a client that picks
-        its topics may take none of the first channels; theirs are held for it anyway) or,
-        where connections cannot be listed, subscribed to a channel. Whether one came."""
+        """Wait up to ``wait_s`` for a client's first subscription, or for a client that has
+        been connected :data:`CONNECT_GRACE_S` without one (it picks its topics and may take
+        none of the first channels; theirs are held for it anyway). Whether one came."""
         deadline = time.monotonic() + wait_s
+        connected_at: float | None = None
         while not self._any_subscription.is_set():
-            if client_connected(self.port):
+            now = time.monotonic()
+            if connected_at is None and client_connected(self.port):
+                connected_at = now
+            if connected_at is not None and now - connected_at >= CONNECT_GRACE_S:
                 return True
-            left = deadline - time.monotonic()
-            if left <= 0:
-                return False
-            self._any_subscription.wait(min(CONNECT_POLL_S, left))
+            if now >= deadline:
+                return connected_at is not None
+            self._any_subscription.wait(min(CONNECT_POLL_S, deadline - now))
         return True
 
     def end_chunk(self, compression: Any) -> None:
@@ -441,8 +455,9 @@ class _FoxgloveWriter:
             SendQueues(self.port, push=True).close()
         with self._lock:
             if on:
+                self._last_subscription = time.monotonic()
                 if self._client_since is None:
-                    self._client_since = time.monotonic()
+                    self._client_since = self._last_subscription
                 self._any_subscription.set()
                 self._subscribed.add(channel_id)
                 self._subscriptions.add((client_id, channel_id))
@@ -625,7 +640,8 @@ class _Listener(_ServerListener):
 def foxglove_sink(host: str, port: int, wait_for_client_s: float = 0.0) -> McapSink:
     """A :class:`~replay.log.mcap_sink.McapSink` serving the run's MCAP messages to Foxglove
     on ``host:port`` (0: a free port; the bound one is ``sink.path``'s port). Its first
-    flush waits up to ``wait_for_client_s`` for a client to connect."""
+    flush waits up to ``wait_for_client_s`` for a client
+    (:meth:`_FoxgloveWriter._wait_for_a_client`)."""
     from replay.log.mcap_sink import McapSink
 
     writer = _FoxgloveWriter(host, port, wait_for_client_s)

@@ -399,9 +399,10 @@ def test_a_new_channel_does_not_hold_the_run_and_a_late_client_misses_none_of_it
 
 
 def test_a_client_that_takes_none_of_the_first_channels_does_not_hold_the_run() -> None:
-    """``--wait-for-client`` waits for a client to connect, not to subscribe: the Foxglove
-    app takes only its panels' topics, maybe none of the first ones (before, the first flush
-    waited the whole --wait-for-client for it); what it takes later reaches it whole."""
+    """``--wait-for-client`` lets the run start once a client has been connected
+    :data:`~replay.log.live.CONNECT_GRACE_S` without subscribing: the Foxglove app takes
+    only its panels' topics, maybe none of the first ones (before, the first flush waited
+    the whole --wait-for-client for it); what it takes later reaches it whole."""
     from replay.log.live import _FoxgloveWriter
 
     writer = _FoxgloveWriter("127.0.0.1", 0, wait_for_client_s=30.0)
