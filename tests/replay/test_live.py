@@ -141,46 +141,66 @@ def _unknown_channel(doc: dict[str, Any], channels: dict[int, Any]) -> Any:
     return None
 
 
-async def _foxglove_client(port: int, run: subprocess.Popen[str]) -> dict[str, object]:
-    """Subscribe to every advertised channel; collect messages until the server closes."""
+async def _foxglove_client(port: int, run: subprocess.Popen[str] | None = None, *,
+                           topics: set[str] | None = None, late_s: float = 0.0,
+                           stop: threading.Event | None = None,
+                           received: dict[str, list[tuple[int, bytes]]] | None = None,
+                           ) -> dict[str, Any]:  # fmt: skip
+    """A Foxglove WebSocket client: on each advertise it subscribes to the channels whose
+    topic is in ``topics`` (None: every channel), ``late_s`` late after its first
+    subscription, and again to a channel the server called unknown (:func:`_unknown_channel`);
+    it collects (log time, payload) per topic into ``received`` (as they come) and the other
+    text messages, until the server closes or ``stop`` is set. ``during_run``: messages
+    received while the process ``run`` was still running."""
     import websockets
 
-    channels: dict[int, dict[str, object]] = {}
+    channels: dict[int, dict[str, Any]] = {}
     topic_of_sub: dict[int, str] = {}
-    received: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
+    got: dict[str, list[tuple[int, bytes]]] = defaultdict(list) if received is None else received
     during_run = 0
-    others: list[dict[str, object]] = []
+    others: list[dict[str, Any]] = []
     async with websockets.connect(f"ws://127.0.0.1:{port}", max_size=None,
                                   subprotocols=SUBPROTOCOLS) as ws:  # fmt: skip
         assert ws.subprotocol in SUBPROTOCOLS
-        while True:
+        idle_since = time.monotonic()
+        while stop is None or not stop.is_set():
             try:
-                msg = await asyncio.wait_for(ws.recv(), timeout=120)
+                msg = await asyncio.wait_for(ws.recv(), timeout=0.1)
+            except TimeoutError:
+                if time.monotonic() - idle_since > 120:
+                    break
+                continue
             except websockets.ConnectionClosed:
                 break
-            if isinstance(msg, str):
-                doc = json.loads(msg)
-                if doc["op"] != "advertise":
-                    others.append(doc)
-                if (retry := _unknown_channel(doc, channels)) is not None:
-                    doc = {"op": "advertise", "channels": [retry]}
-                if doc["op"] == "advertise":
-                    subs = []
-                    for ch in doc["channels"]:
-                        channels[ch["id"]] = ch
-                        sub_id = len(topic_of_sub) + 1
-                        topic_of_sub[sub_id] = ch["topic"]
-                        subs.append({"id": sub_id, "channelId": ch["id"]})
-                    try:
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-                    except websockets.ConnectionClosed:
-                        break
-            elif msg[0] == 0x01:  # message data: opcode, subscription id, log time, payload
-                sub_id, t_ns = struct.unpack_from("<IQ", msg, 1)
-                received[topic_of_sub[sub_id]].append((t_ns, bytes(msg[13:])))
-                if run.poll() is None:
-                    during_run += 1
-    return {"channels": channels, "received": received, "during_run": during_run,
+            idle_since = time.monotonic()
+            if isinstance(msg, bytes):
+                if msg[0] == 0x01:  # message data: opcode, subscription id, log time, payload
+                    sub_id, t_ns = struct.unpack_from("<IQ", msg, 1)
+                    got.setdefault(topic_of_sub[sub_id], []).append((t_ns, bytes(msg[13:])))
+                    during_run += run is not None and run.poll() is None
+                continue
+            doc = json.loads(msg)
+            if doc["op"] != "advertise":
+                others.append(doc)
+            if (retry := _unknown_channel(doc, channels)) is not None:
+                doc = {"op": "advertise", "channels": [retry]}
+            if doc["op"] != "advertise":
+                continue
+            channels.update({ch["id"]: ch for ch in doc["channels"]})
+            subs = []
+            for ch in doc["channels"]:
+                if topics is None or ch["topic"] in topics:
+                    topic_of_sub[len(topic_of_sub) + 1] = ch["topic"]
+                    subs.append({"id": len(topic_of_sub), "channelId": ch["id"]})
+            if not subs:
+                continue
+            if len(topic_of_sub) > len(subs):  # not the first subscription
+                await asyncio.sleep(late_s)
+            try:
+                await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+            except websockets.ConnectionClosed:
+                break
+    return {"channels": channels, "received": got, "during_run": during_run,
             "others": others}
 
 
@@ -317,46 +337,14 @@ def test_unsent_bytes_sees_a_client_that_has_not_read_yet() -> None:
 
 
 def _picky_client(port: int, topics: set[str] | None, stop: threading.Event,
-                  received: dict[str, list[bytes]] | None = None, late_s: float = 0.0) -> None:
-    """A Foxglove WebSocket client that subscribes, on each advertise, to the channels whose
-    topic is in ``topics`` (None: every channel), ``late_s`` late after its first
-    subscription, until ``stop`` is set; ``received`` collects the payloads per topic."""
-    import websockets
-
-    async def go() -> None:
-        async with websockets.connect(f"ws://127.0.0.1:{port}", max_size=None,
-                                      subprotocols=SUBPROTOCOLS) as ws:  # fmt: skip
-            topic_of_sub: dict[int, str] = {}
-            advertised: dict[int, Any] = {}
-            while not stop.is_set():
-                try:
-                    msg = await asyncio.wait_for(ws.recv(), timeout=0.1)
-                except TimeoutError:
-                    continue
-                except websockets.ConnectionClosed:
-                    return  # the server stopped
-                doc = json.loads(msg) if isinstance(msg, str) else {}
-                if (retry := _unknown_channel(doc, advertised)) is not None:
-                    doc = {"op": "advertise", "channels": [retry]}
-                if doc.get("op") == "advertise":
-                    advertised.update({ch["id"]: ch for ch in doc["channels"]})
-                    subs = []
-                    for ch in doc["channels"]:
-                        if topics is None or ch["topic"] in topics:
-                            topic_of_sub[len(topic_of_sub) + 1] = ch["topic"]
-                            subs.append({"id": len(topic_of_sub), "channelId": ch["id"]})
-                    if subs:
-                        if len(topic_of_sub) > len(subs):  # not the first subscription
-                            await asyncio.sleep(late_s)
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-                elif isinstance(msg, bytes) and msg[0] == 0x01 and received is not None:
-                    (sub_id,) = struct.unpack_from("<I", msg, 1)
-                    received.setdefault(topic_of_sub[sub_id], []).append(bytes(msg[13:]))
-
-    asyncio.run(go())
+                  received: dict[str, list[tuple[int, bytes]]], late_s: float = 0.0) -> None:
+    """:func:`_foxglove_client` in a thread of its own (the writer runs in the test's)."""
+    asyncio.run(_foxglove_client(port, topics=topics, late_s=late_s, stop=stop,
+                                 received=received))  # fmt: skip
 
 
-def _writer_with_a_client(topics: set[str] | None, received: dict[str, list[bytes]],
+def _writer_with_a_client(topics: set[str] | None,
+                          received: dict[str, list[tuple[int, bytes]]],
                           late_s: float = 0.0) -> tuple[Any, threading.Event, threading.Thread]:
     """A ``--wait-for-client`` Foxglove writer with channel ``/first`` and a
     :func:`_picky_client` subscribed to it."""
@@ -377,7 +365,7 @@ def _writer_with_a_client(topics: set[str] | None, received: dict[str, list[byte
 def test_a_new_channel_does_not_hold_the_run_and_a_late_client_misses_none_of_it() -> None:
     """``--wait-for-client``: a channel advertised mid-run holds its messages, not the run,
     until the client subscribes to it (here 0.5 s late), then sends them all, in order."""
-    received: dict[str, list[bytes]] = {}
+    received: dict[str, list[tuple[int, bytes]]] = {}
     writer, stop, client = _writer_with_a_client(None, received, late_s=0.5)
     try:
         t0 = time.monotonic()
@@ -391,7 +379,7 @@ def test_a_new_channel_does_not_hold_the_run_and_a_late_client_misses_none_of_it
         while len(received.get("/second", [])) < len(sent) and time.monotonic() < deadline:
             writer.end_chunk(None)  # later flushes release the channel once it is taken
             time.sleep(0.01)
-        assert received.get("/second") == sent
+        assert [p for _, p in received.get("/second", [])] == sent
     finally:
         writer.finish()
         stop.set()
@@ -407,7 +395,7 @@ def test_a_client_that_takes_none_of_the_first_channels_does_not_hold_the_run() 
 
     writer = _FoxgloveWriter("127.0.0.1", 0, wait_for_client_s=30.0)
     stop = threading.Event()
-    received: dict[str, list[bytes]] = {}
+    received: dict[str, list[tuple[int, bytes]]] = {}
     client = threading.Thread(target=_picky_client,
                               args=(writer.port, {"/later"}, stop, received))  # fmt: skip
     try:
@@ -426,7 +414,8 @@ def test_a_client_that_takes_none_of_the_first_channels_does_not_hold_the_run() 
         while len(received.get("/later", [])) < len(sent) and time.monotonic() < deadline:
             writer.end_chunk(None)
             time.sleep(0.01)
-        assert received.get("/later") == sent and "/first" not in received
+        assert [p for _, p in received.get("/later", [])] == sent
+        assert "/first" not in received
     finally:
         writer.finish()
         stop.set()
@@ -441,7 +430,7 @@ def test_a_channel_no_client_takes_is_let_go(monkeypatch: pytest.MonkeyPatch) ->
     import replay.log.live as live
 
     monkeypatch.setattr(live, "HOLD_S", 0.3)
-    received: dict[str, list[bytes]] = {}
+    received: dict[str, list[tuple[int, bytes]]] = {}
     writer, stop, client = _writer_with_a_client({"/first"}, received)
     try:
         t0 = time.monotonic()
