@@ -34,6 +34,7 @@ import shutil
 import signal
 import socket
 import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -128,8 +129,13 @@ def _grpc_server(saved: Path, cpus: set[int] | None) -> tuple[subprocess.Popen[b
         time.sleep(0.1)
 
 
-def _client(port: int, stop: threading.Event, counts: list[int]) -> None:
-    """A Foxglove WebSocket client subscribing to every channel until the server closes."""
+def _client(port: int, stop: threading.Event, counts: list[int],
+            topics: frozenset[str] | None = None,
+            got: dict[str, set[tuple[int, bytes]]] | None = None) -> None:
+    """A Foxglove WebSocket client subscribing to every channel (or those of ``topics``, and
+    again to one the server calls unknown: foxglove-sdk 0.30's race right after an
+    advertisement) until the server closes; ``counts[0]`` counts the messages, ``got``
+    collects (log time, payload) per topic."""
     import websockets
 
     async def main() -> None:
@@ -142,25 +148,38 @@ def _client(port: int, stop: threading.Event, counts: list[int]) -> None:
                 await asyncio.sleep(0.02)
         else:
             return
-        n_sub = 0
+        channels: dict[int, dict[str, Any]] = {}
+        topic_of_sub: dict[int, str] = {}
         async with ws:
             while True:
                 try:
                     msg = await ws.recv()
                 except websockets.ConnectionClosed:
                     return
-                if isinstance(msg, str):
-                    doc = json.loads(msg)
-                    if doc["op"] == "advertise":
-                        subs = [{"id": n_sub + i + 1, "channelId": c["id"]}
-                                for i, c in enumerate(doc["channels"])]  # fmt: skip
-                        n_sub += len(subs)
-                        try:
-                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-                        except websockets.ConnectionClosed:
-                            return
-                else:
+                if isinstance(msg, bytes):
                     counts[0] += 1
+                    if got is not None and msg[0] == 0x01:
+                        sub, t_ns = struct.unpack_from("<IQ", msg, 1)
+                        got.setdefault(topic_of_sub[sub], set()).add((t_ns, bytes(msg[13:])))
+                    continue
+                doc = json.loads(msg)
+                todo: list[dict[str, Any]] = []
+                if doc["op"] == "advertise":
+                    channels.update({c["id"]: c for c in doc["channels"]})
+                    todo = doc["channels"]
+                elif doc["op"] == "status" and "Unknown channel ID: " in doc.get("message", ""):
+                    cid = int(doc["message"].rsplit(":", 1)[1])
+                    todo = [channels[cid]] if cid in channels else []
+                subs = []
+                for c in todo:
+                    if topics is None or c["topic"] in topics:
+                        topic_of_sub[len(topic_of_sub) + 1] = str(c["topic"])
+                        subs.append({"id": len(topic_of_sub), "channelId": c["id"]})
+                if subs:
+                    try:
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+                    except websockets.ConnectionClosed:
+                        return
 
     asyncio.run(main())
 

@@ -18,10 +18,7 @@ run (``replay.log.live.HOLD_S``).
 from __future__ import annotations
 
 import argparse
-import asyncio
-import json
 import statistics
-import struct
 import sys
 import tempfile
 import threading
@@ -31,59 +28,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_live import _free_port, run_once  # noqa: E402  (a sibling script)
+from bench_live import _client, _free_port, run_once  # noqa: E402  (a sibling script)
 
 PANEL_TOPICS = frozenset({"/world/sim/robot/links", "/robot/joints", "/sim/robot_hand_distance"})
 """What the picky client takes: a 3D panel's robot and two plots."""
-
-
-def picky_client(port: int, got: dict[str, set[tuple[int, bytes]]]) -> None:
-    """Subscribe to :data:`PANEL_TOPICS` as they are advertised (again after an "Unknown
-    channel ID" status); collect (log time, payload) per topic until the server closes."""
-    import websockets
-
-    async def main() -> None:
-        for _ in range(1000):  # the server starts with the run: retry until it listens
-            try:
-                ws = await websockets.connect(f"ws://127.0.0.1:{port}", max_size=None,
-                                              subprotocols=["foxglove.sdk.v1"])  # fmt: skip
-                break
-            except OSError:
-                await asyncio.sleep(0.02)
-        else:
-            return
-        channels: dict[int, dict[str, object]] = {}
-        topic_of_sub: dict[int, str] = {}
-        async with ws:
-            while True:
-                try:
-                    msg = await ws.recv()
-                except websockets.ConnectionClosed:
-                    return
-                if isinstance(msg, bytes):
-                    if msg[0] == 0x01:
-                        sub, t_ns = struct.unpack_from("<IQ", msg, 1)
-                        got[topic_of_sub[sub]].add((t_ns, bytes(msg[13:])))
-                    continue
-                doc = json.loads(msg)
-                todo = []
-                if doc["op"] == "advertise":
-                    channels.update({c["id"]: c for c in doc["channels"]})
-                    todo = [c for c in doc["channels"] if c["topic"] in PANEL_TOPICS]
-                elif doc["op"] == "status" and "Unknown channel ID: " in doc.get("message", ""):
-                    cid = int(doc["message"].rsplit(":", 1)[1])
-                    todo = [channels[cid]] if cid in channels else []
-                subs = []
-                for c in todo:
-                    topic_of_sub[len(topic_of_sub) + 1] = str(c["topic"])
-                    subs.append({"id": len(topic_of_sub), "channelId": c["id"]})
-                if subs:
-                    try:
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-                    except websockets.ConnectionClosed:
-                        return
-
-    asyncio.run(main())
 
 
 def mcap_topics(path: Path) -> dict[str, set[tuple[int, bytes]]]:
@@ -111,7 +59,8 @@ def main() -> None:
             wall, _ = run_once(Path(tmp) / f"plain{i}", None)
             port = _free_port()
             got: dict[str, set[tuple[int, bytes]]] = defaultdict(set)
-            client = threading.Thread(target=picky_client, args=(port, got), daemon=True)
+            client = threading.Thread(target=_client, daemon=True,
+                                      args=(port, threading.Event(), [0], PANEL_TOPICS, got))
             client.start()
             t0 = time.perf_counter()
             run_once(Path(tmp) / f"served{i}",
