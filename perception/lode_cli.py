@@ -73,17 +73,18 @@ def _read_masks(paths: tuple[Path | None, Path | None], imgs: list[NDArray[np.ui
 def _hands(images: list[NDArray[np.uint8]]) -> tuple[list[NDArray[np.float64] | None], bool]:
     """The 2D hands found in each image (:func:`perception.mediapipe_hands.hands_in_image`),
     and whether a person is in view (a hand found, or one probably there:
-    :func:`~perception.mediapipe_hands.hand_in_view`); Nones and False, with a warning,
-    where the hand models are not installed."""
+    :func:`~perception.mediapipe_hands.hand_in_view`). Where the hand models are not
+    installed: Nones, and a person taken to be there (the weights for scenes with people
+    do not take a person for the container; the tabletop ones may), with a warning."""
     import sys
 
     from perception.hand_models import models_present
     from perception.mediapipe_hands import HandModels, hand_in_view, hands_in_image
 
     if not models_present():
-        print("warning: hand models absent (run make install): the views are taken to have "
-              "nobody in them", file=sys.stderr)  # fmt: skip
-        return [None for _ in images], False
+        print("warning: hand models absent (run make install): a person cannot be told "
+              "from a table top; segmenting as a scene with people", file=sys.stderr)
+        return [None for _ in images], True
     models = HandModels()
     hands = [hands_in_image(models, im) for im in images]
     person = any(h is not None for h in hands) or any(hand_in_view(models, im) for im in images)

@@ -34,3 +34,20 @@ def test_the_scene_picks_the_weights(image: str, weights: Path) -> None:
     assert all(m.shape == frame.shape[:2] and m.any() for m in masks)
     masks, used = _segment([frame, frame], REAL_FOOTAGE_WEIGHTS, "none")  # given: kept
     assert used == REAL_FOOTAGE_WEIGHTS
+
+
+def test_without_hand_models_a_person_is_assumed(monkeypatch: pytest.MonkeyPatch,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    """No hand models installed: the scene cannot be told, so the weights that never take a
+    person for the container are used, with a warning."""
+    import numpy as np
+
+    import perception.hand_models as hand_models
+    from perception.lode_cli import _hands
+    from perception.segmentation import scene_weights
+
+    monkeypatch.setattr(hand_models, "models_present", lambda *a, **k: False)
+    frame = np.zeros((90, 160, 3), np.uint8)
+    hands, person = _hands([frame, frame])
+    assert hands == [None, None] and scene_weights(person) == REAL_FOOTAGE_WEIGHTS
+    assert "hand models absent" in capsys.readouterr().err
