@@ -140,6 +140,7 @@ def annotation_for(rec: RecordingPaths) -> dict[str, Any] | None:
     on container and ``sS_fiF_fuU_bB_lL``."""
     for row in read_annotations(rec.root):
         if row.get("recording_id") == rec.recording_id:
+            check_annotation_row(row, rec.annotations_csv, rec.recording_id)
             return row
     from replay.ccm import official_annotation_file, old_layout_row, read_official_annotations
 
@@ -147,6 +148,26 @@ def annotation_for(rec: RecordingPaths) -> dict[str, Any] | None:
     if official is None:
         return None
     return old_layout_row(read_official_annotations(official), rec.container_id, rec.stem)
+
+
+def check_annotation_row(row: dict[str, Any], path: Path, recording_id: str) -> None:
+    """InputError (one line naming the file and the recording) for an annotation row a
+    run would misread: a column missing from the row (fewer cells than the header), or a
+    handover start frame that is not a whole number (-1 or empty: not annotated) or is at
+    or past the recording's ``n_frames``."""
+    missing = [k for k, v in row.items() if v is None]
+    if missing:
+        raise InputError(f"{path}: the row of {recording_id} has no {', '.join(missing)} "
+                         "(fewer cells than the header); fix the row")  # fmt: skip
+    start, n = row.get("handover_start_frame", ""), row.get("n_frames", "")
+    if start == "" or start == -1:
+        return
+    if not isinstance(start, int) or start < 0:
+        raise InputError(f"{path}: {recording_id}'s handover_start_frame {start!r} is not a "
+                         "frame number; give one, or -1 if it is not annotated")  # fmt: skip
+    if isinstance(n, int) and start >= n:
+        raise InputError(f"{path}: {recording_id}'s handover_start_frame {start} is past its "
+                         f"{n} frames (0-{n - 1}); fix the row")  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -203,7 +224,9 @@ def write_annotations(root: Path, rows: list[dict[str, Any]]) -> None:
     )
 
 
-def _number(text: str) -> Any:
+def _number(text: str | None) -> Any:
+    if text is None:  # a cell the row lacks (csv.DictReader fills them with None)
+        return None
     for cast in (int, float):
         try:
             return cast(text)
