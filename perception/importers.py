@@ -27,7 +27,11 @@ in [0, 1]), else the CSV is refused in one line naming the line and column.
 With ``--recording``, it must be the recording the estimates are of.
 A row is matched to our recording by the configuration id (2021–22)
 or by (container number, sequence) (2020), from the recording's annotation row
-(``sequence``); ``row_id`` picks one explicitly.
+(``sequence``, a number); ``row_id`` (``--row``) picks one explicitly. A row whose id
+is not the recording's is never applied unless picked so, even in a one-row CSV; two
+rows with the same id are refused. Only when the recording's id is unknown (no numeric
+``sequence``) is a one-row CSV taken as its — by ``run``/``batch --estimator csv:FILE``
+(one recording's CSV); ``import-estimates`` then asks for ``--row``.
 
 When dimensions change, our LoDE profile is rescaled to them (heights by the
 height ratio, radii by a scale linear in height from bottom to top); without a
@@ -304,36 +308,97 @@ def apply_properties(est: Estimates, row: dict[str, Any], source: str) -> Estima
     )  # fmt: skip
 
 
+RUN_ADVICE = ("give a CSV with this recording's row (run and batch have no --row; "
+              "'handover import-estimates CSV --row ID' picks a row explicitly)")
+"""What to do when no row can be matched, for ``run``/``batch --estimator csv:FILE``."""
+
+ROW_ADVICE = "pass --row ID to pick a row explicitly"
+"""What to do when no row can be matched, for ``import-estimates``."""
+
+
+def parse_row_id(row_id: str, fmt: str, where: str) -> float | tuple[float, ...]:
+    """``--row``: a configuration id (2021–22) or ``container,sequence`` (2020) as numbers;
+    InputError (one line) otherwise."""
+    parts = [p.strip() for p in row_id.split(",")]
+    need = 2 if fmt == FMT_2020 else 1
+    example = "'1,3' (container, sequence)" if fmt == FMT_2020 else "'7' (the configuration id)"
+    try:
+        values = tuple(float(p) for p in parts)
+    except ValueError:
+        values = ()
+    if len(values) != need or not all(math.isfinite(v) for v in values):
+        raise InputError(f"--row {row_id!r}: not a row id of {where} ({fmt} format); give "
+                         f"e.g. {example}")  # fmt: skip
+    return values if need == 2 else values[0]
+
+
+def _show(rid: Any) -> str:
+    if isinstance(rid, tuple):
+        return ",".join(f"{v:g}" for v in rid)
+    return f"{rid:g}" if isinstance(rid, float) else str(rid)
+
+
+def _check_unique(rows: list[dict[str, Any]], where: str) -> None:
+    """InputError when two rows have the same id: which is meant cannot be told."""
+    seen: dict[Any, int] = {}
+    for r in rows:
+        rid = r["id"]
+        ids = rid if isinstance(rid, tuple) else (rid,)
+        if not all(math.isfinite(v) for v in ids):
+            continue
+        if rid in seen:
+            raise InputError(f"{where}: lines {seen[rid]} and {r['line']} both have id "
+                             f"{_show(rid)}; keep one row per id")  # fmt: skip
+        seen[rid] = r["line"]
+
+
 def _match(rows: list[dict[str, Any]], est: Estimates, annotation: dict[str, Any] | None,
-           row_id: str | None, where: str) -> dict[str, Any]:  # fmt: skip
-    if len(rows) == 1 and row_id is None:
-        return rows[0]
+           row_id: str | None, where: str, single_row: bool = True,
+           advice: str = RUN_ADVICE) -> dict[str, Any]:  # fmt: skip
+    _check_unique(rows, where)
+    fmt = rows[0]["format"]
     if row_id is not None:
-        want: Any = tuple(float(v) for v in row_id.split(",")) if "," in row_id else float(row_id)
-    else:
-        seq = (annotation or {}).get("sequence")
-        if not isinstance(seq, int | float):
-            raise InputError(f"{where}: {len(rows)} rows and no sequence known for "
-                             f"{est.recording_id}; pass --row ID")  # fmt: skip
-        cid = est.recording_id.split("/")[0]
-        number = float(cid[1:]) if cid[:1] == "C" and cid[1:].isdigit() else math.nan
-        want = (number, float(seq)) if rows[0]["format"] == FMT_2020 else float(seq)
+        want: Any = parse_row_id(row_id, fmt, where)
+        for r in rows:
+            if r["id"] == want:
+                return r
+        raise InputError(f"{where}: --row {row_id}: no row with that id (ids: "
+                         f"{', '.join(_show(r['id']) for r in rows[:8])}"
+                         f"{', ...' if len(rows) > 8 else ''}); give one of them")  # fmt: skip
+    seq = (annotation or {}).get("sequence")
+    if not isinstance(seq, int | float) or isinstance(seq, bool):
+        # the recording's id is unknown: a one-row CSV is taken as its (run/batch), unless
+        # the caller can pick the row explicitly (import-estimates --row)
+        if len(rows) == 1 and single_row:
+            return rows[0]
+        what = "one row" if len(rows) == 1 else f"{len(rows)} rows"
+        raise InputError(f"{where}: {what} and no configuration id known for "
+                         f"{est.recording_id} (its annotation has no numeric 'sequence'), so "
+                         f"which row is its cannot be told; {advice}")  # fmt: skip
+    cid = est.recording_id.split("/")[0]
+    number = float(cid[1:]) if cid[:1] == "C" and cid[1:].isdigit() else math.nan
+    want = (number, float(seq)) if fmt == FMT_2020 else float(seq)
     for r in rows:
         if r["id"] == want:
             return r
-    raise InputError(f"{where}: no row with id {want} for {est.recording_id}")
+    raise InputError(f"{where}: no row with id {_show(want)} for {est.recording_id} (ids: "
+                     f"{', '.join(_show(r['id']) for r in rows[:8])}"
+                     f"{', ...' if len(rows) > 8 else ''}); {advice}")  # fmt: skip
 
 
 def import_csv(path: Path, est: Estimates, annotation: dict[str, Any] | None = None,
-               row_id: str | None = None, team: str | None = None) -> Estimates:  # fmt: skip
-    """Our estimates with the properties from a challenge CSV row."""
+               row_id: str | None = None, team: str | None = None, single_row: bool = True,
+               advice: str = RUN_ADVICE) -> Estimates:  # fmt: skip
+    """Our estimates with the properties from a challenge CSV row (see the module's notes on
+    matching). ``single_row``: take a one-row CSV as the recording's when its id is unknown;
+    ``advice``: what the error of an unmatched row tells to do."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: CSV not found")
     rows = parse_csv_text(path.read_text(encoding="utf-8-sig"), str(path))
     if not rows:
         raise InputError(f"{path}: no rows")
-    row = _match(rows, est, annotation, row_id, str(path))
+    row = _match(rows, est, annotation, row_id, str(path), single_row, advice)
     return apply_properties(est, row, f"csv:{team or path.stem}")
 
 
@@ -438,4 +503,5 @@ def import_estimates(source: str, estimates: Path, recording: str | None,
         container = est.recording_id.split("/")[0]
     if source == "oracle":
         return import_oracle(est, container, annotation, profile, gt)
-    return import_csv(Path(source), est, annotation, row_id, team)
+    return import_csv(Path(source), est, annotation, row_id, team, single_row=False,
+                      advice=ROW_ADVICE)

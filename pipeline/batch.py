@@ -317,6 +317,10 @@ def check_results_folder(out: Path, dataset: Path) -> dict[str, Any]:
         except (OSError, ValueError) as exc:
             raise InputError(f"{doc_path}: unreadable ({one_line(exc)}); "
                              "use a new --out folder") from None
+        if not isinstance(doc, dict):
+            raise InputError(f"{doc_path}: a JSON {type(doc).__name__}, not the batch's object "
+                             "(format, dataset, ...); restore it or use a new --out "
+                             "folder")  # fmt: skip
         if doc.get("format") != BATCH_FORMAT or doc.get("format_version") != BATCH_FORMAT_VERSION \
                 or doc.get("schema_version") != schema.SCHEMA_VERSION:
             raise InputError(

@@ -502,6 +502,10 @@ def check_batch_version(results: Path) -> None:
         doc = json.loads(doc_path.read_text())
     except (OSError, ValueError):
         raise InputError(f"{doc_path}: unreadable; not a results folder of this version") from None
+    if not isinstance(doc, dict):
+        raise InputError(f"{doc_path}: a JSON {type(doc).__name__}, not the batch's object "
+                         "(format, dataset, ...); restore it or re-run the batch into a new "
+                         "--out folder")  # fmt: skip
     if doc.get("format") != "handover-batch" or doc.get("format_version") != 1 \
             or doc.get("schema_version") != schema.SCHEMA_VERSION:
         raise InputError(f"{results}: results folder from another version (format "

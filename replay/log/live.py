@@ -259,6 +259,27 @@ class _Held:
     nbytes: int = 0
 
 
+def _listen_error(host: str, port: int, exc: BaseException) -> str:
+    """The one-line message of a Foxglove server that could not start: the host when it is
+    not an address of this machine (unknown name, or one it cannot bind), else the port."""
+    reason = None
+    try:
+        infos = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)
+    except (OSError, UnicodeError) as err:
+        reason = f"not a host name or address ({err})"
+    else:
+        family, kind, proto, _, addr = infos[0]
+        try:
+            with socket.socket(family, kind, proto) as probe:
+                probe.bind(addr)
+        except OSError as err:
+            reason = f"not an address of this machine ({err.strerror or err})"
+    if reason is not None:
+        return (f"--host {host}: {reason}; give an address to listen on, e.g. 127.0.0.1 "
+                "(this machine only) or 0.0.0.0 (all interfaces)")
+    return f"--serve-foxglove {port}: cannot listen on {host}:{port} ({exc}); pick another port"
+
+
 class _FoxgloveWriter:
     """The writer interface :class:`~replay.log.mcap_sink.McapSink` uses, publishing each
     message on a Foxglove WebSocket server instead of writing MCAP records."""
@@ -289,8 +310,7 @@ class _FoxgloveWriter:
                 name="handover-replay", host=host, port=port, context=self._context,
                 server_listener=_Listener(self), message_backlog_size=BACKLOG_MESSAGES)  # fmt: skip
         except Exception as exc:  # noqa: BLE001 - the SDK raises its own error types
-            raise InputError(f"--serve-foxglove {port}: cannot listen on {host}:{port} "
-                             f"({exc}); pick another port") from None  # fmt: skip
+            raise InputError(_listen_error(host, port, exc)) from None
         self.host, self.port = host, int(self.server.port)
 
     def start(self, profile: str, library: str) -> None:  # noqa: D102 - MCAP header: none here

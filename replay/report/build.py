@@ -308,6 +308,19 @@ def _why_delivery_short(short: Sequence[Mapping[str, Any]]) -> str:
 
 
 # -- the report ---------------------------------------------------------------------------
+def check_report_out(results: Path, out: Path, flag: str = "--out") -> Path:
+    """Before any work: InputError (one line) when the report folder ``out`` is the results
+    folder itself (its re-scored results.csv/.parquet would replace the batch's own), or
+    is a file, cannot be created or is not writable (:func:`replay.files.output_dir`)."""
+    from replay.files import output_dir
+
+    if Path(out).resolve() == Path(results).resolve():
+        raise InputError(f"{flag} {out}: is the results folder {results} itself; the report's "
+                         "results.csv/.parquet would replace the batch's own: give a new "
+                         f"folder, e.g. {Path(results) / 'report'}")  # fmt: skip
+    return output_dir(out, flag)
+
+
 def build_report(results: Path, out: Path, params: ScoreParameters | None = None,
                  sweeps: Sequence[Sweep] = (), progress: bool = False,
                  jobs: int | None = None, use_cache: bool = True) -> Path:  # fmt: skip
@@ -316,8 +329,8 @@ def build_report(results: Path, out: Path, params: ScoreParameters | None = None
     ``jobs`` and ``use_cache`` are those of :func:`replay.results_table.build_rows`."""
     params = params or ScoreParameters()
     results, out = Path(results), Path(out)
+    check_report_out(results, out)
     rows = build_rows(results, params, progress=progress, jobs=jobs, use_cache=use_cache)
-    out.mkdir(parents=True, exist_ok=True)
     write_results_table(results, params, out_dir=out, rows=rows)
     files: dict[str, list[Path]] = {"figures": [], "tables": [out / "results.csv",
                                                                out / "results.parquet"]}
