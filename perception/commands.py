@@ -61,15 +61,18 @@ def perception_args(p: argparse.ArgumentParser) -> None:
 
 
 def perception_config(args: argparse.Namespace) -> Any:
-    """The ``PerceptionConfig`` of parsed :func:`perception_args`."""
-    from perception.perceive import PerceptionConfig
+    """The ``PerceptionConfig`` of parsed :func:`perception_args`, checked
+    (:func:`perception.perceive.check_config`: bad options are one line, exit 2, before any
+    work)."""
+    from perception.perceive import PerceptionConfig, check_config
 
-    return PerceptionConfig(
+    config = PerceptionConfig(
         masks=args.masks, hands=args.hands, seed=args.seed, max_frames=args.max_frames,
         segmentation_weights=args.segmentation_weights, filling_weights=args.filling_weights,
-        filling_every=max(1, args.filling_every), mask_refine=args.mask_refine,
-        cues=args.cues,
+        filling_every=args.filling_every, mask_refine=args.mask_refine, cues=args.cues,
     )  # fmt: skip
+    check_config(config)
+    return config
 
 
 def summary(est: Any) -> str:

@@ -101,6 +101,41 @@ class PerceptionConfig:
     lode: lode_mod.LodeConfig = dataclasses.field(default_factory=lode_mod.LodeConfig)
 
 
+def check_config(c: PerceptionConfig) -> None:
+    """Refuse bad perception options before any work (and before a log is opened, so a
+    refused run leaves an earlier run's logs alone): :class:`InputError`, one line naming
+    the option. Counts must be at least 1, ``cues`` a known non-empty list (or 'none'),
+    and named weights files must load."""
+    from perception.pixels import parse_cues
+
+    for flag, value in (("--max-frames", c.max_frames), ("--filling-every", c.filling_every)):
+        if value is not None and value < 1:
+            raise InputError(f"{flag} {value}: must be at least 1 (leave it out for the default)")
+    if not c.cues.strip():
+        raise InputError("--cues '': no cue named; give a comma-separated subset of hands, "
+                         "stereo, table, or none")
+    try:
+        parse_cues(c.cues)
+    except ValueError as exc:
+        raise InputError(f"--cues {c.cues!r}: {exc}") from None
+    if c.segmentation_weights is not None:
+        from perception.segmentation import ContainerSegmenter
+
+        _as_option("--segmentation-weights", ContainerSegmenter.load, c.segmentation_weights)
+    if c.filling_weights is not None:
+        from perception.filling.model import FillingClassifier
+
+        _as_option("--filling-weights", FillingClassifier.load, c.filling_weights)
+
+
+def _as_option(flag: str, load: Callable[[str], Any], path: str) -> None:
+    """``load(path)``, its :class:`InputError` prefixed by the option that named the file."""
+    try:
+        load(path)
+    except InputError as exc:
+        raise InputError(f"{flag} {exc}") from None
+
+
 @dataclasses.dataclass
 class FrameTrace:
     """What one frame pair produced (kept for logging and evaluation)."""

@@ -22,7 +22,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from perception.lode import profile_mesh
-from perception.perceive import FrameTrace, PerceptionConfig, PerceptionResult, perceive
+from perception.perceive import (
+    FrameTrace,
+    PerceptionConfig,
+    PerceptionResult,
+    check_config,
+    perceive,
+)
 from perception.recording import Recording, codec_for_log, open_recording
 from replay import schema
 from replay.containers import CONTAINERS, parse_ccm_name
@@ -229,6 +235,7 @@ def perceive_to_dir(
     path of estimates.npz).
     """
     c = config or PerceptionConfig()
+    check_config(c)  # bad options: one line before any work, no log opened
     rec = open_recording(recording)
     out = Path(out_dir)
     own = log is None

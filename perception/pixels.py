@@ -48,8 +48,14 @@ FloatArray = NDArray[np.float64]
 
 def parse_cues(text: str) -> frozenset[str]:
     """``"hands,stereo"`` → the set of cue names; ``""``/``"none"`` → none.
-    :class:`ValueError` naming the unknown ones."""
-    names = frozenset(t.strip() for t in text.split(",") if t.strip() and t.strip() != "none")
+    :class:`ValueError` naming the unknown ones, or for a list of no names (``","``)."""
+    if text.strip() in ("", "none"):
+        return frozenset()
+    tokens = [t.strip() for t in text.split(",") if t.strip()]
+    names = frozenset(tokens) - {"none"}
+    if not tokens:
+        raise ValueError("no cue named; give a comma-separated subset of "
+                         f"{', '.join(CUES)}, or none")
     bad = sorted(names - set(CUES))
     if bad:
         raise ValueError(f"unknown cue(s) {', '.join(bad)}; expected a comma-separated "

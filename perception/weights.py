@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import io
 import json
-import pickle
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,6 +29,10 @@ def weights_bytes(net: nn.Module, file_format: str, meta: dict[str, Any]) -> byt
     return buf.getvalue()
 
 
+class _NotWeightsError(Exception):
+    """A torch save that is not one of ours."""
+
+
 def load_weights(
     path: Path | str, file_format: str, make_net: Callable[[], nn.Module], what: str,
     how_to_make: str,
@@ -41,16 +44,27 @@ def load_weights(
         raise InputError(f"{path}: {what} weights not found; run '{how_to_make}'")
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
+        if not isinstance(blob, dict) or "state_dict" not in blob:
+            raise _NotWeightsError
         if blob.get("format") != file_format:
             raise ValueError(f"not a {what} weights file")
         net = make_net()
         net.load_state_dict(blob["state_dict"])
         meta = json.loads(blob.get("meta", "{}"))
-    except (OSError, RuntimeError, ValueError, KeyError, AttributeError, EOFError,
-            pickle.UnpicklingError) as exc:  # fmt: skip
+        if not isinstance(meta, dict):
+            raise _NotWeightsError
+    except Exception as exc:  # noqa: BLE001 - any failure to read is bad input
         # torch's messages run to several lines, and for a file that is no torch save at
-        # all they advise loading it unsafely
-        reason = ("not a saved weights file" if isinstance(exc, pickle.UnpicklingError)
-                  else (str(exc).strip().splitlines() or [type(exc).__name__])[0])
-        raise InputError(f"{path}: unreadable {what} weights ({reason})") from None
+        # all they advise loading it unsafely (or, from its unpickler, are an IndexError)
+        if isinstance(exc, OSError):
+            reason = f"cannot read: {exc.strerror or type(exc).__name__}"
+        elif isinstance(exc, ValueError) and str(exc) == f"not a {what} weights file":
+            reason = str(exc)
+        elif isinstance(exc, RuntimeError) and "state_dict" in str(exc):
+            reason = (f"not a {what} weights file of this network: "
+                      + str(exc).strip().splitlines()[0])
+        else:
+            reason = "not a saved weights file"
+        raise InputError(f"{path}: unreadable {what} weights ({reason}); give a .pt written "
+                         f"by '{how_to_make}'") from None
     return net, meta

@@ -106,9 +106,16 @@ def _evaluate_args(p: argparse.ArgumentParser) -> None:
 
 
 def _evaluate_run(args: argparse.Namespace) -> int:
+    from replay.files import output_dir
+
+    if args.limit is not None and args.limit < 1:
+        raise InputError(f"--limit {args.limit}: must be at least 1 (leave it out for all "
+                         "recordings)")
+    output_dir(args.out, "--out")  # a file or unwritable: one line before any work
+    config = perception_config(args)
     from pipeline.evaluate import evaluate_root
 
-    evaluate_root(args.root, args.out, perception_config(args), limit=args.limit,
+    evaluate_root(args.root, args.out, config, limit=args.limit,
                   progress=progress_wanted(args.no_progress),
                   log=args.log and not args.no_log)  # fmt: skip
     return 0

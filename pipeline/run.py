@@ -37,6 +37,7 @@ def run_recording(
     estimator's stages and the simulation, estimates.npz, scores.json); returns the scores
     document. ``live``: a :class:`replay.log.live.LiveConfig` to watch the run while it is
     written."""
+    from perception.perceive import check_config
     from perception.recording import open_recording
     from replay.errors import InputError
     from replay.estimator import EstimatorOptions, load_estimator
@@ -44,6 +45,7 @@ def run_recording(
     from sim.commands import write_scores_json
     from sim.episode import EpisodeConfig, run_episode
 
+    check_config(config)  # bad options: one line before any work, no log opened
     impl = load_estimator(estimator, EstimatorOptions(seed=config.seed, progress=progress,
                                                       settings={"perception": config}))
     rec = open_recording(recording)
