@@ -57,6 +57,10 @@ def run_recording(
     row = rec.annotation or {}
     annotated = isinstance(row.get("handover_start_frame"), int)
     start = int(row["handover_start_frame"]) if annotated else 0
+    if annotated and config.max_frames is not None and start >= config.max_frames:
+        raise InputError(f"--max-frames {config.max_frames}: the handover starts at frame "
+                         f"{start} (the annotation); perceive at least {start + 1} frames, "
+                         "or leave --max-frames out")  # fmt: skip
     cfg = EpisodeConfig(safe_grasp=safe_grasp, seed=config.seed, start_frame=start)
     mass = true_mass_kg(rec)
     meta = {"source": impl.source, "stage": "run", "safe_grasp": safe_grasp,
@@ -74,6 +78,10 @@ def run_recording(
             # no annotation (a real recording as it comes): the estimator's own start frame
             cfg = dataclasses.replace(cfg, start_frame=guess)
             start_source = "estimated"
+        if cfg.start_frame >= est.n_frames:  # nothing left to hand over: not a fair NE
+            raise InputError(f"{recording}: the handover starts at frame {cfg.start_frame} "
+                             f"({start_source}), but {est.n_frames} frames were perceived; "
+                             "check the videos against the annotation row")  # fmt: skip
         result = run_episode(est, mass if math.isfinite(mass) else 0.0, cfg, log)
     doc = {
         "recording_id": rec.recording_id,
