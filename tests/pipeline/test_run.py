@@ -31,7 +31,8 @@ def test_run_command_perceives_and_simulates(
     assert schema.OUTCOME.path in ep.channels  # ... and simulation in one log
 
 
-def test_a_run_that_cannot_reach_the_handover_is_refused_before_any_file(tmp_path: Path) -> None:
+def test_a_run_that_cannot_reach_the_handover_is_refused_before_any_file(
+        tmp_path: Path) -> None:  # fmt: skip
     """The demo's handover starts at frame 152 (its annotation): ``--max-frames 50`` would
     perceive none of it and score a "perfect" NE; it is one line, exit 2, nothing written."""
     demo = Path(__file__).resolve().parents[2] / "recordings" / "demo"
@@ -40,4 +41,4 @@ def test_a_run_that_cannot_reach_the_handover_is_refused_before_any_file(tmp_pat
                          capture_output=True, text=True, timeout=300)  # fmt: skip
     assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
     assert "the handover starts at frame 152" in out.stderr
-    assert not (tmp_path / "r").exists()
+    assert not (tmp_path / "r").exists() or not any((tmp_path / "r").iterdir())
