@@ -352,6 +352,12 @@ def _check_unique(rows: list[dict[str, Any]], where: str) -> None:
         seen[rid] = r["line"]
 
 
+def _ids(rows: list[dict[str, Any]], at_most: int = 8) -> str:
+    """The rows' ids for a message: the first ``at_most``, then "..."."""
+    shown = ", ".join(_show(r["id"]) for r in rows[:at_most])
+    return shown + (", ..." if len(rows) > at_most else "")
+
+
 def _match(rows: list[dict[str, Any]], est: Estimates, annotation: dict[str, Any] | None,
            row_id: str | None, where: str, single_row: bool = True,
            advice: str = RUN_ADVICE) -> dict[str, Any]:  # fmt: skip
@@ -363,8 +369,7 @@ def _match(rows: list[dict[str, Any]], est: Estimates, annotation: dict[str, Any
             if r["id"] == want:
                 return r
         raise InputError(f"{where}: --row {row_id}: no row with that id (ids: "
-                         f"{', '.join(_show(r['id']) for r in rows[:8])}"
-                         f"{', ...' if len(rows) > 8 else ''}); give one of them")  # fmt: skip
+                         f"{_ids(rows)}); give one of them")  # fmt: skip
     seq = (annotation or {}).get("sequence")
     if not isinstance(seq, int | float) or isinstance(seq, bool):
         # the recording's id is unknown: a one-row CSV is taken as its (run/batch), unless
@@ -382,8 +387,7 @@ def _match(rows: list[dict[str, Any]], est: Estimates, annotation: dict[str, Any
         if r["id"] == want:
             return r
     raise InputError(f"{where}: no row with id {_show(want)} for {est.recording_id} (ids: "
-                     f"{', '.join(_show(r['id']) for r in rows[:8])}"
-                     f"{', ...' if len(rows) > 8 else ''}); {advice}")  # fmt: skip
+                     f"{_ids(rows)}); {advice}")  # fmt: skip
 
 
 def import_csv(path: Path, est: Estimates, annotation: dict[str, Any] | None = None,

@@ -24,6 +24,7 @@ from replay.files import (
     unique_stems,
 )
 from replay.scoring import ScoreParameters
+from tests.clicheck import one_error_line
 from tests.replay.handover_cases import Faults, write_case
 
 
@@ -34,14 +35,6 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
            for name, f in {"clean": Faults(), "slip": Faults(slip=True),
                            "tip": Faults(tip_over=True)}.items()}
     return out
-
-
-def _one_line(capsys: pytest.CaptureFixture[str], *needles: str) -> str:
-    err = capsys.readouterr().err
-    assert "Traceback" not in err and err.strip().count("\n") == 0, err
-    for n in needles:
-        assert n in err, err
-    return err
 
 
 # --- diagnose --fail-on --------------------------------------------------------------------
@@ -65,13 +58,13 @@ def test_unreadable_input_still_exits_2_with_fail_on(logs, tmp_path, capsys):
 
 # --- output paths --------------------------------------------------------------------------
 @pytest.mark.parametrize("verb", ["rescore", "diagnose"])
-def test_out_log_that_is_a_file_or_unwritable_is_one_line(logs, tmp_path, capsys, verb):
+def test_out_log_that_is_a_file_or_unwritable_isone_error_line(logs, tmp_path, capsys, verb):
     afile = tmp_path / "afile"
     afile.write_text("x")
     assert main([verb, str(logs["clean"]), "--out-log", str(afile)]) == 2
-    _one_line(capsys, "--out-log", "is a file")
+    one_error_line(capsys, "--out-log", "is a file")
     assert main([verb, str(logs["clean"]), "--out-log", "/proc/x"]) == 2
-    _one_line(capsys, "--out-log /proc/x", "cannot create")
+    one_error_line(capsys, "--out-log /proc/x", "cannot create")
 
 
 def test_output_dir_refuses_a_read_only_folder(tmp_path):
@@ -135,7 +128,7 @@ def test_allow_truncated_on_every_verb_that_reads_logs(logs, tmp_path, capsys, m
              "inspect": ["inspect", str(cut)]}
     for verb, argv in verbs.items():
         assert main(argv) == 2, verb
-        _one_line(capsys, "--allow-truncated")
+        one_error_line(capsys, "--allow-truncated")
         code = main([*argv, "--allow-truncated"])
         err = capsys.readouterr().err
         # read: 0, or 1 (compare: the prefix differs), or a measurement the prefix lacks
@@ -150,7 +143,7 @@ def test_allow_truncated_on_every_verb_that_reads_logs(logs, tmp_path, capsys, m
 ])
 def test_nonsense_parameters_are_refused_with_the_range(logs, capsys, flag, value, what):
     assert main(["rescore", str(logs["clean"]), flag, value]) == 2
-    _one_line(capsys, what)
+    one_error_line(capsys, what)
 
 
 def test_unit_suffixed_spellings_and_old_aliases_agree(logs, capsys):

@@ -9,11 +9,11 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from replay.cli import main
 from replay.estimates import Estimates
+from tests.clicheck import one_error_line
 
 REPO = Path(__file__).resolve().parents[2]
 DEMO = REPO / "recordings" / "demo"  # C4/s0_fi0_fu0_b0_l0
@@ -28,35 +28,11 @@ HEAD_2021 = (
 ROW_OK = "1,520,12,-1,0,0,0,1,3,0,0,1,2,80,60,120,-1,-1,-1,-1"
 
 
-def _one_line(capsys: pytest.CaptureFixture[str], *needles: str) -> str:
-    err = capsys.readouterr().err
-    assert "Traceback" not in err and err.strip().count("\n") == 0, err
-    assert "error: " in err, err
-    for n in needles:
-        assert n in err, err
-    return err
-
-
-@pytest.fixture
-def estimates(tmp_path: Path) -> Path:
-    """Estimates of the demo recording (C4, 4 frames, a 50 mm wide, 100 mm tall profile)."""
-    prof = np.array([[-0.05, 0.025], [0.0, 0.025], [0.05, 0.025]])
-    ang = np.linspace(0, 2 * np.pi, 8, endpoint=False)
-    pts = np.stack([(prof[:, 1:2] * np.cos(ang)).ravel(), (prof[:, 1:2] * np.sin(ang)).ravel(),
-                    np.repeat(prof[:, 0], 8)], axis=1)  # fmt: skip
-    est = dataclasses.replace(
-        Estimates.empty(DEMO_ID, 4, source="vision"), width_profile_m=prof, shape_points_m=pts,
-        width_top_m=0.05, width_bottom_m=0.05, width_max_m=0.05, height_m=0.1, volume_ml=196.0,
-        container_mass_kg=0.01, filling_mass_kg=0.0, mass_kg=0.01, filling_class="empty",
-    )  # fmt: skip
-    return est.save(tmp_path / "estimates.npz")
-
-
 # --- 1. truncated or empty estimates files ---------------------------------------------------
 @pytest.mark.parametrize("kind", ["truncated", "empty"])
 @pytest.mark.parametrize("verb", ["simulate --estimates", "simulate --estimator",
                                   "import-estimates"])
-def test_truncated_or_empty_estimates_file_is_one_line(estimates, tmp_path, capsys, kind,
+def test_truncated_or_empty_estimates_file_isone_error_line(estimates, tmp_path, capsys, kind,
                                                        verb):  # fmt: skip
     bad = tmp_path / f"{kind}.npz"
     bad.write_bytes(estimates.read_bytes()[:500] if kind == "truncated" else b"")
@@ -68,7 +44,7 @@ def test_truncated_or_empty_estimates_file_is_one_line(estimates, tmp_path, caps
     else:
         argv = ["simulate", str(DEMO), "--estimator", f"npz:{bad}", "--no-log", "--out", str(out)]
     assert main(argv) == 2
-    _one_line(capsys, str(bad), kind if kind == "empty" else "truncated")
+    one_error_line(capsys, str(bad), kind if kind == "empty" else "truncated")
     assert not (out / "x.npz").exists() and not (out / "scores.json").exists()
 
 
@@ -78,7 +54,7 @@ def test_import_oracle_of_another_recording_is_refused(estimates, tmp_path, caps
     out = tmp_path / "x.npz"
     assert main(["import-estimates", "oracle", "--estimates", str(estimates), "--out", str(out),
                  "--recording", str(CLEAR)]) == 2  # fmt: skip
-    _one_line(capsys, "C5/s1_fi2_fu2_b0_l0", DEMO_ID)
+    one_error_line(capsys, "C5/s1_fi2_fu2_b0_l0", DEMO_ID)
     assert not out.exists()
 
 
@@ -87,7 +63,7 @@ def test_import_csv_with_another_recording_is_refused(estimates, tmp_path, capsy
     csv.write_text(HEAD_2021 + "\n" + ROW_OK + "\n")
     assert main(["import-estimates", str(csv), "--estimates", str(estimates), "--out",
                  str(tmp_path / "x.npz"), "--recording", str(CLEAR)]) == 2  # fmt: skip
-    _one_line(capsys, "C5/s1_fi2_fu2_b0_l0", DEMO_ID)
+    one_error_line(capsys, "C5/s1_fi2_fu2_b0_l0", DEMO_ID)
 
 
 def test_simulate_refuses_estimates_of_another_recording(estimates, tmp_path, capsys):
@@ -95,10 +71,10 @@ def test_simulate_refuses_estimates_of_another_recording(estimates, tmp_path, ca
     path = other.save(tmp_path / "c5.npz")
     assert main(["simulate", str(DEMO), "--estimates", str(path), "--no-log", "--out",
                  str(tmp_path / "o")]) == 2  # fmt: skip
-    _one_line(capsys, "C5/s1_fi2_fu2_b0_l0", DEMO_ID)
+    one_error_line(capsys, "C5/s1_fi2_fu2_b0_l0", DEMO_ID)
     assert main(["simulate", "scripted:low", "--estimates", str(estimates), "--no-log", "--out",
                  str(tmp_path / "o2")]) == 2  # fmt: skip
-    _one_line(capsys, DEMO_ID, "scripted/low")
+    one_error_line(capsys, DEMO_ID, "scripted/low")
     assert not (tmp_path / "o2" / "scores.json").exists()
 
 
@@ -119,7 +95,7 @@ def test_csv_with_unphysical_quantity_is_refused(estimates, tmp_path, capsys, ro
     out.write_bytes(b"written before")
     assert main(["import-estimates", str(csv), "--estimates", str(estimates), "--out", str(out),
                  "--row", "1"]) == 2  # fmt: skip
-    _one_line(capsys, "team.csv line 2", f"column '{column}'")
+    one_error_line(capsys, "team.csv line 2", f"column '{column}'")
     assert out.read_bytes() == b"written before"
 
 
@@ -140,7 +116,7 @@ def test_estimates_file_with_negative_mass_is_refused(estimates, tmp_path, capsy
     path = bad.save(tmp_path / "neg.npz")
     assert main(["simulate", str(DEMO), "--estimates", str(path), "--no-log", "--out",
                  str(tmp_path / "o")]) == 2  # fmt: skip
-    _one_line(capsys, "neg.npz", "mass_kg")
+    one_error_line(capsys, "neg.npz", "mass_kg")
 
 
 # --- 4. simulate's numeric options -------------------------------------------------------------
@@ -151,7 +127,7 @@ def test_simulate_refuses_nonsense_numbers(estimates, tmp_path, capsys, option, 
     out = tmp_path / "o"
     assert main(["simulate", str(DEMO), "--estimates", str(estimates), "--no-log", "--out",
                  str(out), option, value]) == 2  # fmt: skip
-    _one_line(capsys, f"{option} {value}", ">= ")
+    one_error_line(capsys, f"{option} {value}", ">= ")
     assert not out.exists()
 
 
@@ -161,7 +137,7 @@ def test_simulate_cache_dir_that_is_a_file(estimates, tmp_path, capsys):
     afile.write_text("keep\n")
     assert main(["simulate", str(DEMO), "--estimates", str(estimates), "--no-log", "--out",
                  str(tmp_path / "o"), "--cache-dir", str(afile)]) == 2  # fmt: skip
-    _one_line(capsys, "--cache-dir", str(afile))
+    one_error_line(capsys, "--cache-dir", str(afile))
     assert afile.read_text() == "keep\n" and not (tmp_path / "o").exists()
 
 
@@ -175,7 +151,7 @@ def test_simulate_bad_effort_model(estimates, tmp_path, capsys, text, needle):
     model.write_text(text)
     assert main(["simulate", str(DEMO), "--estimates", str(estimates), "--no-log", "--out",
                  str(tmp_path / "o"), "--effort-model", str(model)]) == 2  # fmt: skip
-    _one_line(capsys, str(model), needle)
+    one_error_line(capsys, str(model), needle)
     assert not (tmp_path / "o").exists()
 
 
@@ -186,5 +162,5 @@ def test_import_estimates_unwritable_out(estimates, tmp_path, capsys, monkeypatc
     Path("somedir").mkdir()
     assert main(["import-estimates", "oracle", "--estimates", str(estimates), "--out",
                  where]) == 2  # fmt: skip
-    _one_line(capsys, "--out")
+    one_error_line(capsys, "--out")
     assert Path("afile").read_text() == "keep\n" and list(Path("somedir").iterdir()) == []

@@ -6,31 +6,21 @@ that are not the recording's (or are ambiguous), a ``--row`` that is no id, and 
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from replay import schema
 from replay.cli import main
 from replay.errors import InputError
 from replay.estimates import Estimates
+from tests.clicheck import one_error_line
 
 REPO = Path(__file__).resolve().parents[2]
 DEMO = REPO / "recordings" / "demo"  # C4/s0_fi0_fu0_b0_l0, no numeric configuration id
 DEMO_ID = "C4/s0_fi0_fu0_b0_l0"
 HEAD = "Configuration ID,Container capacity,Container mass"
-
-
-def _one_line(capsys: pytest.CaptureFixture[str], *needles: str) -> str:
-    err = capsys.readouterr().err
-    assert "Traceback" not in err and err.strip().count("\n") == 0, err
-    assert "error: " in err, err
-    for n in needles:
-        assert n in err, err
-    return err
 
 
 @pytest.fixture
@@ -46,27 +36,12 @@ def results(tmp_path: Path) -> Path:
     return res
 
 
-@pytest.fixture
-def estimates(tmp_path: Path) -> Path:
-    """Estimates of the demo recording (4 frames, a 50 mm wide, 100 mm tall profile)."""
-    prof = np.array([[-0.05, 0.025], [0.0, 0.025], [0.05, 0.025]])
-    ang = np.linspace(0, 2 * np.pi, 8, endpoint=False)
-    pts = np.stack([(prof[:, 1:2] * np.cos(ang)).ravel(), (prof[:, 1:2] * np.sin(ang)).ravel(),
-                    np.repeat(prof[:, 0], 8)], axis=1)  # fmt: skip
-    est = dataclasses.replace(
-        Estimates.empty(DEMO_ID, 4, source="vision"), width_profile_m=prof, shape_points_m=pts,
-        width_top_m=0.05, width_bottom_m=0.05, width_max_m=0.05, height_m=0.1, volume_ml=196.0,
-        container_mass_kg=0.01, filling_mass_kg=0.0, mass_kg=0.01, filling_class="empty",
-    )  # fmt: skip
-    return est.save(tmp_path / "estimates.npz")
-
-
 # --- 1. the report folder is the results folder ------------------------------------------------
 @pytest.mark.parametrize("suffix", ["", "/", "/."])
 def test_report_into_the_results_folder_is_refused(results, capsys, suffix):
     assert main(["report", str(results) + suffix, "--out", str(results), "--c", "0.6",
                  "--no-progress"]) == 2  # fmt: skip
-    _one_line(capsys, f"--out {results}", "results folder", "report")
+    one_error_line(capsys, f"--out {results}", "results folder", "report")
     assert (results / "results.csv").read_text() == "the batch's own table\n"
     assert (results / "results.parquet").read_bytes() == b"the batch's own parquet"
 
@@ -76,20 +51,20 @@ def test_report_into_a_file_or_an_uncreatable_folder_is_refused(results, tmp_pat
     afile = tmp_path / "afile"
     afile.write_text("written before")
     assert main(["report", str(results), "--out", str(afile), "--no-progress"]) == 2
-    _one_line(capsys, f"--out {afile}", "is a file")
+    one_error_line(capsys, f"--out {afile}", "is a file")
     assert afile.read_text() == "written before"
     assert main(["report", str(results), "--out", str(afile / "rep"), "--no-progress"]) == 2
-    _one_line(capsys, "--out", "cannot create the folder")
+    one_error_line(capsys, "--out", "cannot create the folder")
 
 
 # --- 3. batch.json that is not an object -------------------------------------------------------
 @pytest.mark.parametrize("text", ["[1, 2]", "7", '"x"', "null"])
-def test_batch_json_not_an_object_is_one_line(results, tmp_path, capsys, text):
+def test_batch_json_not_an_object_isone_error_line(results, tmp_path, capsys, text):
     (results / "batch.json").write_text(text)
     assert main(["report", str(results), "--out", str(tmp_path / "r"), "--no-progress"]) == 2
-    _one_line(capsys, str(results / "batch.json"), "not the batch's object")
+    one_error_line(capsys, str(results / "batch.json"), "not the batch's object")
     assert main(["batch", str(DEMO), "--out", str(results), "--no-progress"]) == 2
-    _one_line(capsys, str(results / "batch.json"), "not the batch's object")
+    one_error_line(capsys, str(results / "batch.json"), "not the batch's object")
     assert (results / "batch.json").read_text() == text
 
 
@@ -101,7 +76,7 @@ def test_one_row_csv_is_not_applied_to_a_recording_it_may_not_be_of(estimates, t
     out = tmp_path / "i1" / "e.npz"
     assert main(["import-estimates", str(csv), "--estimates", str(estimates), "--recording",
                  str(DEMO), "--out", str(out)]) == 2  # fmt: skip
-    _one_line(capsys, "one.csv", DEMO_ID, "--row")
+    one_error_line(capsys, "one.csv", DEMO_ID, "--row")
     assert not out.exists()
     assert main(["import-estimates", str(csv), "--estimates", str(estimates), "--recording",
                  str(DEMO), "--out", str(out), "--row", "7"]) == 0  # fmt: skip
@@ -127,21 +102,21 @@ def test_duplicate_ids_are_refused(estimates, tmp_path, capsys):
     out.write_bytes(b"written before")
     assert main(["import-estimates", str(csv), "--estimates", str(estimates), "--out", str(out),
                  "--row", "7"]) == 2  # fmt: skip
-    _one_line(capsys, "two.csv", "lines 2 and 3", "id 7")
+    one_error_line(capsys, "two.csv", "lines 2 and 3", "id 7")
     assert out.read_bytes() == b"written before"
 
 
 # --- 5. a --row that is no id ------------------------------------------------------------------
 @pytest.mark.parametrize("row", ["abc", "4,x", "7,7", "nan", ""])
-def test_row_that_is_no_id_is_one_line(estimates, tmp_path, capsys, row):
+def test_row_that_is_no_id_isone_error_line(estimates, tmp_path, capsys, row):
     csv = tmp_path / "two.csv"
     csv.write_text(HEAD + "\n7,500,20\n8,300,20\n")
     assert main(["import-estimates", str(csv), "--estimates", str(estimates), "--out",
                  str(tmp_path / "x.npz"), "--row", row]) == 2  # fmt: skip
-    _one_line(capsys, f"--row {row!r}", "two.csv")
+    one_error_line(capsys, f"--row {row!r}", "two.csv")
     assert main(["import-estimates", str(csv), "--estimates", str(estimates), "--out",
                  str(tmp_path / "x.npz"), "--row", "9"]) == 2  # fmt: skip
-    _one_line(capsys, "--row 9", "ids: 7, 8")
+    one_error_line(capsys, "--row 9", "ids: 7, 8")
 
 
 # --- 6. the advice of run/batch --estimator csv: (no --row there) ------------------------------
@@ -174,9 +149,9 @@ def test_busy_port_still_says_pick_another_port():
     assert "pick another port" in _listen_error("127.0.0.1", 8765, RuntimeError("in use"))
 
 
-def test_bad_host_through_simulate_is_one_line(estimates, tmp_path, capsys):
+def test_bad_host_through_simulate_isone_error_line(estimates, tmp_path, capsys):
     pytest.importorskip("foxglove")
     out = tmp_path / "sim"
     assert main(["simulate", str(DEMO), "--estimates", str(estimates), "--serve-foxglove", "0",
                  "--host", "not a host", "--out", str(out)]) == 2  # fmt: skip
-    _one_line(capsys, "--host not a host", "not a host name or address")
+    one_error_line(capsys, "--host not a host", "not a host name or address")
