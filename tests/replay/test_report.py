@@ -8,6 +8,7 @@ is opened in a real headless Chromium (Debian package, installed by ``make test`
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -175,6 +176,36 @@ window.addEventListener('load', () => {
 </script>"""
 
 
+def _chromium(argv: list[str], stem: Path, timeout_s: float = 120.0
+              ) -> tuple[int, str, str] | None:  # fmt: skip
+    """Run a headless chromium: (exit status, stdout, stderr), or None when it did not end
+    within ``timeout_s``. Its output goes to files, not pipes (a pipe held open by one of
+    its leftover processes would block the test forever), in a process group of its own,
+    stopped whole on a timeout: each process is first put back on the normal scheduler (on
+    this VM a zygote once spun at real-time priority in the kernel, where SIGKILL did not
+    reach it), then killed."""
+    import signal
+
+    out, err = stem.with_suffix(".out"), stem.with_suffix(".err")
+    with out.open("w") as fo, err.open("w") as fe:
+        proc = subprocess.Popen(argv, stdout=fo, stderr=fe, start_new_session=True)
+        try:
+            code = proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            for stat in Path("/proc").glob("[0-9]*/stat"):
+                try:
+                    pid = int(stat.parent.name)
+                    pgrp = int(stat.read_text().rsplit(")", 1)[1].split()[2])
+                    if pgrp == proc.pid:
+                        os.sched_setscheduler(pid, os.SCHED_OTHER, os.sched_param(0))
+                except (OSError, ValueError, IndexError):
+                    continue
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            return None
+    return code, out.read_text(), err.read_text()
+
+
 def test_report_page_in_headless_chromium(small_batch: Path, tmp_path: Path) -> None:
     """The page loads without console errors and every figure is decoded (naturalWidth>0)."""
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -184,20 +215,23 @@ def test_report_page_in_headless_chromium(small_batch: Path, tmp_path: Path) -> 
     page = build_report(small_batch, out)
     probe = out / "probe.html"  # the page with a checking script put first into <head>
     probe.write_text(page.read_text().replace("<head>", "<head>" + CHECK, 1))
-    proc = subprocess.run(
-        [chromium, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}",
-         "--enable-logging=stderr", "--v=0", "--virtual-time-budget=10000", "--dump-dom",
-         probe.as_uri()],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    dom = proc.stdout
+    for attempt in range(2):  # a browser that hangs once on a loaded machine gets a second go
+        done = _chromium([chromium, *CHROMIUM_FLAGS,
+                          f"--user-data-dir={tmp_path / f'profile{attempt}'}",
+                          "--enable-logging=stderr", "--v=0", "--virtual-time-budget=10000",
+                          "--dump-dom", probe.as_uri()], tmp_path / f"chromium{attempt}")
+        if done is not None:
+            break
+    else:
+        pytest.fail("headless chromium hung twice (120 s each) on the report page")
+    code, dom, stderr = done
+    assert code == 0, stderr[-2000:]
     start = dom.index('<pre id="check">') + len('<pre id="check">')
     check = json.loads(dom[start:dom.index("</pre>", start)].replace("&quot;", '"'))
     assert check["n"] >= 4 and check["decoded"] == check["n"], check
     assert min(check["widths"]) > 100
     assert check["errors"] == []
-    console_errors = [ln for ln in proc.stderr.splitlines()
+    console_errors = [ln for ln in stderr.splitlines()
                       if "CONSOLE" in ln and ("ERROR" in ln or "Uncaught" in ln)]  # fmt: skip
     assert console_errors == []
 
