@@ -13,6 +13,7 @@ is written, to real servers and clients on localhost, and never change the files
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import os
 import signal
@@ -86,10 +87,13 @@ def baseline(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _rerun_server(port: int, saved: Path) -> subprocess.Popen[bytes]:
-    """A headless Rerun gRPC server on localhost saving what it receives, once it listens."""
+    """A headless Rerun gRPC server on localhost saving what it receives, once it listens;
+    in a process group of its own (the ``rerun`` script runs the viewer binary as a child:
+    killing the script alone left the server running)."""
     server = subprocess.Popen([rerun_cli(), "--serve-grpc", "--port", str(port), "--bind",
                                "127.0.0.1", "--save", str(saved)], env=ENV,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)  # fmt: skip
     deadline = time.monotonic() + 30
     while True:  # wait until the server listens
         with socket.socket() as s:
@@ -99,12 +103,15 @@ def _rerun_server(port: int, saved: Path) -> subprocess.Popen[bytes]:
         time.sleep(0.1)
 
 
-def _stop(server: subprocess.Popen[bytes]) -> None:
-    server.send_signal(signal.SIGINT)
+def _stop(server: subprocess.Popen[bytes], sig: int = signal.SIGINT) -> None:
+    """Stop a :func:`_rerun_server` (its whole process group): ``sig``, then SIGKILL."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(server.pid, sig)
     try:
         server.wait(timeout=30)
     except subprocess.TimeoutExpired:
-        server.kill()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(server.pid, signal.SIGKILL)
         server.wait()
 
 
@@ -267,10 +274,16 @@ def test_a_viewer_that_goes_away_does_not_stop_the_run(tmp_path: Path, baseline:
     port = _free_port()
     server = _rerun_server(port, tmp_path / "received.rrd")
     run = _simulate(tmp_path / "live", "--connect", f"rerun+http://127.0.0.1:{port}/proxy")
-    time.sleep(0.5)
-    server.kill()
-    server.wait()
-    _, err = run.communicate(timeout=300)
+    assert run.stderr is not None
+    first = []
+    for line in run.stderr:  # the run says when it streams to the viewer: kill it then
+        first.append(line)
+        if line.startswith("live: streaming to Rerun"):
+            break
+    time.sleep(0.3)  # a few rows on their way
+    _stop(server, signal.SIGKILL)  # the whole viewer, not only the `rerun` script
+    _, rest = run.communicate(timeout=300)
+    err = "".join(first) + rest
     assert run.returncode == 0, err
     assert "Traceback" not in err, err
     assert (tmp_path / "live" / "run.mcap").read_bytes() == (baseline / "run.mcap").read_bytes()
