@@ -118,7 +118,7 @@ def _grpc_server(saved: Path, cpus: set[int] | None) -> tuple[subprocess.Popen[b
                              "--save", str(saved), "--server-memory-limit", "256MiB"],
                             env={**os.environ, "RERUN_ANALYTICS": "0"},
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            preexec_fn=_pinned(cpus))  # fmt: skip
+                            preexec_fn=_pinned(cpus), start_new_session=True)  # fmt: skip
     deadline = time.monotonic() + 30
     while True:
         with socket.socket() as s:
@@ -231,11 +231,11 @@ def main() -> None:
             print(f"pair {k}: plain {plain[-1][0]:.2f} s, live {live[-1][0]:.2f} s wall "
                   f"(Foxglove client got {received[-1]} messages)", file=sys.stderr)
     finally:
-        server.send_signal(signal.SIGINT)
+        os.killpg(server.pid, signal.SIGINT)  # the rerun script and the viewer it runs
         try:
             server.wait(timeout=30)
         except subprocess.TimeoutExpired:
-            server.kill()
+            os.killpg(server.pid, signal.SIGKILL)
         saved = (tmp / "received.rrd").stat().st_size if (tmp / "received.rrd").exists() else 0
         shutil.rmtree(tmp, ignore_errors=True)
 
