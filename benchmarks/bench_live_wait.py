@@ -12,7 +12,7 @@ advertisement). Reported: the median wall time of each, their median ratio per p
 the share of the taken topics' messages in the run's ``.mcap`` that reached the client.
 Before session 7 each channel advertised mid-run held the run up to 1 s waiting for a
 subscription that such a client never sends; now a channel's messages are held, not the
-run (``replay.log.live.HOLD_S``).
+run (``replay.log.foxglove_server.HOLD_S``).
 """
 
 from __future__ import annotations

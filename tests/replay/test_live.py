@@ -239,8 +239,9 @@ def test_foxglove_client_receives_the_run_while_it_is_written(
     assert got["during_run"] > 0, "nothing arrived while the run was going on"
     for topic, messages in received.items():  # each message is one of the file's, bytes and all
         assert set(messages) <= set(file[topic]), topic
-    # every channel's messages wait for the client's subscription (replay.log.live.HOLD_S):
-    # none is lost, also of channels advertised mid-run, and not the run's end either
+    # every channel's messages wait for the client's subscription
+    # (replay.log.foxglove_server.HOLD_S): none is lost, also of channels advertised
+    # mid-run, and not the run's end either
     for topic, messages in file.items():
         assert set(received[topic]) == set(messages), f"{topic}: messages lost"
     assert (tmp_path / "live" / "run.mcap").read_bytes() == (baseline / "run.mcap").read_bytes()
@@ -315,11 +316,11 @@ def test_keypoint_labels_are_off_by_default(tmp_path: Path) -> None:
 
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads Linux's /proc/net/tcp")
 def test_unsent_bytes_sees_a_client_that_has_not_read_yet() -> None:
-    """The Foxglove server's drain (``replay.log.live.drain``) watches the kernel's send
+    """The Foxglove server's drain (``replay.log.send_queues.drain``) watches the kernel's send
     queue of its port: data a client has not taken in counts until it reads it. The
     server's sockets are this process's: read with an ioctl each (not sent yet); another
     process's are read from /proc/net/tcp (not acknowledged yet: at least as much)."""
-    from replay.log.live import _proc_tx_queue, drain, unsent_bytes
+    from replay.log.send_queues import _proc_tx_queue, drain, unsent_bytes
 
     with socket.socket() as server:
         server.bind(("127.0.0.1", 0))
@@ -361,7 +362,7 @@ def _writer_with_a_client(topics: set[str] | None,
                           late_s: float = 0.0) -> tuple[Any, threading.Event, threading.Thread]:
     """A ``--wait-for-client`` Foxglove writer with channel ``/first`` and a
     :func:`_picky_client` subscribed to it."""
-    from replay.log.live import _FoxgloveWriter
+    from replay.log.foxglove_server import _FoxgloveWriter
 
     writer = _FoxgloveWriter("127.0.0.1", 0, wait_for_client_s=30.0)
     stop = threading.Event()
@@ -401,10 +402,10 @@ def test_a_new_channel_does_not_hold_the_run_and_a_late_client_misses_none_of_it
 
 def test_a_client_that_takes_none_of_the_first_channels_does_not_hold_the_run() -> None:
     """``--wait-for-client`` lets the run start once a client has been connected
-    :data:`~replay.log.live.CONNECT_GRACE_S` without subscribing: the Foxglove app takes
+    :data:`~replay.log.foxglove_server.CONNECT_GRACE_S` without subscribing: the Foxglove app takes
     only its panels' topics, maybe none of the first ones (before, the first flush waited
     the whole --wait-for-client for it); what it takes later reaches it whole."""
-    from replay.log.live import _FoxgloveWriter
+    from replay.log.foxglove_server import _FoxgloveWriter
 
     writer = _FoxgloveWriter("127.0.0.1", 0, wait_for_client_s=30.0)
     stop = threading.Event()
@@ -437,12 +438,13 @@ def test_a_client_that_takes_none_of_the_first_channels_does_not_hold_the_run() 
 
 def test_a_channel_no_client_takes_is_let_go(monkeypatch: pytest.MonkeyPatch) -> None:
     """A client that picks its topics (the Foxglove app's panels) and never takes a channel
-    holds neither the run nor, after :data:`~replay.log.live.HOLD_S`, that channel's
+    holds neither the run nor, after :data:`~replay.log.foxglove_server.HOLD_S`, that channel's
     messages; the end of the run waits for it at most about
-    :data:`~replay.log.live.CLOSE_HOLD_S`."""
-    import replay.log.live as live
+    :data:`~replay.log.foxglove_server.CLOSE_HOLD_S`."""
+    import replay.log.foxglove_server as server
+    from replay.log.send_queues import DRAIN_MAX_S
 
-    monkeypatch.setattr(live, "HOLD_S", 0.3)
+    monkeypatch.setattr(server, "HOLD_S", 0.3)
     received: dict[str, list[tuple[int, bytes]]] = {}
     writer, stop, client = _writer_with_a_client({"/first"}, received)
     try:
@@ -458,7 +460,7 @@ def test_a_channel_no_client_takes_is_let_go(monkeypatch: pytest.MonkeyPatch) ->
         writer.add_message_fast(late, 2000, b"{}", 1)
         t0 = time.monotonic()
         writer.finish()  # /third is still held: the end waits for it a little
-        assert time.monotonic() - t0 < live.CLOSE_HOLD_S + live.DRAIN_MAX_S + 1.0
+        assert time.monotonic() - t0 < server.CLOSE_HOLD_S + DRAIN_MAX_S + 1.0
         assert not writer._held
         assert "/second" not in received and "/third" not in received
     finally:

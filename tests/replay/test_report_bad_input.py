@@ -136,7 +136,7 @@ def test_csv_estimator_advice_fits_run_and_batch(tmp_path):
 # --- 7. a bad --host ---------------------------------------------------------------------------
 @pytest.mark.parametrize("host", ["not a host", "203.0.113.7"])
 def test_bad_host_is_named_not_the_port(host):
-    from replay.log.live import _listen_error
+    from replay.log.foxglove_server import _listen_error
 
     text = _listen_error(host, 8765, RuntimeError("bind failed"))
     assert text.startswith(f"--host {host}: ") and "pick another port" not in text
@@ -144,7 +144,7 @@ def test_bad_host_is_named_not_the_port(host):
 
 
 def test_busy_port_still_says_pick_another_port():
-    from replay.log.live import _listen_error
+    from replay.log.foxglove_server import _listen_error
 
     assert "pick another port" in _listen_error("127.0.0.1", 8765, RuntimeError("in use"))
 
