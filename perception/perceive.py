@@ -31,6 +31,8 @@ Every stage is logged through :mod:`perception.perceive_log` when a
 from __future__ import annotations
 
 import dataclasses
+import functools
+import os
 from collections.abc import Callable, Generator, Iterator
 from pathlib import Path
 from typing import Any
@@ -118,20 +120,28 @@ def check_config(c: PerceptionConfig) -> None:
         parse_cues(c.cues)
     except ValueError as exc:
         raise InputError(f"--cues {c.cues!r}: {exc}") from None
-    if c.segmentation_weights is not None:
-        from perception.segmentation import ContainerSegmenter
+    for flag, path in (("--segmentation-weights", c.segmentation_weights),
+                       ("--filling-weights", c.filling_weights)):
+        if path is not None:
+            try:
+                stat = os.stat(path)
+                key: tuple[int, int] = (stat.st_mtime_ns, stat.st_size)
+            except OSError:
+                key = (0, 0)  # the loader says what is wrong with it
+            _weights_load(flag, str(path), key)
 
-        _as_option("--segmentation-weights", ContainerSegmenter.load, c.segmentation_weights)
-    if c.filling_weights is not None:
-        from perception.filling.model import FillingClassifier
 
-        _as_option("--filling-weights", FillingClassifier.load, c.filling_weights)
-
-
-def _as_option(flag: str, load: Callable[[str], Any], path: str) -> None:
-    """``load(path)``, its :class:`InputError` prefixed by the option that named the file."""
+@functools.lru_cache(maxsize=8)
+def _weights_load(flag: str, path: str, key: tuple[int, int]) -> None:
+    """Load the weights file ``path`` named by ``flag`` once per version of it (``key``: its
+    mtime and size; a batch or an evaluation checks the same file for every recording),
+    its :class:`InputError` prefixed by the option. A failure is not cached."""
+    if flag == "--segmentation-weights":
+        from perception.segmentation import ContainerSegmenter as Model
+    else:
+        from perception.filling.model import FillingClassifier as Model  # type: ignore[assignment]
     try:
-        load(path)
+        Model.load(path)
     except InputError as exc:
         raise InputError(f"{flag} {exc}") from None
 
