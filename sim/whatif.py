@@ -30,6 +30,7 @@ import numpy as np
 from replay.carry import ParentLog, carry_rows, read_parent
 from replay.errors import InputError
 from replay.estimates import Estimates
+from replay.files import output_dir
 from replay.log import RunLog, read_episode
 from replay.scoring import ScoreParameters
 from replay.sim_inputs import SimInputs, inputs_from_episode
@@ -130,7 +131,7 @@ def check_output(log_path: Path, out: Path, what: str = "branched from",
     """InputError (one line) when writing a what-if run into ``out`` would replace the log
     ``log_path`` it reads (``out/run.{rrd,mcap}`` is that file): the parent's logs and
     scores would be lost. ``given`` is the ``--out`` typed when ``out`` is a folder under
-    it (a sweep's). Nothing is created; :func:`make_output` makes the folder."""
+    it (a sweep's). Nothing is created (``replay.files.output_dir`` makes the folder)."""
     src = Path(log_path)
     for name in RUN_FILES:
         target = Path(out) / name
@@ -139,14 +140,6 @@ def check_output(log_path: Path, out: Path, what: str = "branched from",
                      else f"--out {out}: writing there")  # fmt: skip
             raise InputError(f"{where} would overwrite {log_path}, the log being {what} "
                              "(and its scores); give another output folder")  # fmt: skip
-
-
-def make_output(out: Path) -> Path:
-    """Make the output folder ``out`` before any simulation; InputError (one line) when it
-    is a file or cannot be made or written (``replay.files.output_dir``)."""
-    from replay.files import output_dir
-
-    return output_dir(out, "--out")
 
 
 def config_from_logged(config: dict[str, Any]) -> EpisodeConfig:
@@ -248,7 +241,7 @@ def resimulate(log_path: Path, out: Path) -> WhatIfRun:
     inputs = inputs_from_episode(parent.episode)
     cfg = config_from_logged(inputs.config)
     changes = tuple((k, config_from_logged(c)) for k, c in inputs.config_changes)
-    make_output(out)
+    output_dir(out, "--out")  # a file or not creatable: one line, before simulating
     meta = {"command": "resimulate", "resimulated_from": str(log_path)}
     result = _run(parent, inputs, inputs.estimates, cfg, out, meta, None, changes)
     return WhatIfRun(result, inputs.estimates, cfg)
@@ -308,7 +301,7 @@ def branch(log_path: Path, at_frame: int, changes: BranchChanges, out: Path,
     last = _last_frame(ep)
     _check_frame(at_frame, last)
     _check_changes(changes, at_frame, inputs.estimates.n_frames, last)
-    make_output(out)
+    output_dir(out, "--out")  # a file or not creatable: one line, before simulating
     cfg = config_from_logged(inputs.config)
     after = _changed_config(config_from_logged(inputs.config_at(at_frame)), changes)
     # the parent's own changes: as they were before K, with this branch's on top after it
@@ -367,7 +360,7 @@ def sweep(log_path: Path, at_frame: int, name: str, values: list[float], out: Pa
     ep = read_episode(log_path)
     inputs_from_episode(ep)  # a log without inputs fails before any work
     _check_frame(at_frame, _last_frame(ep))
-    make_output(out)
+    output_dir(out, "--out")  # a file or not creatable: one line, before simulating
     if workers <= 1 or len(jobs) == 1:
         return [_sweep_one(j) for j in _progress(jobs, progress)]
     import multiprocessing as mp
