@@ -274,11 +274,11 @@ def main(argv: list[str] | None = None) -> int:
                     d = (119.0, 98.0)  # DESIGN §6: C1 height, top width
                 hands = None
                 if hand_models is not None:
-                    from perception.mediapipe_hands import hand_in_view, hands_in_image
+                    from perception.mediapipe_hands import hands_in_image, person_in_view
 
                     hands = hands_in_image(hand_models, frame)
                 if args.weights == "scene":  # as handover lode tells the scene
-                    seg = by_scene[hands is not None or hand_in_view(hand_models, frame)]
+                    seg = by_scene[person_in_view(hand_models, [frame], [hands])]
                 r, preds = evaluate_image(img, frame, seg, methods, d, hands, cues, classifier)
                 rows.extend(r)
                 pred = preds.get(args.overlay_method)

@@ -79,7 +79,7 @@ def _hands(images: list[NDArray[np.uint8]]) -> tuple[list[NDArray[np.float64] | 
     import sys
 
     from perception.hand_models import models_present
-    from perception.mediapipe_hands import HandModels, hand_in_view, hands_in_image
+    from perception.mediapipe_hands import HandModels, hands_in_image, person_in_view
 
     if not models_present():
         print("warning: hand models absent (run make install): a person cannot be told "
@@ -87,8 +87,7 @@ def _hands(images: list[NDArray[np.uint8]]) -> tuple[list[NDArray[np.float64] | 
         return [None for _ in images], True
     models = HandModels()
     hands = [hands_in_image(models, im) for im in images]
-    person = any(h is not None for h in hands) or any(hand_in_view(models, im) for im in images)
-    return hands, person
+    return hands, person_in_view(models, images, hands)
 
 
 def _segment(images: list[NDArray[np.uint8]], weights: Path | None, method: str

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -249,6 +250,14 @@ def hand_in_view(models: HandModels, bgr: NDArray[np.uint8], max_palms: int = 3)
         if models.landmarks(bgr, hg.roi_from_palm(box, kps))[1] >= SCENE_MIN_PRESENCE:
             return True
     return False
+
+
+def person_in_view(models: HandModels, images: Sequence[NDArray[np.uint8]],
+                   hands: Sequence[FloatArray | None]) -> bool:
+    """Whether a person is in any of ``images`` (BGR): one of the ``hands`` found in them
+    (:func:`hands_in_image`, one entry per image), else a hand probably there
+    (:func:`hand_in_view`, run only then)."""
+    return any(h is not None for h in hands) or any(hand_in_view(models, im) for im in images)
 
 
 def _inside(p: FloatArray, box: FloatArray) -> bool:
