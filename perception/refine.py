@@ -54,7 +54,8 @@ container: its content cannot be seen) is at least this, else ``revolve``."""
 
 REVOLVE_KEEP = 0.6
 """``revolve`` starts from GrabCut's mask plus the pixels of container probability above
-this (GrabCut's colour models drop parts of clear glass the network is sure of)."""
+this in GrabCut's rows (GrabCut's colour models drop parts of clear glass the network is
+sure of; the rows above and below GrabCut's are left out, see :func:`refine`)."""
 
 REVOLVE_GATE = 2.0
 """``revolve`` keeps GrabCut's mask when the completion would more than multiply the area by
@@ -475,7 +476,7 @@ def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32]
 
     ``grabcut``: :func:`grabcut_mask` without its thin end rows (:func:`trim_thin_ends`:
     a jug's stream into the cup, a strap on top); ``revolve``: ``grabcut``'s mask (not
-    trimmed) ∪ probability > :data:`REVOLVE_KEEP`, :func:`trim_thin_ends`,
+    trimmed) ∪ probability > :data:`REVOLVE_KEEP` in its rows, :func:`trim_thin_ends`,
     :func:`revolve_mask`; the completion adds no pixel of jug probability > 0.5.
     ``hands_px``: the view's 2D hand keypoints (n, 21, 2 or 3) in full-resolution px
     (NaN = missing), or None: both seed their bones probable background in GrabCut;
@@ -513,6 +514,11 @@ def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32]
         if not cut.any():
             return cut
         sure = fine_mask(probs, track_lowres, scale, cut.shape, REVOLVE_KEEP)
+        # the sure pixels complete GrabCut's rows sideways, never above or below them: behind
+        # a clear glass the table's far edge looks like more glass to the network
+        rows = np.flatnonzero(cut.any(axis=1))
+        sure[:rows[0]] = False
+        sure[rows[-1] + 1:] = False
         src = trim_thin_ends(cut | sure)
         done = revolve_mask(src, bones)
         # the completion takes no pixel the network gives to the jug (pouring into a glass,
