@@ -27,7 +27,10 @@ probabilities:
   half-width taken from the side that is not against a hand (hidden, not absent),
   smoothed over rows and interpolated across rows the mask misses. It fills what
   the network misses on clear glass (a body that shows only the background, a
-  faint side) and the part of a cup behind the fingers (``revolve``).
+  faint side) and the part of a cup behind the fingers (``revolve``);
+- :func:`snap_row_ends` — both of those end with each row's two ends moved to the
+  strongest horizontal image gradient a few px away: the network's probabilities are
+  upsampled 4–5 ×, and its outline sits a few px off the container's.
 
 >>> import numpy as np
 >>> probs = np.zeros((3, 8, 8), np.float32); probs[0] = 1
@@ -278,6 +281,75 @@ def trim_thin_ends(mask: NDArray[np.bool_], min_width_frac: float = 0.2) -> NDAr
     return out
 
 
+SNAP_WINDOW_FRAC = 0.04
+""":func:`snap_row_ends` looks for a row's edge within this fraction of the mask's median
+row width of its end (at least 2 px): the network's probabilities are upsampled 4–5 ×, so
+their ends sit a few px off the container's outline."""
+
+SNAP_SMOOTH_ROWS = 9
+""":func:`snap_row_ends` median-filters each side's shift over this many rows (an outline
+moves smoothly; one row's stray gradient is not it)."""
+
+
+def snap_row_ends(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
+                  window_frac: float = SNAP_WINDOW_FRAC,
+                  smooth_rows: int = SNAP_SMOOTH_ROWS) -> NDArray[np.bool_]:
+    """``mask`` (H, W) with each row's leftmost and rightmost pixel moved to the strongest
+    horizontal intensity gradient (grey, Gaussian σ 1 px, Sobel) within ``window_frac`` of
+    the median row width of it (an end with no stronger gradient in reach stays); each
+    side's shift median-filtered over ``smooth_rows`` rows. Only the two outer ends move
+    (a row's inner gaps stay); a row whose ends would cross, or narrower than four
+    windows (a stem, a neck), keeps its own. Pure; an empty mask or one of fewer than 3
+    rows comes back as it is."""
+    m = np.asarray(mask, bool)
+    rows = np.flatnonzero(m.any(axis=1))
+    if rows.size < 3:
+        return m.copy()
+    h, w = m.shape
+    sub = m[rows]
+    left = np.argmax(sub, axis=1)
+    right = w - 1 - np.argmax(sub[:, ::-1], axis=1)
+    k = max(2, int(window_frac * float(np.median(right - left + 1))))
+    offsets = np.arange(-k, k + 1)
+    # the gradient only where it is read: the mask's rows and columns, the window and the
+    # blur's and Sobel's reach around them
+    pad = k + 6
+    y0, y1 = max(0, int(rows[0]) - pad), min(h, int(rows[-1]) + 1 + pad)
+    x0, x1 = max(0, int(left.min()) - pad), min(w, int(right.max()) + 1 + pad)
+    grey = cv2.cvtColor(np.asarray(frame_bgr, np.uint8)[y0:y1, x0:x1],
+                        cv2.COLOR_BGR2GRAY).astype(np.float32)
+    grad = np.abs(cv2.Sobel(cv2.GaussianBlur(grey, (0, 0), 1.0), cv2.CV_32F, 1, 0, ksize=3))
+
+    def shift(ends: NDArray[np.intp], inward: int) -> NDArray[np.intp]:
+        # the step between two pixels peaks on both: of equal peaks, the inner one (the
+        # container's own first pixel) is taken, so offsets are tried inside first
+        order = offsets[::inward]
+        cols = np.clip(ends[:, None] + order[None, :], 0, w - 1)
+        g = grad[rows[:, None] - y0, cols - x0]
+        best = order[np.argmax(g, axis=1)]
+        best[g.max(axis=1) <= g[:, k]] = 0  # no stronger edge in reach: the end stays
+        if smooth_rows > 1:
+            pad = np.pad(best, smooth_rows // 2, mode="edge")
+            win = np.lib.stride_tricks.sliding_window_view(pad, smooth_rows | 1)
+            best = np.median(win, axis=1).astype(np.intp)
+        return np.asarray(np.clip(ends + best, 0, w - 1), np.intp)
+
+    new_left, new_right = shift(left, -1), shift(right, 1)
+    # a row whose two ends are within each other's reach (a stem, a neck) is its own: there
+    # the window finds the other side's edge, and a px is a large part of its width
+    keep = (new_left > new_right) | (right - left + 1 < 4 * k + 1)
+    new_left[keep], new_right[keep] = left[keep], right[keep]
+    cols = np.arange(w)[None, :]
+    out_rows = sub.copy()
+    # grow outwards to the new ends, cut inwards up to them
+    out_rows |= (cols >= new_left[:, None]) & (cols < left[:, None])
+    out_rows |= (cols <= new_right[:, None]) & (cols > right[:, None])
+    out_rows &= (cols >= new_left[:, None]) & (cols <= new_right[:, None])
+    out = m.copy()
+    out[rows] = out_rows
+    return out
+
+
 def revolve_mask(mask: NDArray[np.bool_], unknown: NDArray[np.bool_] | None = None,
                  smooth_frac: float = 0.08, max_tilt: float = 0.3,
                  edge_px: int = 2) -> NDArray[np.bool_]:
@@ -475,9 +547,11 @@ def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32]
     """The full-resolution container mask by ``method`` (one of :data:`REFINEMENTS`).
 
     ``grabcut``: :func:`grabcut_mask` without its thin end rows (:func:`trim_thin_ends`:
-    a jug's stream into the cup, a strap on top); ``revolve``: ``grabcut``'s mask (not
+    a jug's stream into the cup, a strap on top), its rows' ends snapped to the image's
+    edges (:func:`snap_row_ends`); ``revolve``: ``grabcut``'s mask (not
     trimmed) ∪ probability > :data:`REVOLVE_KEEP` in its rows, :func:`trim_thin_ends`,
-    :func:`revolve_mask`; the completion adds no pixel of jug probability > 0.5.
+    :func:`revolve_mask`, :func:`snap_row_ends`; the completion adds no pixel of jug
+    probability > 0.5.
     ``hands_px``: the view's 2D hand keypoints (n, 21, 2 or 3) in full-resolution px
     (NaN = missing), or None: both seed their bones probable background in GrabCut;
     ``grabcut`` also seeds their :func:`skin_pixels` sure background (an opaque container
@@ -504,9 +578,10 @@ def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32]
             skin = None if bones is None else skin_pixels(
                 frame_bgr, _upsampled(np.asarray(probs[1], np.float32), scale, shape),
                 hands_px)
-            return trim_thin_ends(grabcut_mask(frame_bgr, probs, track_lowres, scale,
-                                               threshold, background_hint=bones,
-                                               sure_background=skin))
+            out = snap_row_ends(frame_bgr, trim_thin_ends(grabcut_mask(
+                frame_bgr, probs, track_lowres, scale, threshold, background_hint=bones,
+                sure_background=skin)))
+            return out if skin is None else out & ~skin
         # revolve (clear glass): a finger *behind* the glass is seen through it and is the
         # container's by the label protocol, so skin is not cut here
         cut = grabcut_mask(frame_bgr, probs, track_lowres, scale, threshold,
@@ -520,11 +595,11 @@ def refine(method: str, frame_bgr: NDArray[np.uint8], probs: NDArray[np.float32]
         sure[:rows[0]] = False
         sure[rows[-1] + 1:] = False
         src = trim_thin_ends(cut | sure)
-        done = revolve_mask(src, bones)
+        done = snap_row_ends(frame_bgr, revolve_mask(src, bones))
         # the completion takes no pixel the network gives to the jug (pouring into a glass,
         # the jug's spout is on top of it), nor the hands' bones GrabCut had left out
         done &= src | (_upsampled(np.asarray(probs[2], np.float32), scale, cut.shape) <= 0.5)
         if done.sum() > REVOLVE_GATE * src.sum():  # filled something else than a missed side
-            return cut
+            return snap_row_ends(frame_bgr, cut)
         return done if bones is None else done & ~(bones & ~cut)
     raise ValueError(f"unknown refinement {method!r}; expected one of {REFINEMENTS}")

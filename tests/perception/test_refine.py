@@ -17,6 +17,7 @@ from perception.refine import (
     refine,
     revolve_mask,
     skin_pixels,
+    snap_row_ends,
     trim_thin_ends,
 )
 
@@ -222,3 +223,50 @@ def test_revolve_fills_a_missed_side_but_never_the_jug() -> None:
     jug[2][rows, cols], jug[0][rows, cols] = 0.9, 0.08
     added = refine("revolve", img, jug, track, 4) & ~refine("grabcut", img, jug, track, 4)
     assert not (added & missed).any()
+
+
+def _band(noise: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+    """A dark upright band (columns 30–129, rows 20–99) on a light noisy wall (120x160) and
+    its true mask."""
+    rng = np.random.default_rng(5)
+    img = np.clip(rng.normal(200, noise, (120, 160, 3)), 0, 255).astype(np.uint8)
+    img[20:100, 30:130] = 60
+    truth = np.zeros((120, 160), bool)
+    truth[20:100, 30:130] = True
+    return img, truth
+
+
+def _ends(rows: np.ndarray) -> np.ndarray:
+    """Each row's leftmost and rightmost set column, (n, 2)."""
+    return np.array([(np.flatnonzero(r)[0], np.flatnonzero(r)[-1]) for r in rows])
+
+
+def test_snap_row_ends_moves_each_side_to_the_outline() -> None:
+    img, truth = _band()
+    off = np.zeros_like(truth)
+    off[20:100, 27:127] = True  # 3 px too far left (the reach is ±4 px): both ends move
+    snapped = snap_row_ends(img, off)
+    ends = _ends(snapped[20:100])
+    # a step between two pixels peaks on both: the noise picks one, so within 1 px
+    assert np.abs(ends - (30, 129)).max() <= 1, ends
+    assert _iou(snapped, truth) > 0.98 > 0.95 > _iou(off, truth)  # measured 0.986, 0.942
+    rows = np.flatnonzero(snapped.any(axis=1))
+    assert rows[0] == 20 and rows[-1] == 99  # rows are not added or dropped
+    assert np.array_equal(snapped, snap_row_ends(img, off))  # deterministic
+    assert off[20:100, 27:127].all() and not off[:, 127:].any()  # the input is untouched
+
+
+def test_snap_row_ends_keeps_gaps_flat_walls_and_small_masks() -> None:
+    img, truth = _band()
+    holed = truth.copy()
+    holed[50:60, 55:65] = False  # a hole inside stays a hole: only the outer ends move
+    assert not snap_row_ends(img, holed)[50:60, 55:65].any()
+    flat = np.full((120, 160, 3), 128, np.uint8)  # no edge anywhere: nothing moves
+    assert np.array_equal(snap_row_ends(flat, truth), truth)
+    tiny = np.zeros_like(truth)
+    tiny[30:32, 40:80] = True
+    assert np.array_equal(snap_row_ends(img, tiny), tiny)
+    inner = np.zeros_like(truth)
+    inner[20:100, 50:110] = True  # 20 px inside the band's edges: out of reach, the flat
+    moved = _ends(snap_row_ends(img, inner)[20:100]) - (50, 109)  # inside and its noise
+    assert np.abs(moved).max() <= 1 and np.count_nonzero(moved) <= 0.1 * moved.size
