@@ -77,12 +77,15 @@ class CsvEstimator:
 
     def __init__(self, path: Path, vision: VisionEstimator,
                  vision_estimates: Callable[[str | Path], Estimates] | None = None,
-                 ) -> None:  # fmt: skip
+                 single_row: bool = True) -> None:  # fmt: skip
         if not path.is_file():
             raise InputError(f"--estimator csv:{path}: CSV not found")
         self.path = path
         self.vision = vision
         self.vision_estimates = vision_estimates
+        self.single_row = single_row
+        """Take a one-row CSV as the recording's when its configuration id is unknown (one
+        recording, ``run``); ``batch`` says no: that row would go to every recording."""
         self.source = f"csv:{path.stem}"
 
     def _trajectories(self, recording: str | Path, recording_id: str,
@@ -99,12 +102,15 @@ class CsvEstimator:
     def estimate(self, recording: str | Path, log: RunLog | None = None) -> Estimates:
         """Vision estimates of ``recording`` with the properties of its CSV row; the
         imported values are logged as an ``estimates_imported`` event."""
-        from perception.importers import import_csv
+        from perception.importers import BATCH_ADVICE, RUN_ADVICE, apply_properties, csv_row
         from perception.recording import open_recording
 
         rec = open_recording(recording)
-        est = import_csv(self.path, self._trajectories(recording, rec.recording_id, log),
-                         rec.annotation)  # fmt: skip
+        # the row first: a CSV without this recording's row stops before any perceiving
+        row = csv_row(self.path, rec.recording_id, rec.annotation, single_row=self.single_row,
+                      advice=RUN_ADVICE if self.single_row else BATCH_ADVICE)
+        est = apply_properties(self._trajectories(recording, rec.recording_id, log), row,
+                               self.source)
         if log is not None:
             log.event("estimates_imported", frame=max(est.n_frames - 1, 0), stage="import",
                       source=est.source, filling=est.filling_class,
@@ -121,8 +127,11 @@ def csv(argument: str | None, options: EstimatorOptions) -> Estimator:
     if given is not None and not callable(given):
         raise TypeError(f"settings['vision_estimates'] is a {type(given).__name__}, "
                         "not a function recording -> Estimates")  # fmt: skip
-    return CsvEstimator(Path(argument), VisionEstimator(_perception_config(options),
-                                                        options.progress), given)  # fmt: skip
+    single = options.settings.get("csv_single_row", True)
+    if not isinstance(single, bool):
+        raise TypeError(f"settings['csv_single_row'] is a {type(single).__name__}, not a bool")
+    vision = VisionEstimator(_perception_config(options), options.progress)
+    return CsvEstimator(Path(argument), vision, given, single)
 
 
 class OracleEstimator:

@@ -312,6 +312,12 @@ RUN_ADVICE = ("give a CSV with this recording's row (run and batch have no --row
               "'handover import-estimates CSV --row ID' picks a row explicitly)")
 """What to do when no row can be matched, for ``run``/``batch --estimator csv:FILE``."""
 
+BATCH_ADVICE = ("a batch of several recordings matches rows by configuration id only (a "
+                "one-row CSV is not taken as every recording's): run each recording alone "
+                "with 'handover run REC --estimator csv:FILE', or give a CSV of recordings "
+                "whose annotation has their ids (real CCM folders)")
+"""What to do when no row can be matched in ``batch --estimator csv:FILE``."""
+
 ROW_ADVICE = "pass --row ID to pick a row explicitly"
 """What to do when no row can be matched, for ``import-estimates``."""
 
@@ -358,7 +364,7 @@ def _ids(rows: list[dict[str, Any]], at_most: int = 8) -> str:
     return shown + (", ..." if len(rows) > at_most else "")
 
 
-def _match(rows: list[dict[str, Any]], est: Estimates, annotation: dict[str, Any] | None,
+def _match(rows: list[dict[str, Any]], recording_id: str, annotation: dict[str, Any] | None,
            row_id: str | None, where: str, single_row: bool = True,
            advice: str = RUN_ADVICE) -> dict[str, Any]:  # fmt: skip
     _check_unique(rows, where)
@@ -378,32 +384,41 @@ def _match(rows: list[dict[str, Any]], est: Estimates, annotation: dict[str, Any
             return rows[0]
         what = "one row" if len(rows) == 1 else f"{len(rows)} rows"
         raise InputError(f"{where}: {what} and no configuration id known for "
-                         f"{est.recording_id} (its annotation has no numeric 'sequence'), so "
+                         f"{recording_id} (its annotation has no numeric 'sequence'), so "
                          f"which row is its cannot be told; {advice}")  # fmt: skip
-    cid = est.recording_id.split("/")[0]
+    cid = recording_id.split("/")[0]
     number = float(cid[1:]) if cid[:1] == "C" and cid[1:].isdigit() else math.nan
     want = (number, float(seq)) if fmt == FMT_2020 else float(seq)
     for r in rows:
         if r["id"] == want:
             return r
-    raise InputError(f"{where}: no row with id {_show(want)} for {est.recording_id} (ids: "
+    raise InputError(f"{where}: no row with id {_show(want)} for {recording_id} (ids: "
                      f"{_ids(rows)}); {advice}")  # fmt: skip
 
 
-def import_csv(path: Path, est: Estimates, annotation: dict[str, Any] | None = None,
-               row_id: str | None = None, team: str | None = None, single_row: bool = True,
-               advice: str = RUN_ADVICE) -> Estimates:  # fmt: skip
-    """Our estimates with the properties from a challenge CSV row (see the module's notes on
-    matching). ``single_row``: take a one-row CSV as the recording's when its id is unknown;
-    ``advice``: what the error of an unmatched row tells to do."""
+def csv_row(path: Path, recording_id: str, annotation: dict[str, Any] | None = None,
+            row_id: str | None = None, single_row: bool = True,
+            advice: str = RUN_ADVICE) -> dict[str, Any]:  # fmt: skip
+    """The challenge CSV's row of ``recording_id`` (see the module's notes on matching):
+    ``row_id`` when given, else by the configuration id its ``annotation`` gives.
+    ``single_row``: take a one-row CSV as the recording's when its id is unknown;
+    ``advice``: what the error of an unmatched row tells to do. :class:`InputError` (one
+    line) for a missing or empty file or no matching row."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: CSV not found")
     rows = parse_csv_text(path.read_text(encoding="utf-8-sig"), str(path))
     if not rows:
         raise InputError(f"{path}: no rows")
-    row = _match(rows, est, annotation, row_id, str(path), single_row, advice)
-    return apply_properties(est, row, f"csv:{team or path.stem}")
+    return _match(rows, recording_id, annotation, row_id, str(path), single_row, advice)
+
+
+def import_csv(path: Path, est: Estimates, annotation: dict[str, Any] | None = None,
+               row_id: str | None = None, team: str | None = None, single_row: bool = True,
+               advice: str = RUN_ADVICE) -> Estimates:  # fmt: skip
+    """Our estimates with the properties from a challenge CSV row (:func:`csv_row`)."""
+    row = csv_row(path, est.recording_id, annotation, row_id, single_row, advice)
+    return apply_properties(est, row, f"csv:{team or Path(path).stem}")
 
 
 def oracle_row(container_id: str | None, recording_id: str,

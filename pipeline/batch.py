@@ -94,7 +94,8 @@ def check_estimators(names: Sequence[str], seed: int) -> None:
 
 
 def estimate_to_dir(name: str, recording: Path, recording_id: str, out_dir: Path, seed: int,
-                    formats: tuple[str, ...], vision_npz: Path | None = None) -> Any:  # fmt: skip
+                    formats: tuple[str, ...], vision_npz: Path | None = None,
+                    only_recording: bool = False) -> Any:  # fmt: skip
     """Estimates (``replay.estimates.Estimates``) of one recording by the registered
     estimator ``name``, its stages logged into ``out_dir/perception.rrd/.mcap`` and the
     estimates saved as ``out_dir/estimates.npz``.
@@ -102,7 +103,8 @@ def estimate_to_dir(name: str, recording: Path, recording_id: str, out_dir: Path
     The estimator is offered the vision baseline's estimates of the recording
     (``settings["vision_estimates"]``, asked only when needed: ``csv:FILE`` builds on
     them): ``vision_npz`` when a finished vision folder holds them, else perceived here
-    without a log.
+    without a log. Unless the batch has this ``only_recording``, ``csv:FILE`` matches its
+    rows by id only: a one-row CSV would otherwise go to every recording whose id is unknown.
     """
     from replay.estimates import Estimates
     from replay.estimator import EstimatorOptions, load_estimator
@@ -113,8 +115,8 @@ def estimate_to_dir(name: str, recording: Path, recording_id: str, out_dir: Path
             return Estimates.load(vision_npz)
         return load_estimator("vision", EstimatorOptions(seed=seed)).estimate(rec, None)
 
-    impl = load_estimator(name, EstimatorOptions(seed=seed,
-                                                 settings={"vision_estimates": vision_estimates}))
+    impl = load_estimator(name, EstimatorOptions(seed=seed, settings={
+        "vision_estimates": vision_estimates, "csv_single_row": only_recording}))
     meta = {"source": impl.source, "estimator": name, "stage": "perception"}
     with RunLog(out_dir, stem="perception", recording_id=recording_id, metadata=meta,
                 seed=seed, formats=formats) as log:  # fmt: skip
@@ -262,7 +264,8 @@ def run_task(task: Task) -> TaskResult:
                     vision = tmp / "vision.npz"
                     vision.write_bytes(task.vision_npz)
                 est = estimate_to_dir(task.estimator, rec_path, task.recording_id, pdir,
-                                      task.seed, task.formats, vision)  # fmt: skip
+                                      task.seed, task.formats, vision,
+                                      task.only_recording)  # fmt: skip
                 folders.append(FolderResult(task.perception_key, "ok", "", _read_files(pdir),
                                             "perception"))  # fmt: skip
                 if task.perceive_only:

@@ -67,6 +67,8 @@ class Task:
     other estimators) or None; ``runs`` pairs each configuration to simulate with its
     folder key. With ``perceive_only`` the task stops after the estimates (its runs come
     back failed only when the estimates fail): the batch then queues one task per run.
+    ``only_recording``: the batch has this one recording, so a one-row challenge CSV may be
+    taken as its (``csv:FILE``; with more, rows are matched by id only).
     """
 
     dataset_root: str
@@ -79,6 +81,7 @@ class Task:
     estimates_npz: bytes | None = None
     vision_npz: bytes | None = None
     perceive_only: bool = False  # estimate only; ``runs`` are named to fail with it
+    only_recording: bool = False  # the batch's one recording (a one-row CSV may be its)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -305,7 +308,8 @@ def plan_tasks(cfg: BatchConfig, recs: Sequence[RecordingPaths], summary: BatchS
                 # offered to the estimator (csv:FILE builds on them instead of perceiving)
                 vision = (vkey / "estimates.npz").read_bytes()
             tasks.append(Task(str(Path(cfg.dataset).resolve()), rec.recording_id, est_name,
-                              pkey, tuple(left), cfg.seed, cfg.formats, npz, vision))
+                              pkey, tuple(left), cfg.seed, cfg.formats, npz, vision,
+                              only_recording=len(recs) == 1))
     return tasks
 
 

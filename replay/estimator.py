@@ -61,7 +61,9 @@ class EstimatorOptions:
     baseline's :class:`Estimates` of it — a finished folder's, else perceived without a
     log — which ``csv:FILE`` builds on instead of perceiving and logging itself, so a
     batch perceives each recording once and a csv run's log does not depend on whether
-    the vision run had finished).
+    the vision run had finished; and ``settings["csv_single_row"]``, False unless the batch
+    has one recording: ``csv:FILE`` then matches rows by id only, never taking a one-row
+    CSV as a recording's whose id is unknown, which would give that row to every recording).
     """
 
     seed: int = 0

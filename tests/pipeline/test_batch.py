@@ -251,6 +251,25 @@ def test_csv_estimator_through_the_registry_reaches_scores_and_table(tmp_path: P
     assert ep.metadata["estimator"] == f"csv:{team}"
 
 
+def test_a_one_row_csv_is_not_every_recordings_in_a_batch(tmp_path: Path) -> None:
+    """Our recordings' annotations carry no configuration id, so ``run`` takes a one-row CSV
+    as its one recording's; a batch of two must not give that row to both: each csv folder
+    fails with what to do, before anything is perceived, and the batch says so."""
+    ds = make_dataset(tmp_path / "ds", ("demo", "no_region"))
+    team = tmp_path / "BIT.csv"
+    team.write_text(HEAD_2021 + "\n0,300,90,0,1,0,0,0,0,1,0,0,0,65,57,95,-1,-1,-1,-1\n")
+    out = tmp_path / "res"
+    t0 = time.perf_counter()
+    s = run_batch(BatchConfig(dataset=ds, out=out, estimators=(f"csv:{team}",),
+                              safe_grasp="on", progress=False))  # fmt: skip
+    assert s.done_runs == 0 and s.failed_runs == 2
+    for key, reason in s.failures:
+        assert "one row and no configuration id known" in reason, (key, reason)
+        assert "run each recording alone" in reason
+    assert time.perf_counter() - t0 < 60  # refused before perceiving (a perception: ~20 s)
+    assert not list(out.glob("perception/*/*/*/estimates.npz"))
+
+
 @pytest.mark.slow
 def test_vision_estimator_perceives_once_and_simulates_twice(sample_dataset: Path,
                                                              tmp_path: Path) -> None:
