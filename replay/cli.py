@@ -22,6 +22,7 @@ from collections.abc import Callable, Sequence
 from importlib.metadata import entry_points
 
 from replay.errors import InputError
+from replay.files import missing_folders, remove_if_empty
 
 ENTRY_POINT_GROUP = "handover.commands"
 DISTRIBUTION = "handover-replay"
@@ -42,6 +43,11 @@ BUILTIN_COMMANDS: dict[str, str] = {
     "inspect": "replay.commands.inspect:COMMAND",
     "report": "replay.commands.report:COMMAND",
 }
+
+
+OUTPUT_FOLDER_DESTS = ("out", "out_log", "explain", "cache_dir", "work_dir")
+"""The options that name where a command writes: the folders one of them names that did not
+exist before a command that then fails (exit status ≠ 0) are removed again if still empty."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -167,7 +173,16 @@ def _dispatch(args: list[str]) -> int:
                                          formatter_class=DefaultsHelpFormatter)
         command.add_arguments(parser)
         namespace = parser.parse_args(rest)
-        return int(command.run(namespace))
+        made = [q for dest in OUTPUT_FOLDER_DESTS
+                if isinstance(getattr(namespace, dest, None), str | os.PathLike)
+                for q in missing_folders(getattr(namespace, dest))]  # fmt: skip
+        status = 1
+        try:
+            status = int(command.run(namespace))
+        finally:
+            if status != 0:  # refused or failed: the folders it made and left empty go
+                remove_if_empty(made)
+        return status
     except ModuleNotFoundError as exc:
         line = missing_extra(name, commands[name], exc)
         if line is None:

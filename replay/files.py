@@ -73,6 +73,26 @@ def output_file(path: str | os.PathLike[str], flag: str = "--out",
     return out
 
 
+def missing_folders(path: str | os.PathLike[str]) -> list[Path]:
+    """The folders of ``path`` (itself included) that do not exist yet, innermost first:
+    what writing there would create (:func:`remove_if_empty` takes them back)."""
+    p = Path(path).absolute()
+    return [q for q in (p, *p.parents) if not q.exists()]
+
+
+def remove_if_empty(folders: Sequence[Path]) -> None:
+    """Remove each of ``folders`` (innermost first) that exists and is empty, stopping at the
+    first that is not: a refused command leaves no empty folder it made behind, and
+    nothing it wrote is touched (only empty folders are removed)."""
+    for q in folders:
+        try:
+            q.rmdir()
+        except FileNotFoundError:
+            continue
+        except OSError:  # not empty, not a folder, or not ours to remove: stop there
+            return
+
+
 def unique_stems(paths: Sequence[str | os.PathLike[str]]) -> list[str]:
     """One output name per input: its stem, prefixed by parent folder names where two inputs
     share a stem (``a/run.mcap``, ``b/run.mcap`` → ``a-run``, ``b-run``), numbered as a last

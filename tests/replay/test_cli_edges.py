@@ -222,3 +222,41 @@ def test_a_non_estimates_file_says_what_it_should_be(tmp_path, logs):
             Estimates.load(bad)
         msg = str(err.value)
         assert "allow_pickle" not in msg and "estimates.npz" in msg and "\n" not in msg
+
+
+# --- a refused command leaves no folder behind ----------------------------------------------
+def test_remove_if_empty_takes_back_only_the_empty_folders_it_is_given(tmp_path: Path) -> None:
+    from replay.files import missing_folders, remove_if_empty
+
+    made = missing_folders(tmp_path / "a" / "b" / "c")
+    assert made == [tmp_path / "a" / "b" / "c", tmp_path / "a" / "b", tmp_path / "a"]
+    (tmp_path / "a" / "b" / "c").mkdir(parents=True)
+    (tmp_path / "a" / "kept.txt").write_text("x")  # a file in one of them: that one stays
+    remove_if_empty(made)
+    assert not (tmp_path / "a" / "b").exists() and (tmp_path / "a" / "kept.txt").exists()
+    remove_if_empty(made)  # again: nothing there, nothing done
+    assert missing_folders(tmp_path) == []
+
+
+@pytest.mark.parametrize("argv", [
+    ["rescore", "{missing}", "--out-log", "{out}"],
+    ["diagnose", "{missing}", "--out-log", "{out}"],
+    ["diagnose", "{missing}", "--explain", "{out}"],
+    ["report", "{missing}", "--out", "{out}"],
+])
+def test_a_refused_replay_verb_leaves_no_output_folder(argv: list[str], tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "new" / "results"
+    args = [a.format(missing=tmp_path / "nope.mcap", out=out) for a in argv]
+    assert main(args) == 2
+    assert not (tmp_path / "new").exists(), args
+    capsys.readouterr()
+
+
+def test_a_refused_verb_keeps_an_output_folder_that_was_there(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "mine"
+    out.mkdir()
+    assert main(["rescore", str(tmp_path / "nope.mcap"), "--out-log", str(out)]) == 2
+    assert out.is_dir()
+    capsys.readouterr()
