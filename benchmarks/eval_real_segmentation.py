@@ -133,6 +133,7 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from pipeline.evaluate_real import ON_CONTAINER_IOU
     from replay.report.figures import png_bytes
 
     methods = sorted({r["method"] for r in rows})
@@ -145,9 +146,13 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
         ax[0].bar(x, [by[i]["iou"] if np.isfinite(by[i]["iou"]) else 0 for i in images],
                   width, label=m)
         crops = [i for i in images if "err_h_pct" in by[i]]
-        ax[1].bar(np.arange(len(crops)) + k * width,
-                  [by[i]["solid_err_h_pct"] if np.isfinite(by[i]["solid_err_h_pct"]) else 0
-                   for i in crops], width, label=m)
+        bars = ax[1].bar(np.arange(len(crops)) + k * width,
+                         [by[i]["solid_err_h_pct"] if np.isfinite(by[i]["solid_err_h_pct"])
+                          else 0 for i in crops], width, label=m)  # fmt: skip
+        for bar, i in zip(bars, crops, strict=True):
+            if not by[i]["iou"] >= ON_CONTAINER_IOU:  # not counted: not the container's mask
+                bar.set_alpha(0.35)
+                bar.set_hatch("//")
     first = {r["image"]: r for r in rows if r["method"] == methods[0]}
     dim_images = [i for i in images if "err_h_pct" in first[i]]
     xs = np.arange(len(dim_images)) + 0.4 - width / 2
@@ -171,8 +176,13 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
                      [labels[images.index(i)] for i in crops], rotation=70, fontsize=7)
     ax[1].axhspan(-10, 10, color="g", alpha=0.1)
     ax[1].set_ylabel("height from known width, error %")
-    ax[1].set_title("bars: ours as a solid of revolution (upright, rim elevation); "
-                    "markers: the labels' own; green: ±10 %", fontsize=9)
+    for tick, i in zip(ax[1].get_xticklabels(), crops, strict=True):
+        if not first[i]["solid_allows"]:
+            tick.set_color("grey")
+    ax[1].set_title("bars: ours as a solid of revolution (upright, rim elevation); markers: "
+                    "the labels' own; green: ±10 %; hatched: mask IoU < "
+                    f"{ON_CONTAINER_IOU} (not counted); grey names: the view does not allow "
+                    "10 %", fontsize=8)
     ax[1].legend(fontsize=7, ncol=2)
     ax[1].set_ylim(-80, 80)
     return png_bytes(fig, dpi=90)
