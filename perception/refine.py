@@ -286,6 +286,12 @@ SNAP_WINDOW_FRAC = 0.04
 row width of its end (at least 2 px): the network's probabilities are upsampled 4–5 ×, so
 their ends sit a few px off the container's outline."""
 
+SNAP_MIN_GAIN = 1.5
+""":func:`snap_row_ends` moves an end only to a gradient this many times the one it is on: an
+end already on an edge stays (a rendered clear glass has a second edge just outside its
+outline, its refraction of the background; chosen on the renders, benchmarks/README.md
+"Two changes at the container's edges")."""
+
 SNAP_SMOOTH_ROWS = 9
 """:func:`snap_row_ends` median-filters each side's shift over this many rows (an outline
 moves smoothly; one row's stray gradient is not it)."""
@@ -296,7 +302,8 @@ def snap_row_ends(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
                   smooth_rows: int = SNAP_SMOOTH_ROWS) -> NDArray[np.bool_]:
     """``mask`` (H, W) with each row's leftmost and rightmost pixel moved to the strongest
     horizontal intensity gradient (grey, Gaussian σ 1 px, Sobel) within ``window_frac`` of
-    the median row width of it (an end with no stronger gradient in reach stays); each
+    the median row width of it, when that is at least :data:`SNAP_MIN_GAIN` × the gradient
+    at the end (else the end stays: it is on an edge already, or none is in reach); each
     side's shift median-filtered over ``smooth_rows`` rows. Only the two outer ends move
     (a row's inner gaps stay); a row whose ends would cross, or narrower than four
     windows (a stem, a neck), keeps its own. Pure; an empty mask or one of fewer than 3
@@ -327,7 +334,7 @@ def snap_row_ends(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
         cols = np.clip(ends[:, None] + order[None, :], 0, w - 1)
         g = grad[rows[:, None] - y0, cols - x0]
         best = order[np.argmax(g, axis=1)]
-        best[g.max(axis=1) <= g[:, k]] = 0  # no stronger edge in reach: the end stays
+        best[g.max(axis=1) <= SNAP_MIN_GAIN * g[:, k]] = 0  # the end is on an edge already
         if smooth_rows > 1:
             pad = np.pad(best, smooth_rows // 2, mode="edge")
             win = np.lib.stride_tricks.sliding_window_view(pad, smooth_rows | 1)

@@ -149,8 +149,8 @@ def test_real_ccm_frames_auto_refinement_floor() -> None:
 
 TABLETOP = ROOT / "perception" / "models" / "segmentation_tabletop.pt"
 TABLETOP_OPAQUE_FLOOR = 0.85  # measured 0.881 (benchmarks/README.md, "The tabletop weights")
-TABLETOP_TRANSPARENT_FLOOR = 0.65  # measured 0.685 (0.669 before session 8's two changes)
-TABLETOP_DIMS_FLOOR = 12  # of the 19 crops whose view allows it; measured 14 (mixed2: 9)
+TABLETOP_TRANSPARENT_FLOOR = 0.65  # measured 0.684 (0.669 before session 8's two changes)
+TABLETOP_DIMS_FLOOR = 12  # of the 19 crops whose view allows it; measured 14 (mixed2: 8)
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason="../shared/corsmal/real not present")
