@@ -336,8 +336,8 @@ def snap_row_ends(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
         best = order[np.argmax(g, axis=1)]
         best[g.max(axis=1) <= SNAP_MIN_GAIN * g[:, k]] = 0  # the end is on an edge already
         if smooth_rows > 1:
-            pad = np.pad(best, smooth_rows // 2, mode="edge")
-            win = np.lib.stride_tricks.sliding_window_view(pad, smooth_rows | 1)
+            padded = np.pad(best, smooth_rows // 2, mode="edge")
+            win = np.lib.stride_tricks.sliding_window_view(padded, smooth_rows | 1)
             best = np.median(win, axis=1).astype(np.intp)
         return np.asarray(np.clip(ends + best, 0, w - 1), np.intp)
 
