@@ -306,7 +306,8 @@ def snap_row_ends(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
     at the end (else the end stays: it is on an edge already, or none is in reach); each
     side's shift median-filtered over ``smooth_rows`` rows. Only the two outer ends move
     (a row's inner gaps stay); a row whose ends would cross, or narrower than four
-    windows (a stem, a neck), keeps its own. Pure; an empty mask or one of fewer than 3
+    windows (a stem, a neck), keeps its own, and so does an end on the image's border.
+    Pure; an empty mask or one of fewer than 3
     rows comes back as it is."""
     m = np.asarray(mask, bool)
     rows = np.flatnonzero(m.any(axis=1))
@@ -346,6 +347,9 @@ def snap_row_ends(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
     # the window finds the other side's edge, and a px is a large part of its width
     keep = (new_left > new_right) | (right - left + 1 < 4 * k + 1)
     new_left[keep], new_right[keep] = left[keep], right[keep]
+    # an end on the image's border is the image's edge, not the container's: it stays
+    new_left[left == 0] = 0
+    new_right[right == w - 1] = w - 1
     cols = np.arange(w)[None, :]
     out_rows = sub.copy()
     # grow outwards to the new ends, cut inwards up to them

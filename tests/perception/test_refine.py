@@ -266,6 +266,9 @@ def test_snap_row_ends_keeps_gaps_flat_walls_and_small_masks() -> None:
     tiny = np.zeros_like(truth)
     tiny[30:32, 40:80] = True
     assert np.array_equal(snap_row_ends(img, tiny), tiny)
+    noise = np.random.default_rng(1).integers(0, 256, (50, 60, 3), dtype=np.uint8)
+    whole = np.ones((50, 60), bool)  # its ends are the image's edges, not its own: they stay
+    assert np.array_equal(snap_row_ends(noise, whole), whole)
     inner = np.zeros_like(truth)
     inner[20:100, 50:110] = True  # 20 px inside the band's edges: out of reach, the flat
     moved = _ends(snap_row_ends(img, inner)[20:100]) - (50, 109)  # inside and its noise
