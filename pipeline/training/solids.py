@@ -52,6 +52,8 @@ class SolidConfig:
     p_negative: float = 0.0  # of a call: a shaded object of another shape, background
     p_jug: float = 0.0  # of a call: a CCM-like jug drawn the same way, labelled jug
     tilt_deg: float = 0.0  # standard deviation of a solid's tilt in the image
+    p_clear_band: float = 0.0  # a clear solid's printed band (a bottle's label); 0: not drawn
+    p_dark_tint: float = 0.0  # a tinted clear solid as dark as a wine bottle; 0: not drawn
 
 
 NEGATIVE_KINDS: tuple[str, ...] = ("box", "head", "arm", "blob")
@@ -218,6 +220,10 @@ def _draw_solid(img: NDArray[np.float32], lab: NDArray[np.uint8], rng: np.random
         if rng.random() < 0.3:  # green or brown glass
             tint = np.array([0.55, 0.8, 0.55] if rng.random() < 0.5 else [0.3, 0.5, 0.75],
                             np.float32) * rng.uniform(0.7, 1.0)
+            # the new options draw from the generator only when asked: the recipes before
+            # them give the same patches
+            if cfg.p_dark_tint > 0 and rng.random() < cfg.p_dark_tint:
+                tint = tint * np.float32(rng.uniform(0.25, 0.6))
         see = behind * tint * rng.uniform(0.75, 1.0) + rng.uniform(0, 0.08)
         if rng.random() < cfg.p_liquid:
             level = by - rng.uniform(0.2, 0.85) * hp * np.sqrt(1 - sin_el**2)
@@ -230,6 +236,9 @@ def _draw_solid(img: NDArray[np.float32], lab: NDArray[np.uint8], rng: np.random
         rim_c = np.float32(rng.uniform(0.05, 0.35) if rng.random() < 0.6 else rng.uniform(0.7, 1))
         out = see * (1 - 0.7 * edge) + 0.7 * edge * rim_c
         out = out + _streak(u, light, rng, (0.2, 0.6), (0.04, 0.12))
+        if cfg.p_clear_band > 0 and rng.random() < cfg.p_clear_band:
+            out = np.where(_band(body, yy, by, hp, sin_el, rng)[..., None],
+                           procedural_texture(rng, h, w) * _shade(u, light)[..., None], out)
         img[body] = np.clip(out, 0, 1)[body]
         if top.any():
             img[top] = np.clip(img[top] * 0.9 + 0.05, 0, 1)
@@ -238,10 +247,7 @@ def _draw_solid(img: NDArray[np.float32], lab: NDArray[np.uint8], rng: np.random
         shade = _shade(u, light)
         out = np.asarray(colour[None, None, :] * shade[..., None], np.float64)
         if rng.random() < cfg.p_band:
-            cos_el = np.sqrt(1 - sin_el**2)
-            z0, z1 = sorted(rng.uniform(0.1, 0.8, 2))
-            lo_y, hi_y = by - z0 * hp * cos_el, by - max(z1, z0 + 0.08) * hp * cos_el
-            band = body & (yy < lo_y) & (yy > hi_y)
+            band = _band(body, yy, by, hp, sin_el, rng)
             tex = procedural_texture(rng, h, w) * shade[..., None]
             out = np.where(band[..., None], tex, out)
         out = out + _streak(u, light, rng, (0.0, 0.5))
@@ -251,6 +257,17 @@ def _draw_solid(img: NDArray[np.float32], lab: NDArray[np.uint8], rng: np.random
     lab[body] = 1
     if rng.random() < cfg.p_fingers:
         _fingers(img, lab, body, rng)
+
+
+def _band(body: NDArray[np.bool_], yy: NDArray[np.float32], base_y: float, height_px: float,
+          sin_el: float, rng: np.random.Generator) -> NDArray[np.bool_]:
+    """A printed band round a solid (a label, a sleeve): the rows of ``body`` between two
+    random heights (10–80 % of its ``height_px`` above the base at row ``base_y``, at least
+    8 % apart), foreshortened by the elevation."""
+    cos_el = np.sqrt(1 - sin_el**2)
+    z0, z1 = sorted(rng.uniform(0.1, 0.8, 2))
+    lo_y, hi_y = base_y - z0 * height_px * cos_el, base_y - max(z1, z0 + 0.08) * height_px * cos_el
+    return np.asarray(body & (yy < lo_y) & (yy > hi_y), bool)
 
 
 def _shade(u: NDArray[np.float32], light: float) -> NDArray[np.float32]:

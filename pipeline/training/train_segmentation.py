@@ -97,6 +97,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="--solids: a solid's height as a fraction of the patch's (log-uniform)")
     p.add_argument("--solid-tilt", type=float, default=0.0, metavar="DEG",
                    help="--solids: standard deviation of the solids' tilt in the image")
+    p.add_argument("--solid-clear-band", type=float, default=0.0, metavar="P",
+                   help="--solids: the fraction of clear solids given a printed band (a "
+                        "bottle's label)")
+    p.add_argument("--solid-dark-tint", type=float, default=0.0, metavar="P",
+                   help="--solids: the fraction of tinted clear solids made as dark as a wine "
+                        "bottle")
     p.add_argument("--frames-per-scene", type=int, default=4)
     p.add_argument("--val-synth-scenes", type=int, default=25)
     p.add_argument("--cache", type=Path, default=None,
@@ -258,11 +264,15 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     torch.set_num_threads(max(1, args.threads))
     torch.use_deterministic_algorithms(True)
     progress = progress_wanted(args.no_progress)
-    if not (all(0 <= f <= 1 for f in (args.solids, args.solid_negatives, args.solid_jugs))
+    fractions = (args.solids, args.solid_negatives, args.solid_jugs, args.solid_clear_band,
+                 args.solid_dark_tint)
+    if not (all(0 <= f <= 1 for f in fractions)
             and 0 < args.solid_fill[0] <= args.solid_fill[1] <= 1):
         raise InputError(f"--solids {args.solids} --solid-negatives {args.solid_negatives} "
-                         f"--solid-jugs {args.solid_jugs} --solid-fill {args.solid_fill[0]} "
-                         f"{args.solid_fill[1]}: give fractions in [0, 1] (fill 0 < LO <= HI)")
+                         f"--solid-jugs {args.solid_jugs} --solid-clear-band "
+                         f"{args.solid_clear_band} --solid-dark-tint {args.solid_dark_tint} "
+                         f"--solid-fill {args.solid_fill[0]} {args.solid_fill[1]}: give "
+                         "fractions in [0, 1] (fill 0 < LO <= HI)")
     if not 0 <= args.zoom <= 1 or not 0 < args.zoom_fill[0] <= args.zoom_fill[1]:
         raise InputError(f"--zoom {args.zoom} --zoom-fill {args.zoom_fill[0]} "
                          f"{args.zoom_fill[1]}: give a fraction in [0, 1] and 0 < LO <= HI")
@@ -319,7 +329,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
                                                         float(args.solid_fill[1])),
                                                   p_negative=args.solid_negatives,
                                                   p_jug=args.solid_jugs,
-                                                  tilt_deg=args.solid_tilt))
+                                                  tilt_deg=args.solid_tilt,
+                                                  p_clear_band=args.solid_clear_band,
+                                                  p_dark_tint=args.solid_dark_tint))
 
     def batch() -> tuple[Any, Any]:
         idx = rng.integers(len(x), size=args.batch)

@@ -149,3 +149,33 @@ def test_tilted_drawings_come_out_turned() -> None:
     rows, cols = np.nonzero(lab.any(axis=1))[0], np.nonzero(lab.any(axis=0))[0]
     assert cols.size > 50 and rows.size < 12  # now lying
     assert np.array_equal(img[..., 0] > 0.5, lab == 1)
+
+
+def test_clear_bands_and_dark_tints_draw_only_when_asked() -> None:
+    """``p_clear_band`` puts a printed label on clear solids, ``p_dark_tint`` makes tinted
+    ones dark; at 0 (the recipes before them) the generator gives the same patches."""
+    img, lab = _room()
+    f = img.astype(np.float32) / 255
+
+    def draw(cfg: SolidConfig, seed: int) -> tuple[np.ndarray, np.ndarray]:
+        x, y = f.copy(), lab.copy()
+        paste_solid(x, y, np.random.default_rng(seed), cfg)
+        return x, y
+
+    shape = {"p_clear": 1.0, "p_fingers": 0.0, "fill": (0.6, 0.8), "aspect": (1.5, 2.5)}
+    base = SolidConfig(**shape)  # type: ignore[arg-type]
+    zero = SolidConfig(**shape, p_clear_band=0.0, p_dark_tint=0.0)  # type: ignore[arg-type]
+    for seed in range(5):
+        a, b = draw(base, seed), draw(zero, seed)
+        assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    banded = SolidConfig(**shape, p_clear_band=1.0)  # type: ignore[arg-type]
+    changed = [not np.array_equal(draw(base, s)[0], draw(banded, s)[0]) for s in range(5)]
+    assert all(changed)
+    for s in range(5):  # the label is on the container: its pixels stay labelled container
+        assert np.array_equal(draw(base, s)[1], draw(banded, s)[1])
+    # dark glass: of tinted solids some come out far darker than the glass they replace
+    dark = SolidConfig(**shape, p_dark_tint=1.0)  # type: ignore[arg-type]
+    means = [(draw(base, s), draw(dark, s)) for s in range(40)]
+    darker = [float(d[0][d[1] == 1].mean()) < 0.8 * float(b[0][b[1] == 1].mean())
+              for b, d in means if (b[1] == 1).any()]
+    assert any(darker) and not all(darker)  # only the tinted ones (30 %) are made dark
