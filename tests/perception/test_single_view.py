@@ -80,3 +80,25 @@ def test_the_formulas_on_exact_numbers() -> None:
     w = 100 * np.sqrt(np.clip(1 - ((20 - y) / 20) ** 2, 0, 1))
     assert rim_arc_px(y, w) == pytest.approx(20.0, abs=1.0)
     assert math.isnan(silhouette_geometry(np.zeros((5, 5), bool)).height_px)
+
+
+@pytest.mark.parametrize("radius_px", [3, 6])
+def test_rounded_mask_corners_are_not_read_as_a_rim(radius_px: int) -> None:
+    """Our masks' corners are rounded (the network's 4–5 × upsampling): a cup and a tall
+    tumbler seen from 0–40° above, their silhouettes opened with a disc of ``radius_px``,
+    still give the height within 7 % (measured at most 5.6 %, the tumbler at 40°, which
+    is −5.6 % sharp too: perspective), and no false rim: sin θ stays within 0.15 of the
+    sharp silhouette's."""
+    import cv2
+
+    tumbler = np.array([[0.0, 0.035], [0.13, 0.037]])
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1,) * 2)
+    for profile in (C1, tumbler):
+        true = float(profile[-1, 0] / (2 * profile[:, 1].max()))
+        for elevation_deg in (0, 5, 10, 20, 30, 40):
+            m = cv2.morphologyEx(_view(profile, elevation_deg).astype(np.uint8),
+                                 cv2.MORPH_OPEN, disc) > 0
+            g = silhouette_geometry(m)
+            sharp = silhouette_geometry(_view(profile, elevation_deg))
+            assert abs(g.solid_height_px / g.width_px / true - 1) < 0.07, (elevation_deg, g)
+            assert abs(g.sin_elevation - sharp.sin_elevation) < 0.15, (elevation_deg, g)
