@@ -1,4 +1,5 @@
-"""Edge refinement of container masks (perception.refine) on a drawn scene."""
+"""Edge refinement of container masks (perception.refine, perception.mask_outline) on a
+drawn scene."""
 
 from __future__ import annotations
 
@@ -6,19 +7,16 @@ import cv2
 import numpy as np
 import pytest
 
+from perception.mask_outline import axis_parts, revolve_mask, snap_row_ends, trim_thin_ends
 from perception.occlusion import hand_occlusion_mask
 from perception.refine import (
     HAND_BONE_WIDTH,
     REFINEMENTS,
-    axis_parts,
     fine_mask,
     grabcut_mask,
     guided_filter,
     refine,
-    revolve_mask,
     skin_pixels,
-    snap_row_ends,
-    trim_thin_ends,
 )
 
 
