@@ -64,7 +64,7 @@ def output_file(path: str | os.PathLike[str], flag: str = "--out",
     if text.endswith(("/", os.sep)) or out.is_dir():
         raise InputError(f"{flag} {text}: names a folder; give the file to write, e.g. "
                          f"{out / example}")  # fmt: skip
-    missing = [q for q in (out.parent, *out.parent.parents) if not q.exists()]
+    missing = missing_folders(out.parent)
     first = missing[-1].parent if missing else out.parent
     if first.exists() and not first.is_dir():
         raise InputError(f"{flag} {text}: {first} is a file, not a folder; give a path in a "
@@ -76,7 +76,7 @@ def output_file(path: str | os.PathLike[str], flag: str = "--out",
 def missing_folders(path: str | os.PathLike[str]) -> list[Path]:
     """The folders of ``path`` (itself included) that do not exist yet, innermost first:
     what writing there would create (:func:`remove_if_empty` takes them back)."""
-    p = Path(path).absolute()
+    p = Path(path)
     return [q for q in (p, *p.parents) if not q.exists()]
 
 
