@@ -48,7 +48,7 @@ DEFAULT_LABELS = ROOT / "benchmarks" / "labels" / "real_segmentation.json"
 def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per method: mean IoU of CCM frames (opaque / transparent) and crops (opaque /
     transparent), jug confusions, median |dimension errors| of the crops."""
-    from pipeline.evaluate_real import ON_CONTAINER_IOU, WITHIN_PCT
+    from pipeline.evaluate_real import within_target
 
     out: dict[str, dict[str, Any]] = {}
     for m in sorted({r["method"] for r in rows}):
@@ -67,9 +67,7 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
 
         def within(sel: list[dict[str, Any]], pre: str = "") -> str:
             # the mask must be the container's: another object's can have its proportions
-            ok = sum(abs(r[f"{pre}err_h_pct"]) <= WITHIN_PCT
-                     and abs(r[f"{pre}err_w_pct"]) <= WITHIN_PCT and r["iou"] >= ON_CONTAINER_IOU
-                     for r in sel if np.isfinite(r[f"{pre}err_h_pct"]))  # fmt: skip
+            ok = sum(within_target(r, pre) for r in sel if np.isfinite(r[f"{pre}err_h_pct"]))
             return f"{ok}/{len(sel)}"
 
         def label_within(pre: str = "", dims: list[dict[str, Any]] = dims) -> str:

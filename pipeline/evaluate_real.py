@@ -167,6 +167,15 @@ label is at least this: a mask of another object (the jug, a head) can have the
 container's proportions by chance."""
 
 
+def within_target(row: dict[str, Any], pre: str = "solid_") -> bool:
+    """Whether one image's row of :func:`evaluate_image` meets the dimension target: its
+    ``pre`` height and width errors (``solid_`` or ``""``, the ratio) within
+    :data:`WITHIN_PCT` and its mask on the container (IoU ≥ :data:`ON_CONTAINER_IOU`)."""
+    return bool(abs(row[f"{pre}err_h_pct"]) <= WITHIN_PCT
+                and abs(row[f"{pre}err_w_pct"]) <= WITHIN_PCT
+                and row["iou"] >= ON_CONTAINER_IOU)  # fmt: skip
+
+
 def dimension_scores(pred: NDArray[np.bool_], label: NDArray[np.bool_],
                      dims_mm: tuple[float, float]) -> dict[str, Any]:
     """Height and width of the predicted and the label masks against the known

@@ -163,7 +163,7 @@ def test_real_containers_on_a_table_with_the_tabletop_weights_floor() -> None:
 
     from perception.filling.model import FillingClassifier
     from perception.segmentation import ContainerSegmenter
-    from pipeline.evaluate_real import ON_CONTAINER_IOU, WITHIN_PCT
+    from pipeline.evaluate_real import within_target
 
     seg, classifier = ContainerSegmenter.load(TABLETOP), FillingClassifier.load_default()
     dims = read_dimensions(REAL / "containers" / "dimensions.csv")
@@ -179,9 +179,7 @@ def test_real_containers_on_a_table_with_the_tabletop_weights_floor() -> None:
         ious[bool(img.transparent)].append(row["iou"])
         if row["solid_allows"]:
             allowed += 1
-            within += bool(abs(row["solid_err_h_pct"]) <= WITHIN_PCT
-                           and abs(row["solid_err_w_pct"]) <= WITHIN_PCT
-                           and row["iou"] >= ON_CONTAINER_IOU)  # fmt: skip
+            within += within_target(row)
     assert np.mean(ious[False]) >= TABLETOP_OPAQUE_FLOOR, ious[False]
     assert np.mean(ious[True]) >= TABLETOP_TRANSPARENT_FLOOR, ious[True]
     assert allowed == 19 and within >= TABLETOP_DIMS_FLOOR, (within, allowed)
