@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pipeline.evaluate_real import WITHIN_PCT
 from replay.errors import InputError
 
 TOP_FRAC = 0.2
@@ -39,9 +40,6 @@ TOP_FRAC = 0.2
 BOTTOM_FRAC = 0.15
 """The bottom fraction of rows whose widest row is the width at the bottom (as the base
 of :func:`perception.single_view.silhouette_geometry`)."""
-
-WITHIN_PCT = 10.0
-"""The issue's dimension target: height and width within this many per cent."""
 
 
 def silhouette_extent_px(mask: NDArray[np.bool_]) -> tuple[float, float, float]:
