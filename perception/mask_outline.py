@@ -105,8 +105,7 @@ def snap_row_ends(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
         return m.copy()
     h, w = m.shape
     sub = m[rows]
-    left = np.argmax(sub, axis=1)
-    right = w - 1 - np.argmax(sub[:, ::-1], axis=1)
+    left, right = (e.astype(np.intp) for e in _row_extents(sub))  # rows with pixels: no NaN
     k = max(2, int(window_frac * float(np.median(right - left + 1))))
     offsets = np.arange(-k, k + 1)
     # the gradient only where it is read: the mask's rows and columns, the window and the
