@@ -225,22 +225,28 @@ def log_complete(path: Path) -> bool:
         return False
 
 
-def is_finished(folder: Path) -> bool:
-    """True when ``folder`` holds a readable completion marker and, when its status is
-    ``ok``, every file the marker lists, each log of them complete (:func:`log_complete`).
+def finished_marker(folder: Path) -> dict[str, Any] | None:
+    """The completion marker of ``folder`` when the folder is finished, else None: a
+    readable marker and, when its status is ``ok``, every file the marker lists, each log
+    of them complete (:func:`log_complete`).
 
     A garbage marker or a truncated or missing log makes the folder unfinished, so a
     resumed batch does it again (:func:`install_folder` replaces the folder)."""
     marker = read_marker(folder)
-    if marker is None:
-        return False
-    if marker["status"] != "ok":
-        return True
+    if marker is None or marker["status"] != "ok":
+        return marker
     files = marker.get("files")
     names = [str(n) for n in files] if isinstance(files, list) else []
     if any(not (folder / n).is_file() for n in names):
-        return False
-    return all(log_complete(folder / n) for n in names if n in LOG_NAMES)
+        return None
+    if all(log_complete(folder / n) for n in names if n in LOG_NAMES):
+        return marker
+    return None
+
+
+def is_finished(folder: Path) -> bool:
+    """True when ``folder`` is finished (:func:`finished_marker`)."""
+    return finished_marker(folder) is not None
 
 
 def install_folder(out: Path, result: FolderResult, scratch: Path) -> None:
@@ -272,11 +278,10 @@ def plan_tasks(cfg: BatchConfig, recs: Sequence[RecordingPaths], summary: BatchS
     def finished(key: str, pkey: str | None = None) -> bool:
         """``key`` is done: finished, not a failure to retry and, for a run, its perception
         (``pkey``) finished too (a run never outlives the estimates it came from)."""
-        folder = out / key
-        if not is_finished(folder):
+        marker = finished_marker(out / key)
+        if marker is None:
             return False
-        marker = read_marker(folder) or {}
-        if marker.get("status") == "failed":
+        if marker["status"] == "failed":
             return not cfg.retry_failed
         return pkey is None or is_finished(out / pkey)
 
@@ -300,7 +305,7 @@ def plan_tasks(cfg: BatchConfig, recs: Sequence[RecordingPaths], summary: BatchS
                 summary.input_failures.append(missing)
                 continue
             npz: bytes | None = None
-            if finished(pkey) and (read_marker(out / pkey) or {}).get("status") == "ok":
+            if (finished_marker(out / pkey) or {}).get("status") == "ok":
                 npz = (out / pkey / "estimates.npz").read_bytes()
             vision: bytes | None = None
             vkey = out / perception_key("vision", rec.recording_id)
