@@ -303,11 +303,11 @@ def _calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
-SIMULATE = Command("simulate", "Simulate the handover of a recording from its estimates.",
+SIMULATE = Command("simulate", "simulate the handover of a recording from its estimates",
                    _simulate_args, _simulate)  # fmt: skip
 CALIBRATE_GRIPPER = Command(
     "calibrate-gripper",
-    "Fit the gripper effort model F = a*effort + b in the simulator (the paper's experiment).",
+    "fit the gripper effort model F = a*effort + b in the simulator (the paper's experiment)",
     _calibrate_args,
     _calibrate,
 )

@@ -72,7 +72,7 @@ def _run(args: argparse.Namespace) -> int:
 
 COMMAND = Command(
     name="inspect",
-    help="List the entities of a .rrd/.mcap run log with kinds, row counts and time ranges.",
+    help="list the entities of a .rrd/.mcap run log with kinds, row counts and time ranges",
     add_arguments=_add_arguments,
     run=_run,
 )

@@ -201,5 +201,5 @@ def run(args: argparse.Namespace) -> int:
 
 
 SYNTH = Command(
-    "synth", "Render synthetic CCM-style stereo recordings with ground truth", add_arguments, run
+    "synth", "render synthetic CCM-style stereo recordings with ground truth", add_arguments, run
 )

@@ -175,6 +175,14 @@ def test_top_level_help_describes_every_verb(capsys):
                         ("compare", "golden"), ("inspect", "entities")):
         line = next(x for x in out.splitlines() if x.strip().startswith(verb + " "))
         assert words in line, line
+    # one style for every verb's line: lower-case, no full stop (as argparse's own help)
+    listed = out.split("commands:")[1].split("Run 'handover")[0]
+    for line in filter(None, (x.strip() for x in listed.splitlines())):
+        verb, text = line.split(None, 1)
+        first = text.split()[0]
+        acronym = sum(c.isupper() for c in first) > 1  # LoDE
+        assert text[0].islower() or acronym, line
+        assert text.endswith("...") or not text.endswith("."), line
 
 
 # --- view without a display ---------------------------------------------------------------
