@@ -5,7 +5,7 @@ white background, a British £1 coin standing beside each (:mod:`perception.coin
 23.43 mm point to point, 22.90 mm by area). None of our training or tuning ever saw
 these photos. Per photo and refinement (``--methods``, as the crops of
 ``benchmarks/eval_real_segmentation.py``: the same path, :func:`pipeline.evaluate_real.
-predict_crop`), the segmenter's mask is measured (:mod:`pipeline.evaluate_products`:
+crop_container_masks`), the segmenter's mask is measured (:mod:`pipeline.evaluate_products`:
 height, widest row of the top 20 % and of the bottom 15 %), converted by the coin's mm per
 px and compared with the official CCM annotation's sizes (:data:`PRODUCTS`), plus the
 ratio-only figure (height from the known top width) that needs no coin. Nothing is tuned
@@ -134,9 +134,10 @@ def main(argv: list[str] | None = None) -> int:
 
     from perception.coin import find_coin
     from perception.filling.model import FillingClassifier
+    from perception.frame_masks import crop_container_masks
     from perception.segmentation import ContainerSegmenter
     from pipeline.evaluate_products import container_sizes_mm, extent_scores, product_scores
-    from pipeline.evaluate_real import predict_crop, rows_csv
+    from pipeline.evaluate_real import rows_csv
     from replay.dataset import atomic_write_bytes
 
     methods = tuple(m for m in args.methods.split(",") if m)
@@ -159,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         cid, eye_px, _why = PRODUCTS.get(path.stem, (None, None, "not in PRODUCTS"))
         known = sizes.get(cid) if cid else None
         coin = find_coin(frame)
-        preds = predict_crop(frame, seg, methods, classifier=classifier)
+        preds = crop_container_masks(frame, seg, methods, classifier=classifier)
         if eye_px is not None and coin is not None:
             r = {"image": path.name, "container": cid or "", "method": "eye",
                  "found": True, "coin_px": coin.diameter_px,

@@ -6,6 +6,7 @@ Examples::
     handover perceive recordings/demo --out out/demo-perception
     handover lode IMAGE1 IMAGE2 --calib1 c1.pickle --calib2 c2.pickle \
         [--mask1 m1.png --mask2 m2.png] [--json]
+    handover lode PHOTO --known-width-mm 98 [--crop] [--overlay out/photo.png]
     handover import-estimates CSV --estimates out/demo/estimates.npz --out new.npz
 """
 
@@ -116,17 +117,42 @@ PERCEIVE = Command("perceive", "estimate container, hands and filling from a ste
 
 
 # -- lode -------------------------------------------------------------------------
+PHOTO_OPTIONS = ("known_width_mm", "known_height_mm", "coin", "crop", "overlay")
+"""``handover lode``'s options for one photo (no second image, no calibration)."""
+PAIR_OPTIONS = ("calib1", "calib2", "mask2", "occluder1", "occluder2")
+"""``handover lode``'s options for a stereo pair only."""
+
+
 def _lode_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("image1", type=Path, help="image of view 1 (PNG/JPEG) holding the container")
-    p.add_argument("image2", type=Path, help="image of view 2 at the same instant")
-    p.add_argument("--calib1", type=Path, required=True, help="CCM pickle or JSON of view 1")
-    p.add_argument("--calib2", type=Path, required=True, help="CCM pickle or JSON of view 2")
-    p.add_argument("--mask1", type=Path, help="binary PNG mask of the container in view 1")
-    p.add_argument("--mask2", type=Path, help="binary PNG mask of the container in view 2")
-    p.add_argument("--occluder1", type=Path,
-                   help="binary PNG of what hides the container in view 1 (a hand): unknown, "
-                        "not background, for LoDE")
-    p.add_argument("--occluder2", type=Path, help="the same for view 2")
+    p.add_argument("image1", type=Path,
+                   help="image of view 1 (PNG/JPEG) holding the container, or the one photo")
+    p.add_argument("image2", type=Path, nargs="?",
+                   help="image of view 2 at the same instant; without it, IMAGE1 is one "
+                        "photo, measured as a solid of revolution's silhouette and scaled "
+                        "by --known-width-mm, --known-height-mm or --coin")
+    pair = p.add_argument_group("a stereo pair")
+    pair.add_argument("--calib1", type=Path, help="CCM pickle or JSON of view 1")
+    pair.add_argument("--calib2", type=Path, help="CCM pickle or JSON of view 2")
+    p.add_argument("--mask1", type=Path,
+                   help="binary PNG mask of the container in view 1 (or in the photo)")
+    pair.add_argument("--mask2", type=Path, help="binary PNG mask of the container in view 2")
+    pair.add_argument("--occluder1", type=Path,
+                      help="binary PNG of what hides the container in view 1 (a hand): "
+                           "unknown, not background, for LoDE")
+    pair.add_argument("--occluder2", type=Path, help="the same for view 2")
+    photo = p.add_argument_group("one photo (no depth: one known length sets the scale)")
+    photo.add_argument("--known-width-mm", type=float,
+                       help="the container's widest diameter; the rest follows from it")
+    photo.add_argument("--known-height-mm", type=float,
+                       help="the container's height; the rest follows from it")
+    photo.add_argument("--coin", action="store_true",
+                       help="a British £1 coin stands beside the container, face to the "
+                            "camera (as in CORSMAL's product photos): it sets the scale")
+    photo.add_argument("--crop", action="store_true",
+                       help="the photo is cut tight around the container: segment it in a "
+                            "wider canvas, as the real-container benchmarks do")
+    photo.add_argument("--overlay", type=Path,
+                       help="write the photo with the container's outline and sizes (PNG)")
     p.add_argument("--segmentation-weights", type=Path, default=None,
                    help="segmenter .pt for views without masks (default: by the scene: "
                         "segmentation_mixed2.pt where a hand is found in either view, "
@@ -136,25 +162,63 @@ def _lode_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
+def _flags(args: argparse.Namespace, names: tuple[str, ...]) -> list[str]:
+    """The options among ``names`` that were given, spelt as on the command line."""
+    return ["--" + n.replace("_", "-") for n in names if getattr(args, n) not in (None, False)]
+
+
+def _lode_photo(args: argparse.Namespace) -> dict[str, Any]:
+    from perception.lode_photo import lode_photo
+    from replay.errors import InputError
+    from replay.files import output_file
+
+    if wrong := _flags(args, PAIR_OPTIONS):
+        raise InputError(f"{' '.join(wrong)}: for a stereo pair (give IMAGE2); one photo "
+                         "takes its scale from --known-width-mm, --known-height-mm or --coin")
+    overlay = None if args.overlay is None else output_file(args.overlay, "--overlay",
+                                                            "overlay.png")
+    return lode_photo(args.image1, width_mm=args.known_width_mm,
+                      height_mm=args.known_height_mm, coin=args.coin, mask=args.mask1,
+                      crop=args.crop, segmentation_weights=args.segmentation_weights,
+                      mask_refine=args.mask_refine, overlay=overlay)  # fmt: skip
+
+
 def _lode_run(args: argparse.Namespace) -> int:
     from perception.lode_cli import lode_pair
+    from replay.errors import InputError
 
-    doc = lode_pair(args.image1, args.image2, args.calib1, args.calib2, args.mask1, args.mask2,
-                    args.occluder1, args.occluder2, args.segmentation_weights,
-                    args.mask_refine)  # fmt: skip
+    if args.image2 is None:
+        doc = _lode_photo(args)
+    else:
+        if wrong := _flags(args, PHOTO_OPTIONS):
+            raise InputError(f"{' '.join(wrong)}: for one photo; a stereo pair takes its "
+                             "scale from --calib1 and --calib2")
+        if args.calib1 is None or args.calib2 is None:
+            raise InputError(f"{args.image1}, {args.image2}: a stereo pair needs --calib1 "
+                             "and --calib2 (CCM pickles or JSON)")
+        doc = lode_pair(args.image1, args.image2, args.calib1, args.calib2, args.mask1,
+                        args.mask2, args.occluder1, args.occluder2, args.segmentation_weights,
+                        args.mask_refine)  # fmt: skip
     if args.json:
         print(json.dumps(doc, indent=1))
+        return 0
+    d = doc["dimensions"]
+    masks = f"masks: {doc['masks']}" + (
+        f" by {doc['segmentation_weights']}, {doc['mask_refine']}"
+        if doc["segmentation_weights"] else "")  # fmt: skip
+    if args.image2 is None:
+        print(f"height {d['height_mm']:.1f} mm, width max {d['width_max_mm']:.1f} mm, "
+              f"bottom {d['width_bottom_mm']:.1f} mm (one photo, scale from the "
+              f"{doc['scale']}; {masks})")
     else:
-        d = doc["dimensions"]
         print(f"width top {d['width_top_mm']:.1f} mm, bottom {d['width_bottom_mm']:.1f} mm, "
               f"max {d['width_max_mm']:.1f} mm; height {d['height_mm']:.1f} mm; "
-              f"volume {d['volume_ml']:.0f} mL (masks: {doc['masks']}"
-              + (f" by {doc['segmentation_weights']}, {doc['mask_refine']})"
-                 if doc["segmentation_weights"] else ")"))  # fmt: skip
+              f"volume {d['volume_ml']:.0f} mL ({masks})")
     return 0
 
 
-LODE = Command("lode", "LoDE dimensions and volume from one stereo pair", _lode_args, _lode_run)
+LODE = Command("lode", "LoDE dimensions and volume from one stereo pair, or sizes from one "
+               "photo", _lode_args, _lode_run)
 
 
 # -- import-estimates -----------------------------------------------------------------

@@ -5,7 +5,8 @@ combined with the cues a single image has (the hands' grip, :mod:`perception.cue
 the tracker's initialisation on its candidates (:class:`perception.tracking.ContainerTracker`,
 near the hands when given), then one full-resolution refinement of :mod:`perception.refine`
 per method. Used by ``handover lode`` and by the real-image evaluations
-(:mod:`pipeline.evaluate_real`).
+(:mod:`pipeline.evaluate_real`). A photo cropped tight around one container is far bigger
+than the network's working size: :func:`crop_container_masks` places it in a canvas first.
 """
 
 from __future__ import annotations
@@ -67,3 +68,39 @@ def container_masks(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple
         if cpu_ms is not None:
             cpu_ms[m] = 1e3 * (time.process_time() - t0)
     return out
+
+
+CROP_FILL = 0.65
+"""Fraction of the canvas height a tight crop around one container takes
+(:func:`crop_canvas`): the container then appears at about its size in a CCM frame."""
+
+
+def crop_canvas(crop_bgr: NDArray[np.uint8]) -> tuple[NDArray[np.uint8], tuple[int, int]]:
+    """The crop in an edge-replicated 16:9 canvas where it is :data:`CROP_FILL` of the
+    height, horizontally centred; returns (canvas, (x0, y0) of the crop in it, px)."""
+    import cv2
+
+    h, w = crop_bgr.shape[:2]
+    ch = int(round(h / CROP_FILL))
+    cw = max(int(round(ch * 16 / 9)), w)
+    y0, x0 = (ch - h) // 2, (cw - w) // 2
+    canvas = cv2.copyMakeBorder(crop_bgr, y0, ch - h - y0, x0, cw - w - x0,
+                                cv2.BORDER_REPLICATE)
+    return np.asarray(canvas, np.uint8), (x0, y0)
+
+
+def crop_container_masks(crop_bgr: NDArray[np.uint8], segmenter: Any,
+                         methods: tuple[str, ...], hands_px: NDArray[np.float64] | None = None,
+                         cues: frozenset[str] = frozenset(), classifier: Any = None,
+                         cpu_ms: dict[str, float] | None = None
+                         ) -> dict[str, NDArray[np.bool_]]:  # fmt: skip
+    """:func:`container_masks` of a tight crop around one container: the crop is placed in
+    its edge-replicated canvas (:func:`crop_canvas`), the masks are cut back to the crop's
+    size; ``hands_px`` are in the crop's px."""
+    canvas, (x0, y0) = crop_canvas(crop_bgr)
+    h, w = crop_bgr.shape[:2]
+    if hands_px is not None:
+        hands_px = np.asarray(hands_px, np.float64) + (x0, y0)
+    return {m: p[y0:y0 + h, x0:x0 + w] for m, p in
+            container_masks(canvas, segmenter, methods, hands_px=hands_px, cues=cues,
+                            classifier=classifier, cpu_ms=cpu_ms).items()}

@@ -22,7 +22,9 @@ from replay.calibration import load_calibration
 from replay.errors import InputError
 
 
-def _read_image(path: Path, flags: int) -> NDArray[np.uint8]:
+def read_image(path: Path, flags: int) -> NDArray[np.uint8]:
+    """An image file read by OpenCV with ``flags``; :class:`InputError` when missing or
+    unreadable."""
     import cv2
 
     if not Path(path).is_file():
@@ -51,23 +53,25 @@ def _mask_box(mask: NDArray[np.bool_], where: str) -> NDArray[np.float64]:
     return np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], np.float64)
 
 
+def read_mask(path: Path, image: NDArray[np.uint8], what: str = "mask") -> NDArray[np.bool_]:
+    """A binary PNG (> 127 is set) the size of ``image``; :class:`InputError` otherwise."""
+    import cv2
+
+    m = read_image(path, cv2.IMREAD_GRAYSCALE) > 127
+    if m.shape != image.shape[:2]:
+        raise InputError(f"{path}: {what} size {m.shape[::-1]} differs from its image")
+    return np.asarray(m, bool)
+
+
 def _read_masks(paths: tuple[Path | None, Path | None], imgs: list[NDArray[np.uint8]],
                 what: str) -> list[NDArray[np.bool_]] | None:
     """Both binary PNGs of ``--{what}1/2`` (each the size of its image), or None."""
-    import cv2
-
     first, second = paths
     if (first is None) != (second is None):
         raise InputError(f"--{what}1/--{what}2: give both or neither")
     if first is None or second is None:
         return None
-    out = []
-    for path, im in zip((first, second), imgs, strict=True):
-        m = _read_image(path, cv2.IMREAD_GRAYSCALE) > 127
-        if m.shape != im.shape[:2]:
-            raise InputError(f"{path}: {what} size {m.shape[::-1]} differs from its image")
-        out.append(m)
-    return out
+    return [read_mask(path, im, what) for path, im in zip((first, second), imgs, strict=True)]
 
 
 def _hands(images: list[NDArray[np.uint8]]) -> tuple[list[NDArray[np.float64] | None], bool]:
@@ -90,14 +94,17 @@ def _hands(images: list[NDArray[np.uint8]]) -> tuple[list[NDArray[np.float64] | 
     return hands, person_in_view(models, images, hands)
 
 
-def _segment(images: list[NDArray[np.uint8]], weights: Path | None, method: str
-             ) -> tuple[list[NDArray[np.bool_]], Path]:  # fmt: skip
+def segment_views(images: list[NDArray[np.uint8]], weights: Path | None, method: str,
+                  crop: bool = False) -> tuple[list[NDArray[np.bool_]], Path]:
     """The container's full-resolution mask in each image by the single-frame perception
     path (:func:`perception.frame_masks.container_masks`: the segmenter, the hands' grip
-    and the tracker's start near them, refinement ``method``), and the weights used:
+    and the tracker's start near them, refinement ``method``; each image first placed in
+    a canvas when ``crop``, a photo cut tight around the container:
+    :func:`~perception.frame_masks.crop_container_masks`), and the weights used:
     ``weights``, or by the scene (:func:`perception.segmentation.scene_weights`: a hand
-    in either view, a person; none, a table top)."""
-    from perception.frame_masks import container_masks
+    in any image, a person; none, a table top). :class:`InputError` where no container
+    is found."""
+    from perception.frame_masks import container_masks, crop_container_masks
     from perception.segmentation import ContainerSegmenter, scene_weights
 
     hands, person = _hands(images)
@@ -111,8 +118,9 @@ def _segment(images: list[NDArray[np.uint8]], weights: Path | None, method: str
     out = []
     for i, (im, h) in enumerate(zip(images, hands, strict=True)):
         cues = frozenset({"hands"}) if h is not None else frozenset()
-        mask = container_masks(im, seg, (method,), hands_px=h, cues=cues,
-                               classifier=classifier)[method]  # fmt: skip
+        masks_of = crop_container_masks if crop else container_masks
+        mask = masks_of(im, seg, (method,), hands_px=h, cues=cues,
+                        classifier=classifier)[method]  # fmt: skip
         if not mask.any():
             raise InputError(f"image{i + 1}: no container found; give --mask{i + 1}")
         out.append(mask)
@@ -135,12 +143,12 @@ def lode_pair(
 
     ``occluder1/2``: binary PNGs of what is in front of the container in each view (a
     hand), which LoDE treats as unknown rather than background. Without masks, each view
-    is segmented (:func:`_segment`) with ``segmentation_weights`` (default: by the scene,
+    is segmented (:func:`segment_views`) with ``segmentation_weights`` (default: by the scene,
     a person in view or a table top) and refined by ``mask_refine``
     (:data:`perception.refine.REFINEMENTS`)."""
     import cv2
 
-    imgs = [_read_image(image1, cv2.IMREAD_COLOR), _read_image(image2, cv2.IMREAD_COLOR)]
+    imgs = [read_image(image1, cv2.IMREAD_COLOR), read_image(image2, cv2.IMREAD_COLOR)]
     cals = [load_calibration(calib1), load_calibration(calib2)]
     for i, (path, im) in enumerate(zip((calib1, calib2), imgs, strict=True)):
         size, stated = (im.shape[1], im.shape[0]), _stated_size(path)
@@ -157,7 +165,7 @@ def lode_pair(
     if given is not None:
         masks, source = given, "given"
     else:
-        masks, used = _segment(imgs, segmentation_weights, mask_refine)
+        masks, used = segment_views(imgs, segmentation_weights, mask_refine)
         source = "segmented"
     occ = _read_masks((occluder1, occluder2), imgs, "occluder")
     boxes = [_mask_box(m, f"mask{i + 1}") for i, m in enumerate(masks)]

@@ -21,9 +21,12 @@ two hands never get the same side.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
-from collections.abc import Sequence
+import os
+import sys
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +40,23 @@ FloatArray = NDArray[np.float64]
 N_KP = 21
 
 
+@contextlib.contextmanager
+def _native_stderr_to_null() -> Iterator[None]:
+    """File descriptor 2 to /dev/null for the block: LiteRT's C++ runtime writes an INFO line
+    ("Created TensorFlow Lite XNNPACK delegate for CPU.") there when it allocates, which
+    would break the one-line output of our commands. Python's own errors are exceptions
+    and pass through."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 class TfliteModel:
     """One .tflite model on the LiteRT interpreter (float32 NHWC input, named outputs)."""
 
@@ -48,7 +68,8 @@ class TfliteModel:
         if batch != 1:  # the files are made for batch 1; LiteRT resizes the graph
             shape = self.interpreter.get_input_details()[0]["shape"]
             self.interpreter.resize_tensor_input(self.input_index, [batch, *shape[1:]])
-        self.interpreter.allocate_tensors()
+        with _native_stderr_to_null():
+            self.interpreter.allocate_tensors()
         self.batch = batch
         self.outputs = {d["name"]: d["index"] for d in self.interpreter.get_output_details()}
 

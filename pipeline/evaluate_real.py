@@ -23,9 +23,9 @@ full-resolution mask by one refinement of :mod:`perception.refine`) is scored:
   height into the solid's.
 
 Container crops are tight around the object, far bigger than the network's
-working size: each is placed in an edge-replicated 16:9 canvas (crop height = 65 %
-of the canvas) so the container appears at the size of a CCM frame, and the masks
-are cut back to the crop.
+working size: each goes through :func:`perception.frame_masks.crop_container_masks`
+(placed in an edge-replicated 16:9 canvas, crop height = 65 % of the canvas, so the
+container appears at the size of a CCM frame; the masks cut back to the crop).
 """
 
 from __future__ import annotations
@@ -40,11 +40,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from perception.frame_masks import container_masks
+from perception.frame_masks import container_masks, crop_container_masks
 from replay.errors import InputError
-
-CROP_FILL = 0.65
-"""Fraction of the canvas height a real-container crop takes."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,18 +105,6 @@ def read_dimensions(path: Path) -> dict[int, tuple[float, float]]:
                 for r in csv.DictReader(f)}
 
 
-def crop_canvas(crop_bgr: NDArray[np.uint8]) -> tuple[NDArray[np.uint8], tuple[int, int]]:
-    """The crop in an edge-replicated 16:9 canvas where it is :data:`CROP_FILL` of the
-    height, horizontally centred; returns (canvas, (x0, y0) of the crop in it)."""
-    h, w = crop_bgr.shape[:2]
-    ch = int(round(h / CROP_FILL))
-    cw = max(int(round(ch * 16 / 9)), w)
-    y0, x0 = (ch - h) // 2, (cw - w) // 2
-    canvas = cv2.copyMakeBorder(crop_bgr, y0, ch - h - y0, x0, cw - w - x0,
-                                cv2.BORDER_REPLICATE)
-    return np.asarray(canvas, np.uint8), (x0, y0)
-
-
 def mask_iou(a: NDArray[np.bool_], b: NDArray[np.bool_]) -> float:
     """IoU of two masks (NaN when both are empty)."""
     union = int(np.logical_or(a, b).sum())
@@ -146,17 +131,15 @@ def dims_from_ratio(mask: NDArray[np.bool_], height_mm: float, width_mm: float
 
 def dims_from_solid(mask: NDArray[np.bool_], height_mm: float, width_mm: float
                     ) -> tuple[float, float, float]:
-    """As :func:`dims_from_ratio` with the silhouette turned upright and its height
-    corrected for the viewing elevation the rim's top arc shows
-    (:func:`perception.single_view.silhouette_geometry`): (height mm, width mm, sin of
-    the elevation; 0 when no rim is measured)."""
-    from perception.single_view import silhouette_geometry
+    """As :func:`dims_from_ratio` with the silhouette measured as a solid of revolution
+    (:func:`perception.lode_photo.photo_dimensions`, as ``handover lode PHOTO`` measures
+    one: turned upright, its height corrected for the viewing elevation the rim's top arc
+    shows): (height mm, width mm, sin of the elevation; 0 when no rim is measured)."""
+    from perception.lode_photo import photo_dimensions
 
-    g = silhouette_geometry(mask, turn_upright=True)
-    hp, wp = g.solid_height_px, g.width_px
-    if not (np.isfinite(hp) and hp > 0 and wp > 0):
-        return float("nan"), float("nan"), float("nan")
-    return width_mm * hp / wp, height_mm * wp / hp, g.sin_elevation
+    by_width = photo_dimensions(mask, width_mm=width_mm)
+    by_height = photo_dimensions(mask, height_mm=height_mm)
+    return by_width.height_mm, by_height.width_max_mm, by_width.sin_elevation
 
 
 WITHIN_PCT = 10.0
@@ -206,22 +189,6 @@ def dimension_scores(pred: NDArray[np.bool_], label: NDArray[np.bool_],
     return out
 
 
-def predict_crop(crop_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple[str, ...],
-                 hands_px: NDArray[np.float64] | None = None,
-                 cues: frozenset[str] = frozenset(), classifier: Any = None,
-                 cpu_ms: dict[str, float] | None = None) -> dict[str, NDArray[np.bool_]]:
-    """:func:`perception.frame_masks.container_masks` on a tight crop around one container:
-    the crop is placed in its edge-replicated canvas (:func:`crop_canvas`), the masks are
-    cut back to the crop's size; ``hands_px`` are in the crop's px."""
-    canvas, (x0, y0) = crop_canvas(crop_bgr)
-    h, w = crop_bgr.shape[:2]
-    if hands_px is not None:
-        hands_px = np.asarray(hands_px, np.float64) + (x0, y0)
-    return {m: p[y0:y0 + h, x0:x0 + w] for m, p in
-            container_masks(canvas, segmenter, methods, hands_px=hands_px, cues=cues,
-                            classifier=classifier, cpu_ms=cpu_ms).items()}
-
-
 def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: Any,
                    methods: tuple[str, ...], dims_mm: tuple[float, float] | None,
                    hands_px: NDArray[np.float64] | None = None,
@@ -233,7 +200,8 @@ def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: 
     (for the ``auto`` refinement)."""
     cpu: dict[str, float] = {}
     if img.is_crop:
-        preds = predict_crop(frame_bgr, segmenter, methods, hands_px, cues, classifier, cpu)
+        preds = crop_container_masks(frame_bgr, segmenter, methods, hands_px, cues,
+                                     classifier, cpu)
     else:
         preds = container_masks(frame_bgr, segmenter, methods, hands_px=hands_px, cues=cues,
                                 classifier=classifier, cpu_ms=cpu)

@@ -8,7 +8,7 @@ import cv2
 import pytest
 
 from perception.hand_models import models_present
-from perception.lode_cli import _segment
+from perception.lode_cli import segment_views
 from perception.segmentation import REAL_FOOTAGE_WEIGHTS, TABLETOP_WEIGHTS
 
 REAL = Path(__file__).resolve().parents[2].parent / "shared" / "corsmal" / "real"
@@ -29,10 +29,10 @@ def test_the_scene_picks_the_weights(image: str, weights: Path) -> None:
 
         assert scene_weights(_hands([frame, frame])[1]) == weights
         return
-    masks, used = _segment([frame, frame], None, "auto")
+    masks, used = segment_views([frame, frame], None, "auto")
     assert used == weights
     assert all(m.shape == frame.shape[:2] and m.any() for m in masks)
-    masks, used = _segment([frame, frame], REAL_FOOTAGE_WEIGHTS, "none")  # given: kept
+    masks, used = segment_views([frame, frame], REAL_FOOTAGE_WEIGHTS, "none")  # given: kept
     assert used == REAL_FOOTAGE_WEIGHTS
 
 

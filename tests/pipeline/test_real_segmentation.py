@@ -13,9 +13,9 @@ import cv2
 import numpy as np
 import pytest
 
+from perception.frame_masks import crop_canvas
 from perception.hand_models import models_present
 from pipeline.evaluate_real import (
-    crop_canvas,
     dimension_scores,
     dims_from_ratio,
     evaluate_image,

@@ -1,0 +1,132 @@
+"""``handover lode PHOTO``: a container's sizes from one photo and one known length."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from perception.hand_models import models_present
+from perception.lode_photo import photo_dimensions
+from perception.silhouette import render_revolution_mask
+from replay.calibration import from_extrinsics
+from replay.cli import main
+
+REAL = Path(__file__).resolve().parents[2].parent / "shared" / "corsmal" / "real"
+C1 = np.array([[0.0, 0.0435], [0.119, 0.049]])  # the red cup: 119 mm, 98 mm at the top
+
+
+def _cup_from_above(elevation_deg: float) -> np.ndarray:
+    """C1's silhouette from 1 m at ``elevation_deg`` above the horizontal (1500 px focal)."""
+    th = math.radians(elevation_deg)
+    rot = np.array([[1, 0, 0], [0, math.cos(th), -math.sin(th)], [0, math.sin(th), math.cos(th)]]
+                   ) @ np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # fmt: skip
+    centre = np.array([0.0, -math.cos(th), 0.0595 + math.sin(th)])
+    k = np.array([[1500.0, 0, 640], [0, 1500, 360], [0, 0, 1]])
+    return render_revolution_mask(C1, np.zeros(3), from_extrinsics(k, rot, -rot @ centre))
+
+
+def test_one_known_length_gives_the_others() -> None:
+    m = np.zeros((200, 120), bool)
+    m[20:140, 30:70] = True  # a side view: 120 px high, 40 px wide
+    by_w = photo_dimensions(m, width_mm=30.0)
+    by_h = photo_dimensions(m, height_mm=90.0)
+    by_px = photo_dimensions(m, mm_per_px=0.75)
+    for d, scale in ((by_w, "width"), (by_h, "height"), (by_px, "coin")):
+        assert d.scale == scale and d.mm_per_px == pytest.approx(0.75)
+        assert (d.height_mm, d.width_max_mm, d.width_bottom_mm) == pytest.approx((90, 30, 30))
+        assert d.sin_elevation == 0.0 and d.tilt_deg == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(ValueError, match="exactly one"):
+        photo_dimensions(m, width_mm=30.0, height_mm=90.0)
+    empty = photo_dimensions(np.zeros((10, 10), bool), width_mm=30.0)
+    assert math.isnan(empty.height_mm) and empty.scale == "width"
+
+
+@pytest.mark.parametrize("elevation_deg", [0, 20, 40])
+def test_a_cup_seen_from_above_keeps_its_height(elevation_deg: float) -> None:
+    """Seen from above, the silhouette is taller than the cup (the rim's far half shows):
+    the rim's arc corrects it to within 5 % of C1's 119 mm from its 98 mm width."""
+    d = photo_dimensions(_cup_from_above(elevation_deg), width_mm=98.0)
+    assert d.height_mm == pytest.approx(119.0, rel=0.05)
+    assert d.sin_elevation == pytest.approx(math.sin(math.radians(elevation_deg)), abs=0.1)
+
+
+def _photo(tmp_path: Path) -> tuple[Path, Path]:
+    """A grey photo of C1 from 20° above and its mask as PNGs."""
+    mask = _cup_from_above(20)
+    img = np.full((*mask.shape, 3), 200, np.uint8)
+    img[mask] = (40, 40, 200)
+    photo, mask_png = tmp_path / "cup.png", tmp_path / "cup_mask.png"
+    cv2.imwrite(str(photo), img)
+    cv2.imwrite(str(mask_png), mask.astype(np.uint8) * 255)
+    return photo, mask_png
+
+
+def test_the_command_on_a_photo_with_its_mask(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    photo, mask = _photo(tmp_path)
+    overlay = tmp_path / "new" / "cup_sizes.png"
+    assert main(["lode", str(photo), "--mask1", str(mask), "--known-width-mm", "98",
+                 "--overlay", str(overlay), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["masks"] == "given" and doc["scale"] == "width"
+    assert doc["dimensions"]["height_mm"] == pytest.approx(119.0, rel=0.05)
+    assert doc["dimensions"]["width_max_mm"] == pytest.approx(98.0)
+    shown = cv2.imread(str(overlay))
+    assert shown is not None and shown.shape[:2] == cv2.imread(str(photo)).shape[:2]
+    assert main(["lode", str(photo), "--mask1", str(mask), "--known-height-mm", "119"]) == 0
+    line = capsys.readouterr().out
+    assert line.startswith("height 119.0 mm, width max") and "scale from the height" in line
+
+
+@pytest.mark.parametrize(("extra", "says"), [
+    ([], "give --known-width-mm, --known-height-mm or --coin"),
+    (["--known-width-mm", "98", "--known-height-mm", "119"], "one known length"),
+    (["--known-width-mm", "-3"], "not a length"),
+    (["--known-width-mm", "98", "--calib1", "c.pickle"], "--calib1: for a stereo pair"),
+    (["--coin"], "no coin found"),
+    (["--known-width-mm", "98", "--overlay", "{tmp}"], "names a folder"),
+])  # fmt: skip
+def test_a_photo_without_one_scale_is_one_line_and_writes_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], says: str
+) -> None:  # fmt: skip
+    photo, mask = _photo(tmp_path)
+    before = sorted(tmp_path.iterdir())
+    argv = ["lode", str(photo), "--mask1", str(mask), *[a.format(tmp=tmp_path) for a in extra]]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert says in err and len(err.splitlines()) == 1, err
+    assert sorted(tmp_path.iterdir()) == before
+
+
+def test_a_pair_refuses_the_photo_options(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    photo, _ = _photo(tmp_path)
+    assert main(["lode", str(photo), str(photo), "--coin", "--crop"]) == 2
+    assert "--coin --crop: for one photo" in capsys.readouterr().err
+    assert main(["lode", str(photo), str(photo)]) == 2
+    assert "needs --calib1 and --calib2" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not REAL.is_dir() or not models_present(),
+                    reason="../shared/corsmal/real or the hand model files absent")
+@pytest.mark.parametrize(("photo", "scale", "true_mm"), [
+    ("containers/object_23.jpeg", ["--known-width-mm", "95"], (119.0, 95.0)),  # red cup
+    ("products/red_cup.jpg", ["--coin"], (119.0, 98.0)),  # C1 and a £1 coin (held out)
+])  # fmt: skip
+def test_real_photos_of_the_red_cup(photo: str, scale: list[str], true_mm: tuple[float, float],
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """Segmented by the tabletop weights (nobody in view) and measured: within 10 % of the
+    red cups' sizes (dimensions.csv; the CCM annotation for C1). Measured 116.7 mm, and
+    113.5 × 90.5 mm with the coin (benchmarks/README.md, "One photo")."""
+    assert main(["lode", str(REAL / photo), "--crop", *scale, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["masks"] == "segmented" and doc["segmentation_weights"] == (
+        "segmentation_tabletop.pt")
+    d = doc["dimensions"]
+    assert d["height_mm"] == pytest.approx(true_mm[0], rel=0.10)
+    assert d["width_max_mm"] == pytest.approx(true_mm[1], rel=0.10)
