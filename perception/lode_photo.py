@@ -70,14 +70,15 @@ def photo_dimensions(mask: NDArray[np.bool_], *, width_mm: float | None = None,
     if not (np.isfinite(hp) and hp > 0 and wp > 0):
         scale = SCALES[given.index(True)]
         return PhotoDimensions(nan, nan, nan, nan, nan, nan, scale)
-    if width_mm is not None:  # the products written as the evaluations always had them
-        h, w, b, s, name = width_mm * hp / wp, float(width_mm), width_mm * bp / wp, \
-            width_mm / wp, "width"
+    # the known length times a ratio of px, in that order: the real-image benchmarks'
+    # figures stay what they were to the last digit
+    if width_mm is not None:
+        h, w, b, s, name = width_mm * hp / wp, width_mm, width_mm * bp / wp, width_mm / wp, "width"
     elif height_mm is not None:
-        h, w, b, s, name = float(height_mm), height_mm * wp / hp, height_mm * bp / hp, \
-            height_mm / hp, "height"
+        h, w, b, s, name = height_mm, height_mm * wp / hp, height_mm * bp / hp, height_mm / hp, \
+            "height"
     else:
-        s = float(mm_per_px)  # type: ignore[arg-type]
+        s = float(mm_per_px or 0.0)
         h, w, b, name = hp * s, wp * s, bp * s, "coin"
     return PhotoDimensions(float(h), float(w), float(b), float(g.sin_elevation),
                            math.degrees(math.atan(g.tilt)), float(s), name)
