@@ -45,7 +45,7 @@ BUILTIN_COMMANDS: dict[str, str] = {
 }
 
 
-OUTPUT_FOLDER_DESTS = ("out", "out_log", "explain", "cache_dir", "work_dir")
+OUTPUT_FOLDER_DESTS = ("out", "out_log", "explain", "cache_dir", "work_dir", "overlay")
 """The options that name where a command writes: the folders one of them names that did not
 exist before a command that then fails (exit status ≠ 0) are removed again if still empty."""
 

@@ -89,6 +89,7 @@ def test_the_command_on_a_photo_with_its_mask(tmp_path: Path,
     (["--known-width-mm", "-3"], "not a length"),
     (["--known-width-mm", "98", "--calib1", "c.pickle"], "--calib1: for a stereo pair"),
     (["--coin"], "no coin found"),
+    (["--coin", "--overlay", "{tmp}/new/sizes.png"], "no coin found"),  # new/ taken back
     (["--known-width-mm", "98", "--overlay", "{tmp}"], "names a folder"),
 ])  # fmt: skip
 def test_a_photo_without_one_scale_is_one_line_and_writes_nothing(
