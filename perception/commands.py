@@ -208,8 +208,8 @@ def _lode_run(args: argparse.Namespace) -> int:
         if doc["segmentation_weights"] else "")  # fmt: skip
     if args.image2 is None:
         print(f"height {d['height_mm']:.1f} mm, width max {d['width_max_mm']:.1f} mm, "
-              f"bottom {d['width_bottom_mm']:.1f} mm (one photo, scale from the "
-              f"{doc['scale']}; {masks})")
+              f"bottom {d['width_bottom_mm']:.1f} mm; volume {d['volume_ml']:.0f} mL (one "
+              f"photo, scale from the {doc['scale']}; {masks})")
     else:
         print(f"width top {d['width_top_mm']:.1f} mm, bottom {d['width_bottom_mm']:.1f} mm, "
               f"max {d['width_max_mm']:.1f} mm; height {d['height_mm']:.1f} mm; "

@@ -27,7 +27,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from perception.container_masks import REAL_FOOTAGE_REFINE
-from perception.single_view import silhouette_geometry
+from perception.single_view import radius_profile_px, silhouette_geometry, upright
+from replay.containers import volume_from_profile_ml
 from replay.errors import InputError
 
 SCALES: tuple[str, ...] = ("width", "height", "coin")
@@ -39,7 +40,9 @@ class PhotoDimensions:
     """A container's size from one photo, mm.
 
     ``height_mm``: the solid's height (elevation corrected); ``width_max_mm``: its widest
-    diameter; ``width_bottom_mm``: the widest row of its bottom 15 %; ``sin_elevation``:
+    diameter; ``width_bottom_mm``: the widest row of its bottom 15 %; ``volume_ml``: the
+    solid's outer volume from its radius profile
+    (:func:`perception.single_view.radius_profile_px`); ``sin_elevation``:
     the camera's elevation over the rim the top arc shows (0: none seen, a side view);
     ``tilt_deg``: the container's lean in the image that was undone; ``mm_per_px``: the
     scale; ``scale``: which of :data:`SCALES` set it. NaN sizes for an empty mask."""
@@ -47,6 +50,7 @@ class PhotoDimensions:
     height_mm: float
     width_max_mm: float
     width_bottom_mm: float
+    volume_ml: float
     sin_elevation: float
     tilt_deg: float
     mm_per_px: float
@@ -64,12 +68,13 @@ def photo_dimensions(mask: NDArray[np.bool_], *, width_mm: float | None = None,
     given = [v is not None for v in (width_mm, height_mm, mm_per_px)]
     if sum(given) != 1:
         raise ValueError("give exactly one of width_mm, height_mm, mm_per_px")
-    g = silhouette_geometry(np.asarray(mask, bool), turn_upright=True)
+    up, tilt = upright(np.asarray(mask, bool))
+    g = dataclasses.replace(silhouette_geometry(up), tilt=tilt)
     hp, wp, bp = g.solid_height_px, g.width_px, g.base_width_px
     nan = float("nan")
     if not (np.isfinite(hp) and hp > 0 and wp > 0):
         scale = SCALES[given.index(True)]
-        return PhotoDimensions(nan, nan, nan, nan, nan, nan, scale)
+        return PhotoDimensions(nan, nan, nan, nan, nan, nan, nan, scale)
     # the known length times a ratio of px, in that order: the real-image benchmarks'
     # figures stay what they were to the last digit
     if width_mm is not None:
@@ -80,7 +85,9 @@ def photo_dimensions(mask: NDArray[np.bool_], *, width_mm: float | None = None,
     else:
         s = float(mm_per_px or 0.0)
         h, w, b, name = hp * s, wp * s, bp * s, "coin"
-    return PhotoDimensions(float(h), float(w), float(b), float(g.sin_elevation),
+    z_px, r_px = radius_profile_px(up, g)
+    volume = volume_from_profile_ml(z_px * s / 1000.0, r_px * s / 1000.0)  # mm -> m
+    return PhotoDimensions(float(h), float(w), float(b), volume, float(g.sin_elevation),
                            math.degrees(math.atan(g.tilt)), float(s), name)
 
 
@@ -106,7 +113,7 @@ def _overlay_png(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
                                        cv2.CHAIN_APPROX_NONE)
         cv2.drawContours(img, contours, -1, colour, max(1, img.shape[1] // 400))
     text = (f"h {d.height_mm:.0f} mm, w {d.width_max_mm:.0f} mm, "
-            f"base {d.width_bottom_mm:.0f} mm ({d.scale})")
+            f"base {d.width_bottom_mm:.0f} mm, {d.volume_ml:.0f} mL ({d.scale})")
     font = cv2.FONT_HERSHEY_SIMPLEX
     (tw, th), _ = cv2.getTextSize(text, font, 1.0, 1)
     size = min(img.shape[1] / 1600 + 0.3, (img.shape[1] - 8) / tw)  # fits the photo's width
@@ -179,7 +186,7 @@ def lode_photo(image: Path, *, width_mm: float | None = None, height_mm: float |
         "scale": d.scale,
         "mm_per_px": d.mm_per_px,
         "dimensions": {"height_mm": d.height_mm, "width_max_mm": d.width_max_mm,
-                       "width_bottom_mm": d.width_bottom_mm},
+                       "width_bottom_mm": d.width_bottom_mm, "volume_ml": d.volume_ml},
         "sin_elevation": d.sin_elevation,
         "tilt_deg": d.tilt_deg,
         "coin_diameter_px": None if found is None else found.diameter_px,

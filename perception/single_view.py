@@ -154,6 +154,33 @@ def rim_arc_px(rows: NDArray[np.float64], widths: NDArray[np.float64]) -> float:
     return float(max(0.0, -slope))
 
 
+def radius_profile_px(upright_mask: NDArray[np.bool_], g: SilhouetteGeometry
+                      ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The solid's profile (height z above its base, radius r; px at the scale of
+    ``g.width_px``) from an upright silhouette and its geometry ``g``
+    (:func:`silhouette_geometry` of that mask). The rows from the rim ellipse's centre
+    (``g.rim_arc_px`` below the top) down to the base ellipse's (half the base width
+    × sin θ above the bottom) span the solid's height; each row's half-width is the radius
+    there. Where the container widens upwards and the camera is above it, the rim's
+    ellipse covers the rows just below its centre, so those radii are a little large (a
+    C1 from 40° above: +3 % volume, ``tests/perception/test_lode_photo.py``). Base first
+    (z increasing); empty for an empty mask. Pure."""
+    m = np.asarray(upright_mask, bool)
+    if not m.any() or not np.isfinite(g.solid_height_px):
+        return np.zeros(0), np.zeros(0)
+    rows, left, right = _row_extents(m)
+    half = (right - left + 1) / 2.0
+    y_rim = float(rows[0]) + g.rim_arc_px
+    y_base = float(rows[-1]) - 0.5 * g.base_width_px * g.sin_elevation
+    keep = (rows >= y_rim) & (rows <= y_base)
+    if keep.sum() < 2 or y_base <= y_rim:
+        keep = np.ones(rows.size, bool)
+        y_rim, y_base = float(rows[0]), float(rows[-1])
+    y, r = rows[keep][::-1].astype(np.float64), half[keep][::-1]
+    z = (y_base - y) / (y_base - y_rim) * g.solid_height_px
+    return z, r
+
+
 def silhouette_geometry(mask: NDArray[np.bool_], turn_upright: bool = False
                         ) -> SilhouetteGeometry:
     """Measure a container's silhouette (module docstring): height, widest row, the top

@@ -15,6 +15,7 @@ from perception.lode_photo import photo_dimensions
 from perception.silhouette import render_revolution_mask
 from replay.calibration import from_extrinsics
 from replay.cli import main
+from replay.containers import volume_from_profile_ml
 
 REAL = Path(__file__).resolve().parents[2].parent / "shared" / "corsmal" / "real"
 C1 = np.array([[0.0, 0.0435], [0.119, 0.049]])  # the red cup: 119 mm, 98 mm at the top
@@ -39,6 +40,7 @@ def test_one_known_length_gives_the_others() -> None:
     for d, scale in ((by_w, "width"), (by_h, "height"), (by_px, "coin")):
         assert d.scale == scale and d.mm_per_px == pytest.approx(0.75)
         assert (d.height_mm, d.width_max_mm, d.width_bottom_mm) == pytest.approx((90, 30, 30))
+        assert d.volume_ml == pytest.approx(math.pi * 15**2 * 90 / 1000, rel=0.03)  # a drum
         assert d.sin_elevation == 0.0 and d.tilt_deg == pytest.approx(0.0, abs=1e-9)
     with pytest.raises(ValueError, match="exactly one"):
         photo_dimensions(m, width_mm=30.0, height_mm=90.0)
@@ -46,13 +48,18 @@ def test_one_known_length_gives_the_others() -> None:
     assert math.isnan(empty.height_mm) and empty.scale == "width"
 
 
-@pytest.mark.parametrize("elevation_deg", [0, 20, 40])
-def test_a_cup_seen_from_above_keeps_its_height(elevation_deg: float) -> None:
+@pytest.mark.parametrize(("elevation_deg", "volume_rel"), [(0, 0.02), (20, 0.06), (40, 0.10)])
+def test_a_cup_seen_from_above_keeps_its_height(elevation_deg: float, volume_rel: float) -> None:
     """Seen from above, the silhouette is taller than the cup (the rim's far half shows):
-    the rim's arc corrects it to within 5 % of C1's 119 mm from its 98 mm width."""
+    the rim's arc corrects it to within 5 % of C1's 119 mm from its 98 mm width. The volume
+    (C1's outer frustum, 801 mL) is within 2 % from the side; from above the geometry is
+    orthographic and the camera 1 m away, so the base, farther than the rim, is drawn
+    smaller than the rim's scale says: −4.7 % at 20°, −8.8 % at 40°."""
     d = photo_dimensions(_cup_from_above(elevation_deg), width_mm=98.0)
     assert d.height_mm == pytest.approx(119.0, rel=0.05)
     assert d.sin_elevation == pytest.approx(math.sin(math.radians(elevation_deg)), abs=0.1)
+    assert d.volume_ml == pytest.approx(volume_from_profile_ml(C1[:, 0], C1[:, 1]),
+                                        rel=volume_rel)
 
 
 def _photo(tmp_path: Path) -> tuple[Path, Path]:
@@ -81,6 +88,7 @@ def test_the_command_on_a_photo_with_its_mask(tmp_path: Path,
     assert main(["lode", str(photo), "--mask1", str(mask), "--known-height-mm", "119"]) == 0
     line = capsys.readouterr().out
     assert line.startswith("height 119.0 mm, width max") and "scale from the height" in line
+    assert "mL" in line
 
 
 @pytest.mark.parametrize(("extra", "says"), [
@@ -123,7 +131,7 @@ def test_real_photos_of_the_red_cup(photo: str, scale: list[str], true_mm: tuple
                                     capsys: pytest.CaptureFixture[str]) -> None:
     """Segmented by the tabletop weights (nobody in view) and measured: within 10 % of the
     red cups' sizes (dimensions.csv; the CCM annotation for C1). Measured 116.7 mm, and
-    113.5 × 90.5 mm with the coin (benchmarks/README.md, "One photo")."""
+    113.3 × 90.5 mm with the coin (benchmarks/README.md, "One photo")."""
     assert main(["lode", str(REAL / photo), "--crop", *scale, "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["masks"] == "segmented" and doc["segmentation_weights"] == (
