@@ -199,6 +199,8 @@ def _lode_run(args: argparse.Namespace) -> int:
         doc = lode_pair(args.image1, args.image2, args.calib1, args.calib2, args.mask1,
                         args.mask2, args.occluder1, args.occluder2, args.segmentation_weights,
                         args.mask_refine)  # fmt: skip
+    for line in doc.get("warnings", []):
+        print(f"warning: {line}", file=sys.stderr)
     if args.json:
         print(json.dumps(doc, indent=1))
         return 0

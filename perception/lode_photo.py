@@ -91,6 +91,14 @@ def photo_dimensions(mask: NDArray[np.bool_], *, width_mm: float | None = None,
                            math.degrees(math.atan(g.tilt)), float(s), name)
 
 
+def edges_touched(mask: NDArray[np.bool_]) -> tuple[str, ...]:
+    """The photo's edges (``top``, ``bottom``, ``left``, ``right``) that ``mask`` touches:
+    there the container may be cut, and its sizes with it. Pure."""
+    m = np.asarray(mask, bool)
+    sides = (("top", m[0]), ("bottom", m[-1]), ("left", m[:, 0]), ("right", m[:, -1]))
+    return tuple(name for name, line in sides if line.any())
+
+
 def _without(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_]) -> NDArray[np.uint8]:
     """The photo with ``mask`` (grown by 3 px) painted over from its surroundings (OpenCV's
     Telea inpainting): the segmenter then cannot take a coin for the container."""
@@ -139,8 +147,9 @@ def lode_photo(image: Path, *, width_mm: float | None = None, height_mm: float |
     as ``handover lode`` segments a view (weights by the scene, ``mask_refine``), the
     photo first placed in a canvas when ``crop`` (a photo cut tight around the container,
     :func:`perception.frame_masks.crop_container_masks`). ``overlay``: a PNG of the photo
-    with the outlines and the sizes, written atomically. :class:`InputError` for what
-    cannot be measured."""
+    with the outlines and the sizes, written atomically. ``warnings`` in the result: a
+    container touching the photo's edge (:func:`edges_touched`). :class:`InputError` for
+    what cannot be measured."""
     import cv2
 
     from perception.lode_cli import read_image, read_mask, segment_views
@@ -176,6 +185,10 @@ def lode_photo(image: Path, *, width_mm: float | None = None, height_mm: float |
                          mm_per_px=found.mm_per_px() if found is not None else None)
     if not math.isfinite(d.height_mm):
         raise InputError(f"{image}: the container's mask cannot be measured (too small)")
+    warnings = []
+    if cut := edges_touched(container):
+        warnings.append(f"the container touches the photo's {' and '.join(cut)} edge: it may "
+                        "be cut, and its sizes with it")
     if overlay is not None:
         atomic_write_bytes(overlay, _overlay_png(frame, container,
                                                  None if found is None else found.mask, d))
@@ -190,4 +203,5 @@ def lode_photo(image: Path, *, width_mm: float | None = None, height_mm: float |
         "sin_elevation": d.sin_elevation,
         "tilt_deg": d.tilt_deg,
         "coin_diameter_px": None if found is None else found.diameter_px,
+        "warnings": warnings,
     }

@@ -91,6 +91,23 @@ def test_the_command_on_a_photo_with_its_mask(tmp_path: Path,
     assert "mL" in line
 
 
+def test_a_container_cut_by_the_photo_s_edge_is_warned_of(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    photo, mask = _photo(tmp_path)
+    m = cv2.imread(str(mask), cv2.IMREAD_GRAYSCALE)
+    ys = np.nonzero(m.any(axis=1))[0]
+    cut = tmp_path / "cut.png"
+    cv2.imwrite(str(cut), m[ys[0] + 20:])  # the cup's top 20 rows off the photo
+    cv2.imwrite(str(tmp_path / "cut_photo.png"), cv2.imread(str(photo))[ys[0] + 20:])
+    assert main(["lode", str(tmp_path / "cut_photo.png"), "--mask1", str(cut),
+                 "--known-width-mm", "98", "--json"]) == 0
+    out = capsys.readouterr()
+    assert "warning: the container touches the photo's top edge" in out.err
+    assert json.loads(out.out)["warnings"] == [out.err.strip().removeprefix("warning: ")]
+    assert main(["lode", str(photo), "--mask1", str(mask), "--known-width-mm", "98"]) == 0
+    assert "warning" not in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(("extra", "says"), [
     ([], "give --known-width-mm, --known-height-mm or --coin"),
     (["--known-width-mm", "98", "--known-height-mm", "119"], "one known length"),
