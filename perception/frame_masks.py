@@ -75,15 +75,18 @@ CROP_FILL = 0.65
 (:func:`crop_canvas`): the container then appears at about its size in a CCM frame."""
 
 
-def crop_canvas(crop_bgr: NDArray[np.uint8]) -> tuple[NDArray[np.uint8], tuple[int, int]]:
-    """The crop in an edge-replicated 16:9 canvas where it is :data:`CROP_FILL` of the
-    height, horizontally centred; returns (canvas, (x0, y0) of the crop in it, px)."""
+def crop_canvas(crop_bgr: NDArray[np.uint8], fill: float = CROP_FILL, shift: float = 0.0
+                ) -> tuple[NDArray[np.uint8], tuple[int, int]]:  # fmt: skip
+    """The crop in an edge-replicated 16:9 canvas where it is ``fill`` of the height,
+    horizontally centred, or moved right by ``shift`` × the canvas's width (kept inside);
+    returns (canvas, (x0, y0) of the crop in it, px)."""
     import cv2
 
     h, w = crop_bgr.shape[:2]
-    ch = int(round(h / CROP_FILL))
+    ch = int(round(h / fill))
     cw = max(int(round(ch * 16 / 9)), w)
-    y0, x0 = (ch - h) // 2, (cw - w) // 2
+    y0 = (ch - h) // 2
+    x0 = min(max((cw - w) // 2 + int(round(shift * cw)), 0), cw - w)
     canvas = cv2.copyMakeBorder(crop_bgr, y0, ch - h - y0, x0, cw - w - x0,
                                 cv2.BORDER_REPLICATE)
     return np.asarray(canvas, np.uint8), (x0, y0)
@@ -92,12 +95,13 @@ def crop_canvas(crop_bgr: NDArray[np.uint8]) -> tuple[NDArray[np.uint8], tuple[i
 def crop_container_masks(crop_bgr: NDArray[np.uint8], segmenter: Any,
                          methods: tuple[str, ...], hands_px: NDArray[np.float64] | None = None,
                          cues: frozenset[str] = frozenset(), classifier: Any = None,
-                         cpu_ms: dict[str, float] | None = None
+                         cpu_ms: dict[str, float] | None = None,
+                         placement: tuple[float, float] = (CROP_FILL, 0.0)
                          ) -> dict[str, NDArray[np.bool_]]:  # fmt: skip
     """:func:`container_masks` of a tight crop around one container: the crop is placed in
-    its edge-replicated canvas (:func:`crop_canvas`), the masks are cut back to the crop's
-    size; ``hands_px`` are in the crop's px."""
-    canvas, (x0, y0) = crop_canvas(crop_bgr)
+    its edge-replicated canvas (:func:`crop_canvas`, ``placement`` = its fill and shift),
+    the masks are cut back to the crop's size; ``hands_px`` are in the crop's px."""
+    canvas, (x0, y0) = crop_canvas(crop_bgr, *placement)
     h, w = crop_bgr.shape[:2]
     if hands_px is not None:
         hands_px = np.asarray(hands_px, np.float64) + (x0, y0)

@@ -40,7 +40,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from perception.frame_masks import container_masks, crop_container_masks
+from perception.frame_masks import CROP_FILL, container_masks, crop_container_masks
 from replay.errors import InputError
 
 
@@ -192,16 +192,18 @@ def dimension_scores(pred: NDArray[np.bool_], label: NDArray[np.bool_],
 def evaluate_image(img: LabelledImage, frame_bgr: NDArray[np.uint8], segmenter: Any,
                    methods: tuple[str, ...], dims_mm: tuple[float, float] | None,
                    hands_px: NDArray[np.float64] | None = None,
-                   cues: frozenset[str] = frozenset(), classifier: Any = None
+                   cues: frozenset[str] = frozenset(), classifier: Any = None,
+                   placement: tuple[float, float] = (CROP_FILL, 0.0)
                    ) -> tuple[list[dict[str, Any]], dict[str, NDArray[np.bool_]]]:
     """Rows of scores (one per method) and the predicted masks (image size) of one image;
     ``hands_px``: 2D hand keypoints found in the image (used by the tracker and, with
     ``cues`` containing ``hands``, by the grip cue); ``classifier``: the filling classifier
-    (for the ``auto`` refinement)."""
+    (for the ``auto`` refinement); ``placement``: a crop's fill and shift in its canvas
+    (:func:`perception.frame_masks.crop_canvas`)."""
     cpu: dict[str, float] = {}
     if img.is_crop:
         preds = crop_container_masks(frame_bgr, segmenter, methods, hands_px, cues,
-                                     classifier, cpu)
+                                     classifier, cpu, placement)
     else:
         preds = container_masks(frame_bgr, segmenter, methods, hands_px=hands_px, cues=cues,
                                 classifier=classifier, cpu_ms=cpu)
