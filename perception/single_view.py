@@ -162,9 +162,11 @@ def radius_profile_px(upright_mask: NDArray[np.bool_], g: SilhouetteGeometry
     (``g.rim_arc_px`` below the top) down to the base ellipse's (half the base width
     × sin θ above the bottom) span the solid's height; each row's half-width is the radius
     there. Where the container widens upwards and the camera is above it, the rim's
-    ellipse covers the rows just below its centre, so those radii are a little large (a
-    C1 from 40° above: +3 % volume, ``tests/perception/test_lode_photo.py``). Base first
-    (z increasing); empty for an empty mask. Pure."""
+    ellipse covers the rows just below its centre, so those radii are a little large; the
+    perspective the single view ignores (the base farther than the rim) works the other
+    way. A rendered C1 1 m away comes within 2 % of its volume from the side and −9 % from
+    30–40° above (``tests/perception/test_lode_photo.py``). Base first (z increasing);
+    empty for an empty mask. Pure."""
     m = np.asarray(upright_mask, bool)
     if not m.any() or not np.isfinite(g.solid_height_px):
         return np.zeros(0), np.zeros(0)
