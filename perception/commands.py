@@ -6,7 +6,7 @@ Examples::
     handover perceive recordings/demo --out out/demo-perception
     handover lode IMAGE1 IMAGE2 --calib1 c1.pickle --calib2 c2.pickle \
         [--mask1 m1.png --mask2 m2.png] [--json]
-    handover lode PHOTO --known-width-mm 98 [--crop] [--overlay out/photo.png]
+    handover lode PHOTO --known-width-mm 98 [--no-crop] [--overlay out/photo.png]
     handover import-estimates CSV --estimates out/demo/estimates.npz --out new.npz
 """
 
@@ -148,9 +148,10 @@ def _lode_args(p: argparse.ArgumentParser) -> None:
     photo.add_argument("--coin", action="store_true",
                        help="a British £1 coin stands beside the container, face to the "
                             "camera (as in CORSMAL's product photos): it sets the scale")
-    photo.add_argument("--crop", action="store_true",
-                       help="the photo is cut tight around the container: segment it in a "
-                            "wider canvas, as the real-container benchmarks do")
+    photo.add_argument("--crop", action=argparse.BooleanOptionalAction, default=None,
+                       help="the photo shows one container, close or cut tight around it: "
+                            "segment it in a wider canvas, as the real-container benchmarks "
+                            "do (default: when the photo is taller than wide)")
     photo.add_argument("--overlay", type=Path,
                        help="write the photo with the container's outline and sizes (PNG)")
     p.add_argument("--segmentation-weights", type=Path, default=None,

@@ -91,6 +91,16 @@ def photo_dimensions(mask: NDArray[np.bool_], *, width_mm: float | None = None,
                            math.degrees(math.atan(g.tilt)), float(s), name)
 
 
+def portrait(frame_bgr: NDArray[np.uint8]) -> bool:
+    """Whether a photo is taller than wide: then it is taken to show one container, close,
+    and is segmented in a canvas (:func:`perception.frame_masks.crop_container_masks`). The
+    network learnt containers at the size they have in a landscape CCM frame (a fifth to a
+    quarter of its height in the real ones); in a tight crop, or a close photo of one
+    container, it finds only a part (the real crops segmented as frames: 3–32 % of the
+    crop's height found). Pure."""
+    return bool(frame_bgr.shape[0] > frame_bgr.shape[1])
+
+
 def edges_touched(mask: NDArray[np.bool_]) -> tuple[str, ...]:
     """The photo's edges (``top``, ``bottom``, ``left``, ``right``) that ``mask`` touches:
     there the container may be cut, and its sizes with it. Pure."""
@@ -135,7 +145,7 @@ def _overlay_png(frame_bgr: NDArray[np.uint8], mask: NDArray[np.bool_],
 
 
 def lode_photo(image: Path, *, width_mm: float | None = None, height_mm: float | None = None,
-               coin: bool = False, mask: Path | None = None, crop: bool = False,
+               coin: bool = False, mask: Path | None = None, crop: bool | None = None,
                segmentation_weights: Path | None = None,
                mask_refine: str = REAL_FOOTAGE_REFINE, overlay: Path | None = None
                ) -> dict[str, Any]:  # fmt: skip
@@ -146,7 +156,8 @@ def lode_photo(image: Path, *, width_mm: float | None = None, height_mm: float |
     pixels are never the container's). The mask: ``mask`` (a binary PNG), else segmented
     as ``handover lode`` segments a view (weights by the scene, ``mask_refine``), the
     photo first placed in a canvas when ``crop`` (a photo cut tight around the container,
-    :func:`perception.frame_masks.crop_container_masks`). ``overlay``: a PNG of the photo
+    :func:`perception.frame_masks.crop_container_masks`; None: when the photo is taller than
+    wide, :func:`portrait`). ``overlay``: a PNG of the photo
     with the outlines and the sizes, written atomically. ``warnings`` in the result: a
     container touching the photo's edge (:func:`edges_touched`). :class:`InputError` for
     what cannot be measured."""
@@ -175,6 +186,7 @@ def lode_photo(image: Path, *, width_mm: float | None = None, height_mm: float |
         container, source = read_mask(mask, frame), "given"
     else:
         seen = frame if found is None else _without(frame, found.mask)
+        crop = portrait(frame) if crop is None else crop
         (container,), used = segment_views([seen], segmentation_weights, mask_refine, crop)
         source = "segmented"
     if found is not None:
@@ -196,6 +208,7 @@ def lode_photo(image: Path, *, width_mm: float | None = None, height_mm: float |
         "masks": source,
         "segmentation_weights": None if used is None else used.name,
         "mask_refine": None if used is None else mask_refine,
+        "canvas": None if used is None else bool(crop),
         "scale": d.scale,
         "mm_per_px": d.mm_per_px,
         "dimensions": {"height_mm": d.height_mm, "width_max_mm": d.width_max_mm,

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from perception.hand_models import models_present
-from perception.lode_photo import photo_dimensions
+from perception.lode_photo import photo_dimensions, portrait
 from perception.silhouette import render_revolution_mask
 from replay.calibration import from_extrinsics
 from replay.cli import main
@@ -60,6 +60,12 @@ def test_a_cup_seen_from_above_keeps_its_height(elevation_deg: float, volume_rel
     assert d.sin_elevation == pytest.approx(math.sin(math.radians(elevation_deg)), abs=0.1)
     assert d.volume_ml == pytest.approx(volume_from_profile_ml(C1[:, 0], C1[:, 1]),
                                         rel=volume_rel)
+
+
+def test_a_photo_taller_than_wide_is_segmented_in_a_canvas() -> None:
+    assert portrait(np.zeros((618, 347, 3), np.uint8))  # a real container's crop
+    assert not portrait(np.zeros((720, 1280, 3), np.uint8))  # a CCM frame
+    assert not portrait(np.zeros((300, 300, 3), np.uint8))
 
 
 def _photo(tmp_path: Path) -> tuple[Path, Path]:
@@ -149,10 +155,10 @@ def test_real_photos_of_the_red_cup(photo: str, scale: list[str], true_mm: tuple
     """Segmented by the tabletop weights (nobody in view) and measured: within 10 % of the
     red cups' sizes (dimensions.csv; the CCM annotation for C1). Measured 116.7 mm, and
     113.3 × 90.5 mm with the coin (benchmarks/README.md, "One photo")."""
-    assert main(["lode", str(REAL / photo), "--crop", *scale, "--json"]) == 0
+    assert main(["lode", str(REAL / photo), *scale, "--json"]) == 0  # portrait: a canvas
     doc = json.loads(capsys.readouterr().out)
     assert doc["masks"] == "segmented" and doc["segmentation_weights"] == (
-        "segmentation_tabletop.pt")
+        "segmentation_tabletop.pt") and doc["canvas"] is True
     d = doc["dimensions"]
     assert d["height_mm"] == pytest.approx(true_mm[0], rel=0.10)
     assert d["width_max_mm"] == pytest.approx(true_mm[1], rel=0.10)
