@@ -26,11 +26,14 @@ from typing import Any
 
 import numpy as np
 
+from perception.frame_masks import CROP_FILL
 from replay.errors import InputError, cli_main
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_REAL = ROOT.parent / "shared" / "corsmal" / "real"
 DEFAULT_LABELS = ROOT / "benchmarks" / "labels" / "real_segmentation.json"
+USUAL = (CROP_FILL, 0.0)
+"""The placement of every single-placement figure: the crops' fill, centred."""
 
 
 def heatmap_png(views: list[str], placements: list[str], err: np.ndarray,
@@ -165,9 +168,9 @@ def run(args: argparse.Namespace) -> int:
     c = np.array(counts, float)
     print(f"within 10 % where allowed, over {len(placements)} placements: mean "
           f"{c.mean():.1f} of {len(views)} (sd {c.std(ddof=1) if c.size > 1 else 0:.1f}, "
-          f"range {int(c.min())}–{int(c.max())}); the committed placement "
-          f"({fills[0] if 0.65 not in fills else 0.65:g}, +0): "
-          + (f"{counts[placements.index((0.65, 0.0))]}" if (0.65, 0.0) in placements else "-"))
+          f"range {int(c.min())}–{int(c.max())}); at the usual placement "
+          f"({USUAL[0]:g}, +0): "
+          + (f"{counts[placements.index(USUAL)]}" if USUAL in placements else "not measured"))
     share = ok.mean(axis=1)
     print("per view, share of placements within 10 %: " + ", ".join(
         f"{v.split('/')[-1].split('.')[0]} {s:.0%}" for v, s in zip(views, share, strict=True)))
