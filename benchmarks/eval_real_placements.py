@@ -111,9 +111,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--fills/--shifts: comma-separated numbers, e.g. 0.6,0.65") from None
     if not all(0.2 <= f <= 1.0 for f in fills) or not all(abs(s) <= 0.4 for s in shifts):
         raise InputError("--fills must lie in 0.2–1 and --shifts in −0.4–0.4")
-    if not args.real.is_dir():
-        raise InputError(f"{args.real}: real CORSMAL images not found "
-                         "(expected ../shared/corsmal/real; give --real DIR)")
+    if not (args.real / "containers" / "dimensions.csv").is_file():
+        raise InputError(f"{args.real}: real CORSMAL images not found, no "
+                         "containers/dimensions.csv (expected ../shared/corsmal/real; give "
+                         "--real DIR)")
     torch.set_num_threads(1)
     labels = load_labels(args.labels)
     dims = read_dimensions(args.real / "containers" / "dimensions.csv")
