@@ -95,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
     from perception.mediapipe_hands import HandModels, hands_in_image, person_in_view
     from perception.segmentation import ContainerSegmenter, scene_weights
     from pipeline.evaluate_real import (
+        check_real_folder,
         evaluate_image,
         load_labels,
         read_dimensions,
@@ -111,13 +112,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--fills/--shifts: comma-separated numbers, e.g. 0.6,0.65") from None
     if not all(0.2 <= f <= 1.0 for f in fills) or not all(abs(s) <= 0.4 for s in shifts):
         raise InputError("--fills must lie in 0.2–1 and --shifts in −0.4–0.4")
-    if not (args.real / "containers" / "dimensions.csv").is_file():
-        raise InputError(f"{args.real}: real CORSMAL images not found, no "
-                         "containers/dimensions.csv (expected ../shared/corsmal/real; give "
-                         "--real DIR)")
     torch.set_num_threads(1)
     labels = load_labels(args.labels)
-    dims = read_dimensions(args.real / "containers" / "dimensions.csv")
+    dims = read_dimensions(check_real_folder(args.real) / "containers" / "dimensions.csv")
     models, classifier = HandModels(), FillingClassifier.load_default()
     segs: dict[Path, Any] = {}
     placements = [(f, s) for f in fills for s in shifts]

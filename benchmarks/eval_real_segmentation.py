@@ -209,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     import cv2
 
     from pipeline.evaluate_real import (
+        check_real_folder,
         evaluate_image,
         load_labels,
         overlay,
@@ -219,11 +220,8 @@ def main(argv: list[str] | None = None) -> int:
     from replay.errors import InputError
 
     try:
-        if not args.real.is_dir():
-            raise InputError(f"{args.real}: real CORSMAL images not found "
-                             "(expected ../shared/corsmal/real; give --real DIR)")
         labels = load_labels(args.labels)
-        dims = read_dimensions(args.real / "containers" / "dimensions.csv")
+        dims = read_dimensions(check_real_folder(args.real) / "containers" / "dimensions.csv")
         seg = None
         if not args.labels_only:
             import torch

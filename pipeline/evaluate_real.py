@@ -98,6 +98,16 @@ def load_labels(path: Path) -> list[LabelledImage]:
     return out
 
 
+def check_real_folder(real: Path) -> Path:
+    """``real``, the folder of real CORSMAL images (``../shared/corsmal/real``), when it has
+    the containers' ``dimensions.csv``; :class:`InputError` (one line) otherwise."""
+    if not (Path(real) / "containers" / "dimensions.csv").is_file():
+        raise InputError(f"{real}: real CORSMAL images not found, no "
+                         "containers/dimensions.csv (expected ../shared/corsmal/real; give "
+                         "--real DIR)")
+    return Path(real)
+
+
 def read_dimensions(path: Path) -> dict[int, tuple[float, float]]:
     """``dimensions.csv`` of the real containers: id → (height mm, width mm)."""
     with open(path, newline="") as f:
