@@ -116,6 +116,27 @@ def figure_png(rows: list[dict[str, Any]]) -> bytes:
     return png_bytes(fig, dpi=90)
 
 
+def photo_row(path: Path, cid: str | None, known: tuple[float, float, float] | None,
+              weights: Path | None) -> dict[str, Any]:
+    """One photo measured as ``handover lode PATH --coin`` measures it
+    (:func:`perception.lode_photo.lode_photo`), scored as the masks' extents are (its
+    widest diameter against the top width); ``found`` False where the command refuses."""
+    from perception.lode_photo import lode_photo
+    from pipeline.evaluate_products import extent_scores
+
+    row: dict[str, Any] = {"image": path.name, "container": cid or "", "method": "photo"}
+    try:
+        doc = lode_photo(path, coin=True, segmentation_weights=weights)
+    except InputError as exc:
+        return {**row, "found": False, "refused": str(exc)}
+    d, s = doc["dimensions"], doc["mm_per_px"]
+    row.update({"found": True, "coin_px": doc["coin_diameter_px"],
+                "volume_ml": d["volume_ml"], "sin_elevation": doc["sin_elevation"]})
+    row.update(extent_scores((d["height_mm"] / s, d["width_max_mm"] / s,
+                              d["width_bottom_mm"] / s), s, known))
+    return row
+
+
 @cli_main
 def main(argv: list[str] | None = None) -> int:
     """Run the evaluation (see the module docstring)."""
@@ -127,6 +148,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--overlay-method", default="auto")
     p.add_argument("--out", type=Path, default=Path("out/products"))
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--photo", action=argparse.BooleanOptionalAction, default=True,
+                   help="also measure each photo as `handover lode PHOTO --coin` does (the "
+                        "'photo' rows: the solid of revolution, the coin painted over, the "
+                        "weights by the scene unless --weights; default: on)")
     args = p.parse_args(argv)
 
     import cv2
@@ -167,6 +192,8 @@ def main(argv: list[str] | None = None) -> int:
                  "coin_hough_px": coin.hough_diameter_px}
             r.update(extent_scores(eye_px, coin.mm_per_px(), known))
             rows.append(r)
+        if args.photo:
+            rows.append(photo_row(path, cid, known, args.weights))
         for m, mask in preds.items():
             mm_per_px = coin.mm_per_px() if coin else float("nan")
             r: dict[str, Any] = {"image": path.name, "container": cid or "",
@@ -199,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write_bytes(args.out / "products_overlays.png", buf.tobytes())
     atomic_write_bytes(args.out / "products.csv", rows_csv(rows))
     atomic_write_bytes(args.out / "products.png", figure_png(rows))
-    for m in ("eye", *methods):
+    for m in ("eye", *(("photo",) if args.photo else ()), *methods):
         rs = [r for r in rows if r["method"] == m and "within" in r]
         print(f"{m:8s} within 10 % (coin): {sum(r['within'] for r in rs)}/{len(rs)}  "
               f"ratio-only: {sum(r['ratio_within'] for r in rs)}/{len(rs)}  coin taken "
