@@ -72,7 +72,9 @@ def container_masks(frame_bgr: NDArray[np.uint8], segmenter: Any, methods: tuple
 
 CROP_FILL = 0.65
 """Fraction of the canvas height a tight crop around one container takes
-(:func:`crop_canvas`): the container then appears at about its size in a CCM frame."""
+(:func:`crop_canvas`). The container is then still larger than in a CCM frame; smaller
+fills do worse on the real crops (benchmarks/README.md, "The count under 15 crop
+placements")."""
 
 
 def crop_canvas(crop_bgr: NDArray[np.uint8], fill: float = CROP_FILL, shift: float = 0.0

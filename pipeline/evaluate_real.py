@@ -24,8 +24,8 @@ full-resolution mask by one refinement of :mod:`perception.refine`) is scored:
 
 Container crops are tight around the object, far bigger than the network's
 working size: each goes through :func:`perception.frame_masks.crop_container_masks`
-(placed in an edge-replicated 16:9 canvas, crop height = 65 % of the canvas, so the
-container appears at the size of a CCM frame; the masks cut back to the crop).
+(placed in an edge-replicated 16:9 canvas, crop height = 65 % of the canvas; the masks
+cut back to the crop).
 """
 
 from __future__ import annotations
@@ -147,9 +147,9 @@ def dims_from_solid(mask: NDArray[np.bool_], height_mm: float, width_mm: float
     shows): (height mm, width mm, sin of the elevation; 0 when no rim is measured)."""
     from perception.lode_photo import photo_dimensions
 
-    by_width = photo_dimensions(mask, width_mm=width_mm)
-    by_height = photo_dimensions(mask, height_mm=height_mm)
-    return by_width.height_mm, by_height.width_max_mm, by_width.sin_elevation
+    d = photo_dimensions(mask, width_mm=width_mm)  # one measurement serves both ways:
+    # the width from the known height is height_mm × (width ÷ height), the same ratio
+    return d.height_mm, height_mm * width_mm / d.height_mm, d.sin_elevation
 
 
 WITHIN_PCT = 10.0
