@@ -136,7 +136,9 @@ def run(args: argparse.Namespace) -> int:
         person = person_in_view(models, [frame], [hands])
         w = args.tabletop_weights if (args.tabletop_weights and not person) else \
             scene_weights(person)
-        seg = segs.setdefault(Path(w), ContainerSegmenter.load(w))
+        if Path(w) not in segs:  # each weights file loaded once, not once per view
+            segs[Path(w)] = ContainerSegmenter.load(w)
+        seg = segs[Path(w)]
         cues = frozenset({"hands"}) if hands is not None else frozenset()
         for fill, shift in placements if img.is_crop else placements[:1]:
             r, _ = evaluate_image(img, frame, seg, (args.method,), d, hands, cues, classifier,
