@@ -12,23 +12,16 @@ import pytest
 
 from perception.hand_models import models_present
 from perception.lode_photo import photo_dimensions, portrait
-from perception.silhouette import render_revolution_mask
-from replay.calibration import from_extrinsics
 from replay.cli import main
 from replay.containers import volume_from_profile_ml
+from tests.perception.revolution_views import C1, view
 
 REAL = Path(__file__).resolve().parents[2].parent / "shared" / "corsmal" / "real"
-C1 = np.array([[0.0, 0.0435], [0.119, 0.049]])  # the red cup: 119 mm, 98 mm at the top
 
 
 def _cup_from_above(elevation_deg: float) -> np.ndarray:
     """C1's silhouette from 1 m at ``elevation_deg`` above the horizontal (1500 px focal)."""
-    th = math.radians(elevation_deg)
-    rot = np.array([[1, 0, 0], [0, math.cos(th), -math.sin(th)], [0, math.sin(th), math.cos(th)]]
-                   ) @ np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # fmt: skip
-    centre = np.array([0.0, -math.cos(th), 0.0595 + math.sin(th)])
-    k = np.array([[1500.0, 0, 640], [0, 1500, 360], [0, 0, 1]])
-    return render_revolution_mask(C1, np.zeros(3), from_extrinsics(k, rot, -rot @ centre))
+    return view(C1, elevation_deg)
 
 
 def test_one_known_length_gives_the_others() -> None:
